@@ -89,3 +89,18 @@ def test_soft_argmax_and_context_upsample_by_hand():
     weights[:, 5] = 1.0  # the right-hand neighbour (zero padding past the border)
     up = context_upsample(disp, weights)
     assert up[0, 0, 0, 0] == 1.0 and up[0, 0, 0, 7] == 0.0 and up[0, 0, 7, 0] == 3.0
+
+
+def test_regression_stays_float32_under_cpu_bf16_autocast():
+    # CPU autocast leaves softmax in bf16; a bf16 soft-argmax would quantise disparities to 0.25
+    # candidates (1 px at full resolution) and blur the training signal of --precision bf16.
+    model = _model("lightstereo_s").train()
+    torch.manual_seed(1)
+    left, right = torch.randn(2, 1, 3, 64, 128)
+    with torch.autocast("cpu", dtype=torch.bfloat16):
+        disp, disp_4 = model(left, right)
+        _, disp_quarter, prob, spx = model._run(left, right)
+    assert disp.dtype == disp_4.dtype == disp_quarter.dtype == prob.dtype == spx.dtype == torch.float32
+    # The expectation is computed from float32 probabilities: recomputing it in float64 agrees to 1e-4.
+    exact = (prob.double() * torch.arange(prob.shape[1], dtype=torch.float64).view(1, -1, 1, 1)).sum(1, keepdim=True)
+    assert (disp_quarter.double() - exact).abs().max().item() < 1e-4

@@ -106,12 +106,14 @@ class LightStereo(nn.Module):
         feat_left = [f[:b] for f in features]
         cost = correlation_volume(feat_left[0], features[0][b:], self.num_disp)  # [B, D/4, H/4, W/4]
         cost = self.cost_agg(cost, feat_left)  # [B, D/4, H/4, W/4]
-        prob = F.softmax(cost, dim=1)
+        # Softmax and expectation in float32 even under autocast: CPU autocast keeps softmax in bf16, whose
+        # 8-bit mantissa quantises a disparity near 40 candidates to 0.25 (1 px at full resolution).
+        prob = F.softmax(cost.float(), dim=1)
         disp_quarter = soft_argmax(prob)  # [B, 1, H/4, W/4], in 1/4-resolution pixels
         spx = self.refine_1(feat_left[0])
         spx = self.refine_2(spx, self.stem_2(left))
-        spx = F.softmax(self.refine_3(spx), dim=1)  # [B, 9, H, W]
-        disp = context_upsample(disp_quarter * 4.0, spx.float())  # [B, 1, H, W]
+        spx = F.softmax(self.refine_3(spx).float(), dim=1)  # [B, 9, H, W]
+        disp = context_upsample(disp_quarter * 4.0, spx)  # [B, 1, H, W]
         return disp, disp_quarter, prob, spx
 
     def forward(self, left: torch.Tensor, right: torch.Tensor):
