@@ -181,6 +181,9 @@ def test_report_is_html_with_embedded_images(kitti_tree, tmp_path):
     (["--method", "sgbm", "--max-samples", "0"], "at least 1"),
     (["--method", "sgbm", "--protocol", "nope"], "no evaluation protocol"),
     (["--method", "sgbm", "--dataset", "kitti2099"], "unknown dataset"),
+    (["--method", "sgbm", "--data-option", "nokey"], "--data-option expects key=value"),
+    (["--method", "sgbm", "--data-option", "a.b=1"], "plain key"),
+    (["--method", "sgbm", "--data-option", "no_such_option=1"], "bad --data-option"),
 ])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(kitti_tree, tmp_path, capsys, extra, message):
     out = tmp_path / "o.json"
@@ -191,6 +194,22 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(kitti_tree, tmp_path, c
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("error: ") and message in err[0]
     assert not out.exists()
+
+
+def test_data_options_reach_the_dataset(tmp_path):
+    # The model card's validation scenes: size, range and seed are options of the synthetic dataset.
+    out = tmp_path / "o.json"
+    assert main(["eval", "--dataset", "synthetic", "--method", "sgbm", "--max-samples", "2", "--no-progress",
+                 "--data-option", "height=64", "--data-option", "width=96", "--data-option", "max_disp=24",
+                 "--data-option", "seed=1000003", "--data-option", "num_objects=[3, 6]",
+                 "--max-disp", "32", "--save-preds", str(tmp_path / "p"), "--json", str(out)]) == 0
+    from lightstereo.data.io import read_pfm
+
+    preds = sorted((tmp_path / "p").rglob("*.pfm"))
+    assert [p.stem for p in preds] == ["synthetic_1000003_000000", "synthetic_1000003_000001"]
+    pred = read_pfm(preds[0])
+    pred = pred[0] if isinstance(pred, tuple) else pred
+    assert pred.shape == (64, 96)
 
 
 def test_missing_root_and_submission_on_wrong_dataset(tmp_path, capsys):

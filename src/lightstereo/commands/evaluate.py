@@ -22,6 +22,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--protocol", default=None,
                         help="scoring protocol: sceneflow, kitti2015, kitti2012, middlebury2014, eth3d, synthetic "
                              "(default: the dataset's own)")
+    parser.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
+                        help="a keyword argument of the dataset class, value parsed as YAML (repeatable), e.g. "
+                             "for synthetic: --data-option height=256 --data-option max_disp=128 "
+                             "--data-option seed=1000003")
     parser.add_argument("--model", default=None, help="network variant (default lightstereo_s)")
     parser.add_argument("--weights", default=None,
                         help="weights file or tag (default: the variant's shipped weights)")
@@ -47,6 +51,23 @@ def _safe_relpath(name: str) -> PurePosixPath:
     if not parts:
         raise ValueError(f"sample name {name!r} cannot be used as a file name")
     return PurePosixPath(*parts)
+
+
+def parse_data_options(items: list[str]) -> dict:
+    """``["height=256", "num_objects=[10, 45]"]`` -> ``{"height": 256, "num_objects": [10, 45]}``."""
+    from ..cli import CLIError
+    from ..train import parse_override
+
+    options = {}
+    for item in items:
+        try:
+            keys, value = parse_override(item)
+        except ValueError as exc:
+            raise CLIError(str(exc).replace("--set", "--data-option")) from None
+        if len(keys) != 1 or not keys[0].isidentifier():
+            raise CLIError(f"--data-option expects KEY=VALUE with a plain key, got {item!r}")
+        options[keys[0]] = value
+    return options
 
 
 def _check_args(args: argparse.Namespace) -> None:
@@ -97,7 +118,11 @@ def run(args: argparse.Namespace) -> int:
         from ..data import build_dataset
 
         options = dict(protocol.dataset_options) if args.protocol is None else {}
-        dataset = build_dataset(args.dataset, args.root, split, **options)
+        options.update(parse_data_options(args.data_option))
+        try:
+            dataset = build_dataset(args.dataset, args.root, split, **options)
+        except TypeError as exc:  # an option the dataset class does not take
+            raise ValueError(f"{args.dataset}: bad --data-option ({exc})") from None
         if len(dataset) == 0:
             raise ValueError(f"{args.dataset} at {args.root} ({split}) has no images")
 
