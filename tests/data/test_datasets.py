@@ -508,3 +508,25 @@ def test_build_dataset_synthetic_ignores_root_and_seeds_by_split():
     assert (train.seed, test.seed) == (0, 1)
     assert ds.build_dataset("synthetic", None, "test", num_samples=1, height=16, width=24, max_disp=8,
                             seed=7).seed == 7
+
+
+def test_stereo_collate_batches_arrays_and_keeps_calibration_as_a_list(tmp_path):
+    import torch
+    from torch.utils.data import DataLoader, default_collate
+
+    make_middeval3(tmp_path)
+    data = ds.Middlebury2014(tmp_path)
+    assert "calib" in data[0]
+    with pytest.raises(TypeError):  # why stereo_collate exists
+        default_collate([data[0], data[0]])
+    batch = next(iter(DataLoader(data, batch_size=2, sampler=[0, 0], collate_fn=ds.stereo_collate)))
+    assert isinstance(batch["left"], torch.Tensor) and batch["left"].shape == (2, H, W, 3)
+    torch.testing.assert_close(batch["disp"][1], torch.from_numpy(data[0]["disp"]))
+    assert batch["valid"].dtype == torch.bool
+    assert batch["calib"] == [data[0]["calib"]] * 2
+    assert batch["name"] == [data[0]["name"]] * 2
+    # Arrays of different sizes (un-cropped benchmark images) stay a list instead of failing.
+    odd = ds.stereo_collate([{"disp": np.zeros((2, 3))}, {"disp": np.zeros((4, 3))}])
+    assert [d.shape for d in odd["disp"]] == [(2, 3), (4, 3)]
+    with pytest.raises(ValueError, match="different keys"):
+        ds.stereo_collate([{"a": 1}, {"b": 1}])

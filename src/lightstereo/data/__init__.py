@@ -14,6 +14,7 @@ _LAZY = {
     # datasets
     "SceneFlow": "datasets", "KITTI2012": "datasets", "KITTI2015": "datasets", "Middlebury2014": "datasets",
     "ETH3D": "datasets", "StereoDataset": "datasets", "build_dataset": "datasets", "DATASET_NAMES": "datasets",
+    "stereo_collate": "datasets",
     # synthetic
     "SyntheticStereo": "synthetic",
 }

@@ -17,8 +17,9 @@ A sample is a dict:
   information), ``disp_right`` (float32 ``[H, W]``, right-view disparity) and ``calib``
   (:class:`lightstereo.data.io.Calibration`).
 
-``calib`` is a dataclass, which ``torch.utils.data.default_collate`` cannot batch: build the dataset with
-``with_calib=False`` or pass your own ``collate_fn`` when batching such samples.
+``calib`` is a dataclass, which ``torch.utils.data.default_collate`` cannot batch: pass
+``collate_fn=lightstereo.data.stereo_collate`` (it keeps such values as a list) or build the dataset with
+``with_calib=False``.
 """
 from __future__ import annotations
 
@@ -637,6 +638,33 @@ class ETH3D(_SceneFolders):
 
 _CLASSES = {"sceneflow": SceneFlow, "kitti2012": KITTI2012, "kitti2015": KITTI2015,
             "middlebury2014": Middlebury2014, "eth3d": ETH3D}
+
+
+def stereo_collate(samples: list[dict]) -> dict:
+    """A ``collate_fn`` for stereo samples: arrays and numbers are batched as ``default_collate`` does,
+    and anything it cannot stack (``calib``, names, arrays of different sizes) is kept as a list.
+
+    Example::
+
+        loader = DataLoader(Middlebury2014(root), batch_size=2, collate_fn=stereo_collate)
+    """
+    from torch.utils.data import default_collate
+
+    if not samples:
+        raise ValueError("stereo_collate: empty batch")
+    keys = samples[0].keys()
+    if any(s.keys() != keys for s in samples):
+        raise ValueError("stereo_collate: samples have different keys")
+    batch = {}
+    for key in keys:
+        values = [s[key] for s in samples]
+        stackable = all(isinstance(v, (np.ndarray, np.generic, int, float, bool)) for v in values) or all(
+            hasattr(v, "shape") and hasattr(v, "dtype") for v in values)
+        if stackable and len({getattr(v, "shape", ()) for v in values}) == 1:
+            batch[key] = default_collate(values)
+        else:
+            batch[key] = values
+    return batch
 
 
 def build_dataset(name: str, root: PathLike | None = None, split: str = "train", **kwargs):
