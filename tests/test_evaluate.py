@@ -210,6 +210,11 @@ def test_data_options_reach_the_dataset(tmp_path):
     pred = read_pfm(preds[0])
     pred = pred[0] if isinstance(pred, tuple) else pred
     assert pred.shape == (64, 96)
+    import json
+
+    doc = json.loads(out.read_text())
+    assert doc["n_images"] == 2 and doc["dataset_options"] == {
+        "height": 64, "width": 96, "max_disp": 24, "seed": 1000003, "num_objects": [3, 6]}
 
 
 def test_missing_root_and_submission_on_wrong_dataset(tmp_path, capsys):

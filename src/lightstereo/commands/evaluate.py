@@ -118,7 +118,8 @@ def run(args: argparse.Namespace) -> int:
         from ..data import build_dataset
 
         options = dict(protocol.dataset_options) if args.protocol is None else {}
-        options.update(parse_data_options(args.data_option))
+        data_options = parse_data_options(args.data_option)
+        options.update(data_options)
         try:
             dataset = build_dataset(args.dataset, args.root, split, **options)
         except TypeError as exc:  # an option the dataset class does not take
@@ -146,7 +147,10 @@ def run(args: argparse.Namespace) -> int:
                 from ..utils import atomic_path
 
                 # allow_nan=False: the metrics never produce NaN; if they did, failing beats writing bad JSON.
-                text = json.dumps(result.to_dict(), indent=2, allow_nan=False)
+                doc = result.to_dict()
+                if data_options:  # what --data-option changed, so the JSON says which scenes were scored
+                    doc["dataset_options"] = data_options
+                text = json.dumps(doc, indent=2, allow_nan=False)
                 with atomic_path(args.json) as tmp:
                     tmp.write_text(text + "\n", encoding="utf-8")
                 print(f"wrote {args.json}")
