@@ -131,7 +131,7 @@ class LightStereo(nn.Module):
         with the same learned context weights as the disparity.
         """
         disp, _, prob, spx = self._run(left, right)
-        conf = context_upsample(peak_confidence(prob), spx.float()).clamp(0, 1)
+        conf = context_upsample(peak_confidence(prob), spx).clamp(0, 1)
         return disp, conf
 
 
