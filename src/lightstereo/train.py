@@ -117,20 +117,23 @@ def deep_merge(base: Mapping, override: Mapping, path: str = "", strict: bool = 
 _OPEN_SECTIONS = {"data.train", "data.val", "data.augment"}
 
 
-def parse_override(item: str) -> tuple[list[str], Any]:
-    """``"train.lr=1e-3"`` -> ``(["train", "lr"], 0.001)``; the value is parsed as a YAML scalar."""
+def parse_override(item: str, option: str = "--set") -> tuple[list[str], Any]:
+    """``"train.lr=1e-3"`` -> ``(["train", "lr"], 0.001)``; the value is parsed as YAML.
+
+    ``option`` names the command-line flag in the error messages.
+    """
     import yaml
 
     if "=" not in item:
-        raise ValueError(f"--set expects key=value, got {item!r}")
+        raise ValueError(f"{option} expects key=value, got {item!r}")
     key, raw = item.split("=", 1)
     keys = [k for k in key.strip().split(".") if k]
     if not keys:
-        raise ValueError(f"--set expects key=value, got {item!r}")
+        raise ValueError(f"{option} expects key=value, got {item!r}")
     try:
         value = yaml.safe_load(raw) if raw.strip() else None
     except yaml.YAMLError as exc:
-        raise ValueError(f"--set {key}: cannot parse value {raw!r} ({exc})") from exc
+        raise ValueError(f"{option} {key}: cannot parse value {raw!r} ({exc})") from exc
     # YAML 1.1 reads 1e-3 as a string; numbers written that way are what users mean.
     if isinstance(value, str):
         try:

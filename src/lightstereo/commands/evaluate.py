@@ -60,10 +60,7 @@ def parse_data_options(items: list[str]) -> dict:
 
     options = {}
     for item in items:
-        try:
-            keys, value = parse_override(item)
-        except ValueError as exc:
-            raise CLIError(str(exc).replace("--set", "--data-option")) from None
+        keys, value = parse_override(item, "--data-option")  # ValueError: a one-line CLI error
         if len(keys) != 1 or not keys[0].isidentifier():
             raise CLIError(f"--data-option expects KEY=VALUE with a plain key, got {item!r}")
         options[keys[0]] = value
