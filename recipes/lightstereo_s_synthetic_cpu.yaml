@@ -7,6 +7,10 @@
 # so the crop position varies; rendering runs in one DataLoader worker so the main process keeps a core.
 # Validation uses 16 pairs from a disjoint seed.
 #
+# The shipped `synthetic` weights were not one run of this file as written: they were trained in
+# warm-started stages with overrides of it (scene size, seed, clutter, lr, steps). The exact commands
+# are in docs/model_card.md.
+#
 # Speed, measured on the 2-core AMD EPYC box this recipe was written on (avx512_bf16, no AMX), while
 # other jobs shared it (load 3-6), so read these as rough:
 #   - one training step of LightStereo-S, batch 2, 256 x 512, 1 thread, synthetic tensors (interleaved
