@@ -1,0 +1,110 @@
+#!/usr/bin/env python
+"""Where a model's errors are, on held-out synthetic scenes: EPE and bad-2 by region.
+
+Regions: occluded / non-occluded; near a depth edge or away from one; low-texture or textured; and
+bins of true disparity. Each is pooled over all pairs (every pixel weighs the same). Meant to point
+the synthetic generator and the training recipe at what the network gets wrong, so it runs on the
+validation scenes, never on the real pair.
+
+    python scripts/error_breakdown.py --weights synthetic
+    python scripts/error_breakdown.py --weights runs/x/model.safetensors --samples 16
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+
+import cv2
+import numpy as np
+
+EDGE_GRADIENT_PX = 4.0   # |grad gt disparity| above this marks a depth edge
+EDGE_RADIUS = 3          # pixels within this many of an edge count as "near" (7x7 dilation)
+TEXTURE_WINDOW = 9       # box filter over the image gradient magnitude
+LOW_TEXTURE_PERCENTILE = 20
+DISPARITY_BINS = (0, 32, 64, 96, 129)
+
+
+def _gradient(x: np.ndarray) -> np.ndarray:
+    x = x.astype(np.float32)
+    return np.hypot(cv2.Sobel(x, cv2.CV_32F, 1, 0), cv2.Sobel(x, cv2.CV_32F, 0, 1))
+
+
+def region_masks(sample: dict) -> dict[str, np.ndarray]:
+    """Boolean masks, all inside the pixels with ground truth, keyed by region name."""
+    gt = sample["disp"].astype(np.float32)
+    valid = sample["valid"].astype(bool)
+    occluded = sample["occluded"].astype(bool)
+    noc = valid & ~occluded
+    size = 2 * EDGE_RADIUS + 1
+    edge = cv2.dilate((_gradient(gt) > EDGE_GRADIENT_PX).astype(np.uint8), np.ones((size, size), np.uint8))
+    edge = edge.astype(bool)
+    texture = cv2.boxFilter(_gradient(cv2.cvtColor(sample["left"], cv2.COLOR_RGB2GRAY)), -1,
+                            (TEXTURE_WINDOW, TEXTURE_WINDOW))
+    low = texture <= np.percentile(texture[noc], LOW_TEXTURE_PERCENTILE) if noc.any() else np.zeros_like(noc)
+    masks = {
+        "all": valid,
+        "occluded": valid & occluded,
+        "non-occluded": noc,
+        "noc, near a depth edge": noc & edge,
+        "noc, away from edges": noc & ~edge,
+        f"noc, low texture (bottom {LOW_TEXTURE_PERCENTILE} %)": noc & low,
+        "noc, textured": noc & ~low,
+    }
+    for lo, hi in zip(DISPARITY_BINS[:-1], DISPARITY_BINS[1:]):
+        masks[f"noc, true disparity {lo}-{hi} px"] = noc & (gt >= lo) & (gt < hi)
+    return masks
+
+
+def accumulate(totals: dict, pred: np.ndarray, sample: dict, bad: float = 2.0) -> dict:
+    """Add one pair's [pixels, sum of abs error, pixels with error > bad] per region to ``totals``."""
+    err = np.abs(pred.astype(np.float64) - sample["disp"].astype(np.float64))
+    for name, mask in region_masks(sample).items():
+        row = totals.setdefault(name, [0, 0.0, 0])
+        row[0] += int(mask.sum())
+        row[1] += float(err[mask].sum())
+        row[2] += int((err[mask] > bad).sum())
+    return totals
+
+
+def table(totals: dict) -> str:
+    n_all = max(totals["all"][0], 1)
+    lines = [f"{'region':40s} {'share %':>8s} {'EPE px':>8s} {'bad-2 %':>8s}"]
+    for name, (n, err_sum, n_bad) in totals.items():
+        lines.append(f"{name:40s} {100 * n / n_all:8.1f} {err_sum / max(n, 1):8.2f} "
+                     f"{100 * n_bad / max(n, 1):8.1f}")
+    return "\n".join(lines)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--model", default="lightstereo_s")
+    ap.add_argument("--weights", default=None, help="weights file or tag (default: the shipped ones)")
+    ap.add_argument("--samples", type=int, default=16)
+    ap.add_argument("--seed", type=int, default=1000003, help="scene seed (default: the validation seed)")
+    ap.add_argument("--height", type=int, default=256)
+    ap.add_argument("--width", type=int, default=448)
+    ap.add_argument("--max-disp", type=int, default=128, help="largest disparity in the scenes")
+    args = ap.parse_args(argv)
+
+    from lightstereo.data.synthetic import SyntheticStereo
+    from lightstereo.predict import StereoPredictor
+
+    try:
+        predictor = StereoPredictor(args.model, weights=args.weights, backend="torch")
+    except (FileNotFoundError, ValueError, KeyError, RuntimeError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
+                             max_disp=args.max_disp, seed=args.seed)
+    totals: dict = {}
+    for i in range(len(scenes)):
+        sample = scenes[i]
+        accumulate(totals, predictor(sample["left"], sample["right"]).disparity, sample)
+    print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic pairs, seed "
+          f"{args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
+    print(table(totals))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

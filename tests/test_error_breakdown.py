@@ -1,0 +1,54 @@
+"""scripts/error_breakdown.py: region masks and pooled figures on a synthetic pair with a known error."""
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lightstereo.data.synthetic import SyntheticStereo
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "error_breakdown.py"
+
+
+@pytest.fixture(scope="module")
+def eb():
+    spec = importlib.util.spec_from_file_location("error_breakdown", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, seed=0)[0]
+
+
+def test_masks_partition_the_valid_pixels(eb, sample):
+    m = eb.region_masks(sample)
+    assert m["occluded"].any() and m["non-occluded"].any()
+    assert not (m["occluded"] & m["non-occluded"]).any()
+    assert ((m["occluded"] | m["non-occluded"]) == m["all"]).all()
+    assert ((m["noc, near a depth edge"] | m["noc, away from edges"]) == m["non-occluded"]).all()
+    bins = [k for k in m if k.startswith("noc, true disparity")]
+    assert sum(int(m[k].sum()) for k in bins) == int(m["non-occluded"].sum())
+
+
+def test_known_errors_come_out_per_region(eb, sample):
+    occ = sample["occluded"].astype(bool)
+    pred = sample["disp"] + np.where(occ, 3.0, 0.5).astype(np.float32)
+    totals = eb.accumulate({}, pred, sample)
+    n, err_sum, n_bad = totals["occluded"]
+    assert err_sum / n == pytest.approx(3.0) and n_bad == n
+    n, err_sum, n_bad = totals["non-occluded"]
+    assert err_sum / n == pytest.approx(0.5) and n_bad == 0
+    assert totals["all"][0] == int(sample["valid"].astype(bool).sum())
+    text = eb.table(totals)
+    assert "occluded" in text and "100.0" in text
+
+
+def test_main_runs_and_bad_weights_exit_2(eb, capsys):
+    assert eb.main(["--samples", "1", "--height", "64", "--width", "96", "--max-disp", "32"]) == 0
+    assert "noc, away from edges" in capsys.readouterr().out
+    assert eb.main(["--weights", "no-such-weights.safetensors", "--samples", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error:") and err.count("\n") == 1
