@@ -17,11 +17,13 @@ import sys
 import cv2
 import numpy as np
 
+from lightstereo.metrics import image_sums, metrics_from_sums
+
 EDGE_GRADIENT_PX = 4.0   # |grad gt disparity| above this marks a depth edge
 EDGE_RADIUS = 3          # pixels within this many of an edge count as "near" (7x7 dilation)
 TEXTURE_WINDOW = 9       # box filter over the image gradient magnitude
 LOW_TEXTURE_PERCENTILE = 20
-DISPARITY_BINS = (0, 32, 64, 96, 129)
+DISPARITY_BINS = 4       # equal bins of true disparity over 0..max_disp
 
 
 def _gradient(x: np.ndarray) -> np.ndarray:
@@ -29,8 +31,11 @@ def _gradient(x: np.ndarray) -> np.ndarray:
     return np.hypot(cv2.Sobel(x, cv2.CV_32F, 1, 0), cv2.Sobel(x, cv2.CV_32F, 0, 1))
 
 
-def region_masks(sample: dict) -> dict[str, np.ndarray]:
-    """Boolean masks, all inside the pixels with ground truth, keyed by region name."""
+def region_masks(sample: dict, max_disp: float) -> dict[str, np.ndarray]:
+    """Boolean masks, all inside the pixels with ground truth, keyed by region name.
+
+    ``max_disp`` is the scenes' largest disparity: the disparity bins split 0..max_disp evenly.
+    """
     gt = sample["disp"].astype(np.float32)
     valid = sample["valid"].astype(bool)
     occluded = sample["occluded"].astype(bool)
@@ -50,28 +55,31 @@ def region_masks(sample: dict) -> dict[str, np.ndarray]:
         f"noc, low texture (bottom {LOW_TEXTURE_PERCENTILE} %)": noc & low,
         "noc, textured": noc & ~low,
     }
-    for lo, hi in zip(DISPARITY_BINS[:-1], DISPARITY_BINS[1:]):
-        masks[f"noc, true disparity {lo}-{hi} px"] = noc & (gt >= lo) & (gt < hi)
+    edges = np.linspace(0.0, max_disp, DISPARITY_BINS + 1)
+    edges[-1] = np.inf  # the last bin takes everything above, so the bins always cover ``noc``
+    for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
+        label = f"{lo:g}-{max_disp:g}" if i == DISPARITY_BINS - 1 else f"{lo:g}-{hi:g}"
+        masks[f"noc, true disparity {label} px"] = noc & (gt >= lo) & (gt < hi)
     return masks
 
 
-def accumulate(totals: dict, pred: np.ndarray, sample: dict, bad: float = 2.0) -> dict:
-    """Add one pair's [pixels, sum of abs error, pixels with error > bad] per region to ``totals``."""
-    err = np.abs(pred.astype(np.float64) - sample["disp"].astype(np.float64))
-    for name, mask in region_masks(sample).items():
-        row = totals.setdefault(name, [0, 0.0, 0])
-        row[0] += int(mask.sum())
-        row[1] += float(err[mask].sum())
-        row[2] += int((err[mask] > bad).sum())
+def accumulate(totals: dict, pred: np.ndarray, sample: dict, max_disp: float) -> dict:
+    """Add one pair's :func:`lightstereo.metrics.image_sums` per region to ``totals`` (pooling)."""
+    for name, mask in region_masks(sample, max_disp).items():
+        sums = image_sums(pred, sample["disp"], mask)
+        row = totals.setdefault(name, dict.fromkeys(sums, 0))
+        for key, value in sums.items():
+            row[key] += value
     return totals
 
 
 def table(totals: dict) -> str:
-    n_all = max(totals["all"][0], 1)
+    n_all = max(totals["all"]["n_valid"], 1)
     lines = [f"{'region':40s} {'share %':>8s} {'EPE px':>8s} {'bad-2 %':>8s}"]
-    for name, (n, err_sum, n_bad) in totals.items():
-        lines.append(f"{name:40s} {100 * n / n_all:8.1f} {err_sum / max(n, 1):8.2f} "
-                     f"{100 * n_bad / max(n, 1):8.1f}")
+    for name, sums in totals.items():
+        m = metrics_from_sums(sums)
+        epe, bad2 = (float("nan") if v is None else v for v in (m["epe"], m["bad2"]))
+        lines.append(f"{name:40s} {100 * m['n_valid'] / n_all:8.1f} {epe:8.2f} {bad2:8.1f}")
     return "\n".join(lines)
 
 
@@ -99,7 +107,7 @@ def main(argv=None) -> int:
     totals: dict = {}
     for i in range(len(scenes)):
         sample = scenes[i]
-        accumulate(totals, predictor(sample["left"], sample["right"]).disparity, sample)
+        accumulate(totals, predictor(sample["left"], sample["right"]).disparity, sample, args.max_disp)
     print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic pairs, seed "
           f"{args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
     print(table(totals))

@@ -24,7 +24,7 @@ def sample():
 
 
 def test_masks_partition_the_valid_pixels(eb, sample):
-    m = eb.region_masks(sample)
+    m = eb.region_masks(sample, 32)
     assert m["occluded"].any() and m["non-occluded"].any()
     assert not (m["occluded"] & m["non-occluded"]).any()
     assert ((m["occluded"] | m["non-occluded"]) == m["all"]).all()
@@ -36,12 +36,12 @@ def test_masks_partition_the_valid_pixels(eb, sample):
 def test_known_errors_come_out_per_region(eb, sample):
     occ = sample["occluded"].astype(bool)
     pred = sample["disp"] + np.where(occ, 3.0, 0.5).astype(np.float32)
-    totals = eb.accumulate({}, pred, sample)
-    n, err_sum, n_bad = totals["occluded"]
-    assert err_sum / n == pytest.approx(3.0) and n_bad == n
-    n, err_sum, n_bad = totals["non-occluded"]
-    assert err_sum / n == pytest.approx(0.5) and n_bad == 0
-    assert totals["all"][0] == int(sample["valid"].astype(bool).sum())
+    totals = eb.accumulate({}, pred, sample, 32)
+    occluded, noc = totals["occluded"], totals["non-occluded"]
+    assert occluded["sum_abs"] / occluded["n_valid"] == pytest.approx(3.0)
+    assert occluded["n_bad2"] == occluded["n_valid"]
+    assert noc["sum_abs"] / noc["n_valid"] == pytest.approx(0.5) and noc["n_bad2"] == 0
+    assert totals["all"]["n_valid"] == int(sample["valid"].astype(bool).sum())
     text = eb.table(totals)
     assert "occluded" in text and "100.0" in text
 
