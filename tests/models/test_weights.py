@@ -1,5 +1,7 @@
 """Checkpoints: the authors' layout (every key and shape of their release), the project's format, errors."""
 import json
+import os
+import pickle
 from pathlib import Path
 
 import pytest
@@ -67,6 +69,47 @@ def test_authors_checkpoint_loads_strictly_through_both_apis(v, authors_files):
         x = torch.randn(1, 3, 64, 96)
         with torch.no_grad():
             torch.testing.assert_close(model(x, x), model2.eval()(x, x))
+
+
+def _openstereo_training_checkpoint(path, state, **extra):
+    """What the authors' framework writes each epoch (model, optimizer, scheduler, AMP scaler states),
+    with the ``OneCycleLR`` state as PyTorch < 2.4 wrote it: holding a bound method, which pickles the
+    scheduler and optimizer objects themselves."""
+    net = torch.nn.Conv2d(3, 4, 3)
+    opt = torch.optim.AdamW(net.parameters(), lr=2.4e-3, weight_decay=1e-5)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=2.4e-3, total_steps=100, pct_start=0.05)
+    net(torch.randn(1, 3, 8, 8)).sum().backward()
+    opt.step()
+    sched.step()
+    sched_state = sched.state_dict()
+    sched_state["anneal_func"] = sched._anneal_func
+    torch.save({"epoch": 89, "model_state": state, "optimizer_state": opt.state_dict(),
+                "scheduler_state": sched_state, "scaler_state": {"scale": 65536.0, "_growth_tracker": 12},
+                **extra}, path)
+
+
+def test_authors_training_checkpoint_with_an_old_onecyclelr_state_loads(tmp_path):
+    path = tmp_path / "checkpoint_epoch_89.pth"
+    state = _authors_state("s", prefix="module.", seed=3)
+    _openstereo_training_checkpoint(path, state)
+    with pytest.raises(pickle.UnpicklingError, match="Unsupported global"):  # why the fallback exists
+        torch.load(path, weights_only=True)
+    model = lightstereo.load_model(path)
+    got = model.state_dict()
+    assert all(torch.equal(got[k.removeprefix("module.")], v) for k, v in state.items())
+
+
+def test_objects_pickled_in_a_checkpoint_are_never_run(tmp_path):
+    marker = tmp_path / "ran"
+
+    class Payload:
+        def __reduce__(self):
+            return os.system, (f"touch {marker}",)
+
+    path = tmp_path / "payload.pth"
+    _openstereo_training_checkpoint(path, _authors_state("s"), extra=Payload())
+    assert lightstereo.load_model(path).config.name == "lightstereo_s"
+    assert not marker.exists()
 
 
 def test_bare_state_dict_is_accepted(tmp_path):

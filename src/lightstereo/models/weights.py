@@ -4,12 +4,22 @@ The project's format is a safetensors file whose metadata holds ``lightstereo_co
 :class:`LightStereoConfig`), so it loads without being told what it is. The authors' files are
 ``torch.save`` dicts with the weights under ``model_state`` (or bare state dicts), keys possibly
 prefixed ``module.``; their variant is inferred from the tensor shapes.
+
+Their training checkpoints also hold the optimizer, scheduler and AMP scaler states. Saved by PyTorch
+older than 2.4, a ``OneCycleLR`` state holds a bound method, which pickles the whole scheduler and
+optimizer objects, and ``torch.load(weights_only=True)`` refuses such files. They are then read by an
+unpickler that rebuilds tensors and plain containers only and stands an inert placeholder in for every
+other object, so nothing from the file is ever executed.
 """
 from __future__ import annotations
 
+import builtins
+import collections
 import json
 import os
+import pickle
 from pathlib import Path
+from types import SimpleNamespace
 
 import torch
 
@@ -55,9 +65,12 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], L
     if head[:4] == b"PK\x03\x04" or head[:1] == b"\x80":
         try:
             obj = torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as exc:  # torch raises RuntimeError, UnpicklingError, EOFError ... for bad files
-            raise CheckpointError(f"{path}: not a readable PyTorch checkpoint (truncated or corrupt?): "
-                                  f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}") from exc
+        except pickle.UnpicklingError as exc:
+            if "Unsupported global" not in str(exc):
+                raise _unreadable(path, exc) from exc
+            obj = _load_inert(path)  # e.g. a training checkpoint with an old OneCycleLR state
+        except Exception as exc:  # torch raises RuntimeError, EOFError ... for bad files
+            raise _unreadable(path, exc) from exc
         state, config = _unwrap(obj, path)
     else:
         state, meta = _read_safetensors(path)
@@ -65,6 +78,72 @@ def read_checkpoint(path: str | os.PathLike) -> tuple[dict[str, torch.Tensor], L
             config = LightStereoConfig.from_dict(json.loads(meta["lightstereo_config"]))
     state = {k[len("module."):] if k.startswith("module.") else k: v for k, v in state.items()}
     return state, config
+
+
+def _unreadable(path: Path, exc: Exception) -> CheckpointError:
+    return CheckpointError(f"{path}: not a readable PyTorch checkpoint (truncated or corrupt?): "
+                           f"{type(exc).__name__}: {str(exc).splitlines()[0][:200]}")
+
+
+class _Inert:
+    """Stands in for any object a checkpoint pickles beyond tensors and containers; does nothing."""
+
+    def __new__(cls, *args, **kwargs):
+        return super().__new__(cls)
+
+    def __init__(self, *args, **kwargs):
+        pass
+
+    def __call__(self, *args, **kwargs):
+        return _Inert()
+
+    def __setstate__(self, state):
+        pass
+
+    def __setitem__(self, key, value):
+        pass
+
+    def append(self, item):
+        pass
+
+    def extend(self, items):
+        pass
+
+
+_PLAIN_BUILTINS = {"dict", "list", "tuple", "set", "frozenset", "int", "float", "complex", "bool",
+                   "str", "bytes", "bytearray", "slice", "range"}
+_TENSOR_REBUILDERS = {("torch._utils", "_rebuild_tensor_v2"), ("torch._utils", "_rebuild_tensor_v3"),
+                      ("torch._utils", "_rebuild_parameter"), ("torch._utils", "_rebuild_parameter_with_state"),
+                      ("torch", "Size"), ("torch", "device"), ("torch.serialization", "_get_layout")}
+
+
+class _InertUnpickler(pickle.Unpickler):
+    """Resolves tensor rebuilders, dtypes and plain containers; every other global becomes :class:`_Inert`.
+
+    Storage classes are resolved by ``torch.load``'s own wrapper before this ``find_class`` is reached.
+    """
+
+    def find_class(self, module, name):
+        if module in ("builtins", "__builtin__") and name in _PLAIN_BUILTINS:
+            return getattr(builtins, name)
+        if module == "collections" and name in ("OrderedDict", "defaultdict"):
+            return getattr(collections, name)
+        if (module, name) in _TENSOR_REBUILDERS:
+            return super().find_class(module, name)
+        if module == "torch" and isinstance(getattr(torch, name, None), torch.dtype):
+            return getattr(torch, name)
+        return _Inert
+
+
+_INERT_PICKLE = SimpleNamespace(__name__="lightstereo_inert_pickle", Unpickler=_InertUnpickler,
+                                load=lambda f, **kw: _InertUnpickler(f, **kw).load())
+
+
+def _load_inert(path: Path):
+    try:
+        return torch.load(path, map_location="cpu", weights_only=False, pickle_module=_INERT_PICKLE)
+    except Exception as exc:
+        raise _unreadable(path, exc) from exc
 
 
 def _unwrap(obj, path: Path) -> tuple[dict[str, torch.Tensor], LightStereoConfig | None]:
