@@ -40,6 +40,7 @@ def register_weights(entry: WeightsEntry) -> None:
 #   checkpoint/StereoAnything/StereoAnything-LightStereo_S.pt.
 # M/L/LX follow the same naming (LightStereo-M-KITTI.ckpt and LightStereo-M-SceneFlow-General.pth are
 # named in OpenStereo issue #189 and configs derived from it; L and LX are not confirmed).
+# The S KITTI file is 14,159,749 bytes (pinned by that script): a model state alone, with no optimizer state.
 for _v, _file in (("s", "LightStereo-S"), ("m", "LightStereo-M"), ("l", "LightStereo-L"), ("h", "LightStereo-LX")):
     register_weights(WeightsEntry(
         f"sceneflow-{_v}", f"lightstereo_{_v}", f"authors' SceneFlow checkpoint ({_file})",
