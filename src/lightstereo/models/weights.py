@@ -88,9 +88,6 @@ def _unreadable(path: Path, exc: Exception) -> CheckpointError:
 class _Inert:
     """Stands in for any object a checkpoint pickles beyond tensors and containers; does nothing."""
 
-    def __new__(cls, *args, **kwargs):
-        return super().__new__(cls)
-
     def __init__(self, *args, **kwargs):
         pass
 
