@@ -8,6 +8,11 @@ validation scenes, never on the real pair.
 
     python scripts/error_breakdown.py --weights synthetic
     python scripts/error_breakdown.py --weights runs/x/model.safetensors --samples 16
+    python scripts/error_breakdown.py --fine-bins 0,4,8,16,32,64,96,128   # plus signed errors by bin
+
+``--fine-bins`` adds a second table over the non-occluded pixels away from depth edges, in the given
+bins of true disparity, with the signed error (prediction minus truth): its mean and median show a
+one-sided bias, such as answers pulled up near 0 px, that EPE alone does not.
 """
 from __future__ import annotations
 
@@ -83,6 +88,40 @@ def table(totals: dict) -> str:
     return "\n".join(lines)
 
 
+def signed_errors(fine: dict, pred: np.ndarray, sample: dict, max_disp: float, edges: list[float]) -> dict:
+    """Collect one pair's signed errors on the noc pixels away from edges, per bin of true disparity."""
+    gt = sample["disp"].astype(np.float32)
+    base = region_masks(sample, max_disp)["noc, away from edges"]
+    for lo, hi in zip(edges[:-1], edges[1:]):
+        mask = base & (gt >= lo) & (gt < hi)
+        fine.setdefault((lo, hi), []).append((pred.astype(np.float32) - gt)[mask])
+    return fine
+
+
+def signed_table(fine: dict) -> str:
+    lines = [f"{'noc away from edges, true disparity':36s} {'pixels':>9s} {'EPE px':>8s} {'bad-2 %':>8s} "
+             f"{'mean signed':>12s} {'median signed':>14s}"]
+    for (lo, hi), parts in fine.items():
+        e = np.concatenate(parts)
+        label = f"{lo:g}-{hi:g} px"
+        if e.size == 0:
+            lines.append(f"{label:36s} {0:9d} {'-':>8s} {'-':>8s} {'-':>12s} {'-':>14s}")
+            continue
+        lines.append(f"{label:36s} {e.size:9d} {np.abs(e).mean():8.2f} {100 * (np.abs(e) > 2).mean():8.1f} "
+                     f"{e.mean():+12.2f} {np.median(e):+14.2f}")
+    return "\n".join(lines)
+
+
+def _parse_bins(text: str) -> list[float]:
+    try:
+        edges = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected comma-separated numbers, got {text!r}") from None
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])):
+        raise argparse.ArgumentTypeError(f"need at least two increasing bin edges, got {text!r}")
+    return edges
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="lightstereo_s")
@@ -92,6 +131,9 @@ def main(argv=None) -> int:
     ap.add_argument("--height", type=int, default=256)
     ap.add_argument("--width", type=int, default=448)
     ap.add_argument("--max-disp", type=int, default=128, help="largest disparity in the scenes")
+    ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
+                    help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
+                         "second table with signed errors")
     args = ap.parse_args(argv)
 
     from lightstereo.data.synthetic import SyntheticStereo
@@ -105,12 +147,19 @@ def main(argv=None) -> int:
     scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
                              max_disp=args.max_disp, seed=args.seed)
     totals: dict = {}
+    fine: dict = {}
     for i in range(len(scenes)):
         sample = scenes[i]
-        accumulate(totals, predictor(sample["left"], sample["right"]).disparity, sample, args.max_disp)
+        pred = predictor(sample["left"], sample["right"]).disparity
+        accumulate(totals, pred, sample, args.max_disp)
+        if args.fine_bins:
+            signed_errors(fine, pred, sample, args.max_disp, args.fine_bins)
     print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic pairs, seed "
           f"{args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
     print(table(totals))
+    if args.fine_bins:
+        print()
+        print(signed_table(fine))
     return 0
 
 

@@ -52,3 +52,21 @@ def test_main_runs_and_bad_weights_exit_2(eb, capsys):
     assert eb.main(["--weights", "no-such-weights.safetensors", "--samples", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and err.count("\n") == 1
+
+
+def test_fine_bins_report_the_signed_bias(eb, sample):
+    gt = sample["disp"]
+    pred = gt + np.where(gt < 25, 2.5, -0.5).astype(np.float32)  # pulled up below 25 px, down above
+    fine = eb.signed_errors({}, pred, sample, 32, [0, 25, 32])
+    low, high = (np.concatenate(fine[k]) for k in [(0, 25), (25, 32)])
+    assert low.size and high.size
+    assert np.allclose(low, 2.5, atol=1e-4) and np.allclose(high, -0.5, atol=1e-4)
+    rows = eb.signed_table(fine).splitlines()
+    assert rows[1].split()[0] == "0-25" and "+2.50" in rows[1] and "100.0" in rows[1]
+    assert rows[2].split()[0] == "25-32" and "-0.50" in rows[2]
+
+
+def test_fine_bins_must_increase(eb, capsys):
+    with pytest.raises(SystemExit) as e:
+        eb.main(["--fine-bins", "0,8,4", "--samples", "1"])
+    assert e.value.code == 2 and "increasing" in capsys.readouterr().err
