@@ -111,3 +111,16 @@ def test_disparities_spread_over_the_requested_range():
 
 def test_textures_exclude_stereo_pairs():
     assert not any("motorcycle" in name for name in PHOTO_NAMES)
+
+
+def test_far_background_option():
+    # 0 (the default) draws nothing extra: the scenes are exactly the default ones.
+    a, b = SyntheticStereo(2, 64, 96, 32, seed=5), SyntheticStereo(2, 64, 96, 32, seed=5, far_background=0.0)
+    for key in ("left", "right", "disp"):
+        np.testing.assert_array_equal(a[1][key], b[1][key])
+    bg = [random_scene(np.random.default_rng([3, i]), 64, 96, 128.0, far_background=1.0)[0].d0 for i in range(40)]
+    assert all(0.25 <= d <= 8.0 for d in bg)
+    default_bg = [random_scene(np.random.default_rng([3, i]), 64, 96, 128.0)[0].d0 for i in range(40)]
+    assert sum(d <= 8.0 for d in default_bg) < 20
+    with pytest.raises(ValueError, match="far_background"):
+        SyntheticStereo(2, 64, 96, 32, far_background=1.5)

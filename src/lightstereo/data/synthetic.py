@@ -298,13 +298,25 @@ def _make_layer(rng: np.random.Generator, shape: Shape, d0: float, max_disp: flo
     return Layer(shape, d0, gx, gy, qx, qy, shape.cx, shape.cy, 0.25, max_disp - 1.0, tex, x0, y0, x1, y1)
 
 
+FAR_BACKGROUND_MAX_PX = 8.0  # a "far" background's disparity is drawn from [0.25, this]
+
+
 def random_scene(rng: np.random.Generator, height: int, width: int, max_disp: float,
-                 num_objects: tuple[int, int] = (25, 70)) -> list[Layer]:
-    """Background first, then objects (drawing order is irrelevant: the z-buffer decides)."""
+                 num_objects: tuple[int, int] = (25, 70), far_background: float = 0.0) -> list[Layer]:
+    """Background first, then objects (drawing order is irrelevant: the z-buffer decides).
+
+    ``far_background`` is the probability that the background sits at a disparity of 0.25 to
+    ``FAR_BACKGROUND_MAX_PX`` px (sky, distant buildings). At 0 no random number is drawn for it, so
+    scenes stay exactly those of earlier releases, whose draw puts only about one background in
+    twelve below 4 px.
+    """
     width_ext = width + int(max_disp) + 2  # scene content seen by the right camera only
     layers = []
     bg_shape = Shape("all", width_ext / 2, height / 2, 0.0, {})
-    bg_d = float(rng.uniform(0.5, 0.35 * max_disp)) if rng.random() < 0.8 else _sample_disparity(rng, max_disp)
+    if far_background > 0 and rng.random() < far_background:
+        bg_d = float(rng.uniform(0.25, min(FAR_BACKGROUND_MAX_PX, max_disp - 1.0)))
+    else:
+        bg_d = float(rng.uniform(0.5, 0.35 * max_disp)) if rng.random() < 0.8 else _sample_disparity(rng, max_disp)
     gy = rng.uniform(0, 0.3) * (max_disp * 0.5) / height if rng.random() < 0.4 else rng.uniform(-0.05, 0.05)
     bg = Layer(bg_shape, bg_d, rng.uniform(-0.05, 0.05), gy, 0.0, 0.0, width_ext / 2, height / 2, 0.25,
                max_disp - 1.0, make_texture(rng, height, width_ext + 4, allow_flat=False), -2, 0, width_ext + 2, height)
@@ -399,16 +411,21 @@ class SyntheticStereo:
         nonocc: ``valid`` also excludes pixels occluded in the right view.
         transform: optional ``transform(sample) -> sample``.
         num_objects: range of the number of objects per scene.
+        far_background: probability of a background at 0.25-8 px (see :func:`random_scene`); 0, the
+            default, renders exactly the scenes of earlier releases.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
     ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``.
     """
 
     def __init__(self, num_samples: int = 1000, height: int = 320, width: int = 736, max_disp: int = 192,
-                 seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70)) -> None:
+                 seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
+                 far_background: float = 0.0) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
+        if not 0.0 <= far_background <= 1.0:
+            raise ValueError(f"far_background must be a probability in [0, 1], got {far_background}")
         self.num_samples = num_samples
         self.height = height
         self.width = width
@@ -417,6 +434,7 @@ class SyntheticStereo:
         self.nonocc = nonocc
         self.transform = transform
         self.num_objects = num_objects
+        self.far_background = float(far_background)
 
     def __len__(self) -> int:
         return self.num_samples
@@ -425,7 +443,8 @@ class SyntheticStereo:
         if not 0 <= index < self.num_samples:
             raise IndexError(f"index {index} out of range for {self.num_samples} samples")
         rng = np.random.default_rng([self.seed, index])
-        layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects)
+        layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects,
+                              self.far_background)
         out = render(layers, self.height, self.width)
         valid = np.isfinite(out["disp"]) & (out["disp"] > 0)
         if self.nonocc:
