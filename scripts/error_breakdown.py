@@ -68,9 +68,14 @@ def region_masks(sample: dict, max_disp: float) -> dict[str, np.ndarray]:
     return masks
 
 
-def accumulate(totals: dict, pred: np.ndarray, sample: dict, max_disp: float) -> dict:
-    """Add one pair's :func:`lightstereo.metrics.image_sums` per region to ``totals`` (pooling)."""
-    for name, mask in region_masks(sample, max_disp).items():
+def accumulate(totals: dict, pred: np.ndarray, sample: dict, max_disp: float, masks: dict | None = None) -> dict:
+    """Add one pair's :func:`lightstereo.metrics.image_sums` per region to ``totals`` (pooling).
+
+    ``masks``: the pair's :func:`region_masks`, when the caller already has them.
+    """
+    if masks is None:
+        masks = region_masks(sample, max_disp)
+    for name, mask in masks.items():
         sums = image_sums(pred, sample["disp"], mask)
         row = totals.setdefault(name, dict.fromkeys(sums, 0))
         for key, value in sums.items():
@@ -88,13 +93,12 @@ def table(totals: dict) -> str:
     return "\n".join(lines)
 
 
-def signed_errors(fine: dict, pred: np.ndarray, sample: dict, max_disp: float, edges: list[float]) -> dict:
-    """Collect one pair's signed errors on the noc pixels away from edges, per bin of true disparity."""
+def signed_errors(fine: dict, pred: np.ndarray, sample: dict, region: np.ndarray, edges: list[float]) -> dict:
+    """Collect one pair's signed errors inside ``region`` (a boolean mask), per bin of true disparity."""
     gt = sample["disp"].astype(np.float32)
-    base = region_masks(sample, max_disp)["noc, away from edges"]
+    error = pred.astype(np.float32) - gt
     for lo, hi in zip(edges[:-1], edges[1:]):
-        mask = base & (gt >= lo) & (gt < hi)
-        fine.setdefault((lo, hi), []).append((pred.astype(np.float32) - gt)[mask])
+        fine.setdefault((lo, hi), []).append(error[region & (gt >= lo) & (gt < hi)])
     return fine
 
 
@@ -151,9 +155,10 @@ def main(argv=None) -> int:
     for i in range(len(scenes)):
         sample = scenes[i]
         pred = predictor(sample["left"], sample["right"]).disparity
-        accumulate(totals, pred, sample, args.max_disp)
+        masks = region_masks(sample, args.max_disp)
+        accumulate(totals, pred, sample, args.max_disp, masks)
         if args.fine_bins:
-            signed_errors(fine, pred, sample, args.max_disp, args.fine_bins)
+            signed_errors(fine, pred, sample, masks["noc, away from edges"], args.fine_bins)
     print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic pairs, seed "
           f"{args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
     print(table(totals))

@@ -57,7 +57,7 @@ def test_main_runs_and_bad_weights_exit_2(eb, capsys):
 def test_fine_bins_report_the_signed_bias(eb, sample):
     gt = sample["disp"]
     pred = gt + np.where(gt < 25, 2.5, -0.5).astype(np.float32)  # pulled up below 25 px, down above
-    fine = eb.signed_errors({}, pred, sample, 32, [0, 25, 32])
+    fine = eb.signed_errors({}, pred, sample, eb.region_masks(sample, 32)["noc, away from edges"], [0, 25, 32])
     low, high = (np.concatenate(fine[k]) for k in [(0, 25), (25, 32)])
     assert low.size and high.size
     assert np.allclose(low, 2.5, atol=1e-4) and np.allclose(high, -0.5, atol=1e-4)
