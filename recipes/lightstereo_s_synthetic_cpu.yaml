@@ -14,8 +14,10 @@
 # Speed, measured on the 2-core AMD EPYC box this recipe was written on (avx512_bf16, no AMX), while
 # other jobs shared it (load 3-6), so read these as rough:
 #   - one training step of LightStereo-S, batch 2, 256 x 512, 1 thread, synthetic tensors (interleaved
-#     runs, median of 3): fp32 3.4 s, bf16 autocast 2.4 s  ->  bf16 is ~30 % faster here, hence the default
+#     runs, median of 3): fp32 3.4 s, bf16 autocast 2.4 s  ->  bf16 is ~30 % faster there
 #     (the loss is computed in fp32; use --precision fp32 for bit-exact comparisons);
+#   - on a 2-core AVX2-only AMD EPYC (Zen 1, no bf16 units) the full-run shape below took 22 s per step in
+#     bf16 against 6.2 s in fp32 (first 10 steps of each), hence `precision: auto`;
 #   - rendering one 288 x 576 synthetic pair: 0.25-0.75 s on one core;
 #   - a full run with this recipe's shape (bf16, batch 4, crop 256 x 448, 2 threads + 1 worker) logged
 #     1.2-1.5 samples/s (about 0.3-0.37 steps/s) when the box was quiet and 0.3-0.5 while tests ran beside
@@ -49,7 +51,7 @@ train:
   weight_decay: 1.0e-5
   pct_start: 0.01
   grad_clip: 0.1
-  precision: bf16
+  precision: auto  # bf16 on CPUs with AVX512_BF16 / AMX, fp32 elsewhere (emulated bf16 is far slower)
   seed: 0
   device: cpu
   log_every: 10

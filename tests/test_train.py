@@ -282,6 +282,28 @@ def test_config_errors_are_one_line(tmp_path, capsys):
     assert "recipe not found" in capsys.readouterr().err
 
 
+def test_auto_precision_follows_native_bf16(tmp_path, monkeypatch, capsys):
+    from lightstereo import backends
+    from lightstereo.train import resolve_precision
+
+    cpu = torch.device("cpu")
+    for flags, expected in [({"avx2", "fma"}, "fp32"), ({"avx512f", "avx512_bf16"}, "bf16"),
+                            ({"amx_tile", "amx_bf16"}, "bf16")]:
+        monkeypatch.setattr(backends, "cpu_flags", lambda flags=flags: flags)
+        assert resolve_precision("auto", cpu) == expected, flags
+        assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
+    # On an AVX2-only CPU, auto trains in fp32; an explicit bf16 is kept but the run says it is emulated.
+    monkeypatch.setattr(backends, "cpu_flags", lambda: {"avx2"})
+    recipe = tiny_recipe(tmp_path)
+    for precision, expected, noted in [("auto", "precision fp32", False), ("bf16", "precision bf16", True)]:
+        capsys.readouterr()
+        rc = cli_main(["train", "--config", str(recipe), "--out", str(tmp_path / precision), "--no-progress",
+                       "--steps", "1", "--precision", precision])
+        out = capsys.readouterr().out
+        assert rc == 0 and expected in out, out
+        assert ("no native bf16" in out) == noted, out
+
+
 def test_shipped_recipes_merge():
     from lightstereo.train import load_recipe
 

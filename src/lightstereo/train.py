@@ -37,7 +37,7 @@ import torch
 from .utils import atomic_path, resolve_device, seed_everything
 
 CHECKPOINT_FORMAT = "lightstereo-train-1"
-PRECISIONS = ("fp32", "bf16", "fp16")
+PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 
 DEFAULT_CONFIG: dict[str, Any] = {
     "model": {
@@ -581,6 +581,21 @@ def _truncate_jsonl(path: Path, max_step: int) -> None:
         tmp.write_text("".join(l + "\n" for l in keep))
 
 
+def resolve_precision(precision: str, device: torch.device) -> str:
+    """``auto`` -> bf16 where the device computes bf16 natively (AMX / AVX512_BF16 CPUs, bf16-capable
+    GPUs), else fp32. Elsewhere bf16 autocast is emulated: on a 2-core AVX2-only EPYC one step of the CPU
+    recipe took 22 s in bf16 against 6.2 s in fp32."""
+    if precision != "auto":
+        return precision
+    if device.type == "cuda":
+        return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
+    if device.type == "cpu":
+        from .backends import has_native_bf16
+
+        return "bf16" if has_native_bf16() else "fp32"
+    return "fp32"
+
+
 def _autocast(device: torch.device, precision: str):
     if precision == "fp32":
         return torch.autocast(device.type, enabled=False)
@@ -649,7 +664,7 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
     last_path = ckpt_dir / "last.ckpt"
 
     dist, device = init_distributed(t_cfg["device"])
-    precision = t_cfg["precision"]
+    precision = resolve_precision(t_cfg["precision"], device)
     if precision == "fp16" and device.type != "cuda":
         raise ValueError("precision fp16 needs a CUDA device (use bf16 or fp32 on the CPU)")
     if t_cfg["threads"]:
@@ -834,6 +849,12 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
     _print0 = _print if dist.is_main else (lambda *_a, **_k: None)
     if step:
         _print0(f"resumed from {resume_path} at step {step}/{total_steps}")
+    if precision == "bf16" and device.type == "cpu" and t_cfg["precision"] == "bf16":
+        from .backends import has_native_bf16
+
+        if not has_native_bf16():
+            _print0("note: this CPU has no native bf16 (AMX / AVX512_BF16), so bf16 autocast is emulated and "
+                    "likely several times slower than fp32; --precision auto picks fp32 here")
     _print0(f"training {m_cfg['name']} on {len(train_ds)} samples, {dist.world_size} process(es) on {device}, "
             f"batch {batch} x {dist.world_size}, max lr {max_lr:.3g}, {total_steps} steps "
             f"({steps_per_epoch} per epoch), precision {precision}")

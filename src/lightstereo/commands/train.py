@@ -20,7 +20,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", metavar="auto|PATH",
                         help="auto: continue from OUT/checkpoints/last.ckpt when present; or a checkpoint path")
     parser.add_argument("--device", help="auto (default), cpu, cuda, cuda:1 ...")
-    parser.add_argument("--precision", choices=("fp32", "bf16", "fp16"), help="fp32, bf16 autocast, or fp16 (CUDA)")
+    parser.add_argument("--precision", choices=("auto", "fp32", "bf16", "fp16"),
+                        help="fp32, bf16 autocast, fp16 (CUDA), or auto: bf16 where the hardware has it natively")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a recipe entry by its dotted key, e.g. --set train.val_every=100 (repeatable)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar (log lines instead)")
