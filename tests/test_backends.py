@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.util
+import warnings
 
 import pytest
 import torch
@@ -173,6 +174,24 @@ def test_auto_picks_openvino_precision_by_cpu(monkeypatch, flags, want):
     assert B.resolve_auto("cpu") == ("onnxruntime", "fp32")
     monkeypatch.setattr(B, "is_installed", lambda mod: False)
     assert B.resolve_auto("cpu") == ("torch", "fp32")
+
+
+@pytest.mark.parametrize("flags, warned", [({"avx2", "fma"}, True), ({"avx512_bf16"}, False), ({"amx_bf16"}, False)])
+def test_bf16_where_the_cpu_emulates_it_warns_once(monkeypatch, model, pair, flags, warned):
+    monkeypatch.setattr(B, "cpu_flags", lambda: flags)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        be = create_backend("torch", model, "cpu", precision="bf16")  # any size: one backend per shape
+        be(pair.left, pair.right)
+        be(pair.left[..., :64], pair.right[..., :64])
+        create_backend("torch", model, "cpu", H, W, "fp32")
+    perf = [str(w.message) for w in caught if issubclass(w.category, B.PerformanceWarning)]
+    assert len(perf) == int(warned), perf
+    assert not warned or "emulated" in perf[0]
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        B._warn_emulated_bf16("openvino", "bf16", torch.device("cpu"))
+    assert [("as fp32" in str(w.message)) for w in caught] == ([True] if warned else [])
 
 
 @pytest.mark.parametrize("kwargs, message", [

@@ -22,6 +22,7 @@ import os
 import platform
 import shutil
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -71,6 +72,22 @@ def has_amx() -> bool:
 def has_native_bf16() -> bool:
     """bf16 dot products in hardware (AMX or AVX512_BF16): where bf16 inference is faster than fp32."""
     return has_amx() or "avx512_bf16" in cpu_flags()
+
+
+class PerformanceWarning(UserWarning):
+    """A requested setting works but is slow or not what it says on this machine."""
+
+
+def _warn_emulated_bf16(name: str, precision: str, device: torch.device) -> None:
+    if precision != "bf16" or device.type != "cpu" or has_native_bf16():
+        return
+    if name == "openvino":
+        message = ("OpenVINO runs bf16 as fp32 on this CPU (it has no AMX / AVX512_BF16): same speed and "
+                   "output as fp32")
+    else:
+        message = (f"bf16 on this CPU (no AMX / AVX512_BF16) is emulated: the {name} backend runs several times "
+                   f"slower than in fp32 (19x on a 2-core AVX2-only EPYC); use fp32, or the auto backend")
+    warnings.warn(message, PerformanceWarning, stacklevel=3)
 
 
 def is_installed(module: str) -> bool:
@@ -473,9 +490,12 @@ class SizeAdaptiveBackend(Backend):
         else:
             if len(self._by_shape) >= self.max_sizes:
                 self._by_shape.pop(next(iter(self._by_shape)))
-            self._by_shape[key] = create_backend(self.name, self.model, self.device, height, width, self.precision,
-                                                 self._cache_root, with_confidence=self.with_confidence,
-                                                 threads=self.threads, batch=batch)
+            with warnings.catch_warnings():  # said once, when this size-adaptive backend was created
+                warnings.simplefilter("ignore", PerformanceWarning)
+                self._by_shape[key] = create_backend(self.name, self.model, self.device, height, width,
+                                                     self.precision, self._cache_root,
+                                                     with_confidence=self.with_confidence, threads=self.threads,
+                                                     batch=batch)
         return self._by_shape[key]
 
     def __call__(self, left, right):
@@ -538,6 +558,7 @@ def create_backend(name: str, model: nn.Module, device: str | torch.device = "cp
         raise ValueError("the cuda-graphs backend needs a CUDA device (use --device cuda on a machine with a GPU)")
     if name == "openvino" and device.type != "cpu":
         raise ValueError(f"the openvino backend runs on the CPU, not {device} (use --device cpu)")
+    _warn_emulated_bf16(name, precision, device)
     if height is None and width is None:
         return SizeAdaptiveBackend(name, model, device, precision, cache_dir, with_confidence, threads)
     if height is None or width is None:

@@ -34,6 +34,7 @@ import platform
 import resource
 import subprocess
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -334,7 +335,7 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         cache_dir: backends' cache root.
         log: progress printer (None for silence).
     """
-    from .backends import create_backend
+    from .backends import PerformanceWarning, create_backend
     from .export import check_size, real_pair
 
     check_size(height, width)
@@ -379,8 +380,10 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
                 if name == EAGER:
                     fn = _eager_fn(model_dev, device)
                 else:
-                    backend = create_backend(name, model_dev, device, height, width, prec, cache_dir,
-                                             with_confidence=False, threads=threads, batch=batch)
+                    with warnings.catch_warnings():  # the report's machine line says whether bf16 is native
+                        warnings.simplefilter("ignore", PerformanceWarning)
+                        backend = create_backend(name, model_dev, device, height, width, prec, cache_dir,
+                                                 with_confidence=False, threads=threads, batch=batch)
                     fn = _backend_fn(backend)
                 row["build_s"] = round(time.perf_counter() - t0, 2)
                 out = fn(lt, rt)
