@@ -304,6 +304,50 @@ def test_auto_precision_follows_native_bf16(tmp_path, monkeypatch, capsys):
         assert ("no native bf16" in out) == noted, out
 
 
+def test_precise_bn_averages_batch_statistics_and_keeps_weights():
+    from lightstereo.train import recompute_bn_statistics
+
+    torch.manual_seed(0)
+    net = torch.nn.Sequential(torch.nn.Conv2d(3, 4, 3), torch.nn.BatchNorm2d(4))
+    net.forward = lambda left, right: net[1](net[0](left - right))  # the (left, right) interface
+    net.eval()
+    weights = {k: v.clone() for k, v in net.state_dict().items() if "running" not in k and "num_batches" not in k}
+    batches = [(torch.randn(2, 3, 8, 8) * (i + 1) + i, torch.randn(2, 3, 8, 8)) for i in range(3)]
+    assert recompute_bn_statistics(net, batches) == 3
+    feats = [net[0](l - r) for l, r in batches]
+    with torch.no_grad():
+        mean = torch.stack([f.mean((0, 2, 3)) for f in feats]).mean(0)
+        var = torch.stack([f.transpose(0, 1).reshape(4, -1).var(1, unbiased=True) for f in feats]).mean(0)
+    torch.testing.assert_close(net[1].running_mean, mean, rtol=1e-4, atol=1e-5)
+    torch.testing.assert_close(net[1].running_var, var, rtol=1e-4, atol=1e-5)
+    assert not net.training and net[1].momentum == 0.1
+    assert all(torch.equal(v, net.state_dict()[k]) for k, v in weights.items())
+    with pytest.raises(ValueError, match="no batches"):
+        recompute_bn_statistics(net, [])
+
+
+def test_export_weights_precise_bn(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli_main(["train", "--config", str(tiny_recipe(tmp_path)), "--out", str(out), "--no-progress",
+                     "--steps", "2"]) == 0
+    ckpt = out / "checkpoints" / "last.ckpt"
+    assert cli_main(["export-weights", str(ckpt), str(tmp_path / "plain.safetensors")]) == 0
+    assert cli_main(["export-weights", str(ckpt), str(tmp_path / "pbn.safetensors"), "--precise-bn", "3"]) == 0
+    assert "over 3 training batches of 2" in capsys.readouterr().out
+    plain = lightstereo.load_model(tmp_path / "plain.safetensors").state_dict()
+    pbn = lightstereo.load_model(tmp_path / "pbn.safetensors").state_dict()
+    changed = [k for k in plain if "running_" in k and not torch.equal(plain[k], pbn[k])]
+    assert len(changed) > 20  # every BatchNorm's statistics were recomputed ...
+    assert all(torch.equal(plain[k], pbn[k]) for k in plain if "running_" not in k and "num_batches" not in k)
+    # ... and an inference file has no training data to draw batches from.
+    capsys.readouterr()
+    assert cli_main(["export-weights", str(tmp_path / "plain.safetensors"), str(tmp_path / "x.safetensors"),
+                     "--precise-bn", "2"]) == 2
+    err = capsys.readouterr().err
+    assert "needs a training checkpoint" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "x.safetensors").exists()
+
+
 def test_shipped_recipes_merge():
     from lightstereo.train import load_recipe
 

@@ -581,6 +581,52 @@ def _truncate_jsonl(path: Path, max_step: int) -> None:
         tmp.write_text("".join(l + "\n" for l in keep))
 
 
+@torch.no_grad()
+def recompute_bn_statistics(model: torch.nn.Module, batches, device: torch.device | str = "cpu") -> int:
+    """Precise BN: set every BatchNorm's running mean and variance to their average over ``batches``.
+
+    Training leaves running statistics that are an exponential average of the last few dozen small
+    batches, so two checkpoints a few steps apart, or one at a vanishing learning rate, can score quite
+    differently in eval mode. Averaging the batch statistics over many training batches, with the
+    weights untouched, removes that noise. ``batches`` yields ``(left, right)`` float tensors
+    (normalised as in training). Returns the number of batches used; the model's mode is restored.
+    """
+    bns = [m for m in model.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)]
+    momenta = [m.momentum for m in bns]
+    for m in bns:
+        m.reset_running_stats()
+        m.momentum = None  # cumulative average over the batches seen, each weighing the same
+    was_training = model.training
+    model.train()
+    n = 0
+    try:
+        for left, right in batches:
+            model(left.to(device), right.to(device))
+            n += 1
+    finally:
+        for m, momentum in zip(bns, momenta):
+            m.momentum = momentum
+        model.train(was_training)
+    if n == 0:
+        raise ValueError("no batches to recompute BatchNorm statistics from")
+    return n
+
+
+def training_batches(cfg: dict, count: int, seed: int = 0, batch_size: int | None = None):
+    """``count`` augmented ``(left, right)`` batches of a run's training data, as its config gives it."""
+    ds = build_datasets(cfg["data"]["train"], int(cfg["model"]["max_disp"]))
+    if ds is None:
+        raise ValueError("the config has no training dataset (data.train)")
+    sampler = ResumableBatchSampler(len(ds), int(batch_size or cfg["train"]["batch_size"]), seed)
+    workers = int(cfg["data"]["num_workers"])
+    loader = torch.utils.data.DataLoader(AugmentedDataset(ds, _build_transform(cfg)), batch_sampler=sampler,
+                                         num_workers=workers, worker_init_fn=_worker_init if workers else None)
+    for i, batch in enumerate(loader):
+        if i >= count:
+            break
+        yield batch["left"], batch["right"]
+
+
 def resolve_precision(precision: str, device: torch.device) -> str:
     """``auto`` -> bf16 where the device computes bf16 natively (AMX / AVX512_BF16 CPUs, bf16-capable
     GPUs), else fp32. Elsewhere bf16 autocast is emulated: on a 2-core AVX2-only EPYC one step of the CPU
