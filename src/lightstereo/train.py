@@ -895,7 +895,7 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
     _print0 = _print if dist.is_main else (lambda *_a, **_k: None)
     if step:
         _print0(f"resumed from {resume_path} at step {step}/{total_steps}")
-    if precision == "bf16" and device.type == "cpu" and t_cfg["precision"] == "bf16":
+    if t_cfg["precision"] == "bf16" and device.type == "cpu":  # asked for explicitly, not picked by auto
         from .backends import has_native_bf16
 
         if not has_native_bf16():
