@@ -612,12 +612,12 @@ def recompute_bn_statistics(model: torch.nn.Module, batches, device: torch.devic
     return n
 
 
-def training_batches(cfg: dict, count: int, seed: int = 0, batch_size: int | None = None):
+def training_batches(cfg: dict, count: int, seed: int = 0):
     """``count`` augmented ``(left, right)`` batches of a run's training data, as its config gives it."""
     ds = build_datasets(cfg["data"]["train"], int(cfg["model"]["max_disp"]))
     if ds is None:
         raise ValueError("the config has no training dataset (data.train)")
-    sampler = ResumableBatchSampler(len(ds), int(batch_size or cfg["train"]["batch_size"]), seed)
+    sampler = ResumableBatchSampler(len(ds), int(cfg["train"]["batch_size"]), seed)
     workers = int(cfg["data"]["num_workers"])
     loader = torch.utils.data.DataLoader(AugmentedDataset(ds, _build_transform(cfg)), batch_sampler=sampler,
                                          num_workers=workers, worker_init_fn=_worker_init if workers else None)
