@@ -271,6 +271,7 @@ def test_config_errors_are_one_line(tmp_path, capsys):
         (["--crop", "big"], "--crop expects HxW"),
         (["--set", "novalue"], "--set expects key=value"),
         (["--precision", "fp16"], "fp16 needs a CUDA device"),
+        (["--set", "train.channels_last=maybe"], "train.channels_last must be true, false or null"),
     ]
     for extra, message in bad:
         capsys.readouterr()
@@ -302,6 +303,31 @@ def test_auto_precision_follows_native_bf16(tmp_path, monkeypatch, capsys):
         out = capsys.readouterr().out
         assert rc == 0 and expected in out, out
         assert ("no native bf16" in out) == noted, out
+
+
+def test_channels_last_training_matches_the_default_layout(tmp_path, capsys):
+    recipe = tiny_recipe(tmp_path, val_every=100)
+    runs = {}
+    for flag in ("true", "false"):
+        capsys.readouterr()
+        out_dir = tmp_path / flag
+        rc = cli_main(["train", "--config", str(recipe), "--out", str(out_dir), "--no-progress", "--steps", "2",
+                       "--set", f"train.channels_last={flag}"])
+        out = capsys.readouterr().out
+        assert rc == 0 and ("channels-last" in out) == (flag == "true"), out
+        runs[flag] = out_dir
+    la, lb = read_jsonl(runs["true"] / "log.jsonl"), read_jsonl(runs["false"] / "log.jsonl")
+    # The same weights and batches: only the convolution kernels' summation order differs, so the first
+    # loss agrees to rounding; Adam's first update divides by |gradient| and magnifies those last bits a
+    # little in the second.
+    assert [r["step"] for r in la] == [1, 2]
+    assert la[0]["loss"] == pytest.approx(lb[0]["loss"], rel=1e-5)
+    assert la[1]["loss"] == pytest.approx(lb[1]["loss"], rel=1e-2)
+    # The NHWC weights are saved as ordinary contiguous tensors and load into a fresh model.
+    model = lightstereo.create_model("lightstereo_s", max_disp=32, weights=runs["true"] / "model.safetensors")
+    ckpt = model_state(runs["true"] / "checkpoints" / "last.ckpt")
+    for k, v in model.state_dict().items():
+        assert torch.equal(v, ckpt[k]), k
 
 
 def test_precise_bn_averages_batch_statistics_and_keeps_weights():

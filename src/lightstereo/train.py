@@ -71,6 +71,9 @@ DEFAULT_CONFIG: dict[str, Any] = {
         "cycle_momentum": False,
         "grad_clip": 0.1,  # clip gradients by value, as the authors
         "precision": "fp32",
+        # channels-last (NHWC) tensors: oneDNN's faster layout on the CPU (about 10 % per step for
+        # LightStereo-S); None: on for the CPU, off on CUDA
+        "channels_last": None,
         "seed": 0,
         "device": "auto",
         "threads": None,  # torch intra-op threads of the main process; None: torch's default
@@ -204,6 +207,8 @@ def check_config(cfg: dict) -> None:
     t = cfg["train"]
     if t["precision"] not in PRECISIONS:
         raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {t['precision']!r}")
+    if t["channels_last"] not in (None, True, False):
+        raise ValueError(f"train.channels_last must be true, false or null (auto), got {t['channels_last']!r}")
     if int(t["batch_size"]) < 1:
         raise ValueError(f"train.batch_size must be >= 1, got {t['batch_size']}")
     if t["steps"] is None and t["epochs"] is None:
@@ -756,6 +761,9 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
     # ----- model, optimiser, schedule
     model = create_model(m_cfg["name"], weights=m_cfg["weights"], max_disp=max_disp,
                          pretrained_backbone=m_cfg["pretrained_backbone"]).to(device)
+    channels_last = (device.type == "cpu") if t_cfg["channels_last"] is None else bool(t_cfg["channels_last"])
+    memory_format = torch.channels_last if channels_last else torch.contiguous_format
+    model = model.to(memory_format=memory_format)  # before the optimiser sees the parameters
     model.train()
     net = model
     average_bn_buffers = False
@@ -903,7 +911,7 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
                     "likely several times slower than fp32; --precision auto picks fp32 here")
     _print0(f"training {m_cfg['name']} on {len(train_ds)} samples, {dist.world_size} process(es) on {device}, "
             f"batch {batch} x {dist.world_size}, max lr {max_lr:.3g}, {total_steps} steps "
-            f"({steps_per_epoch} per epoch), precision {precision}")
+            f"({steps_per_epoch} per epoch), precision {precision}{', channels-last' if channels_last else ''}")
 
     import threading
 
@@ -914,8 +922,8 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
             epoch = step // steps_per_epoch
             sampler.set_epoch(epoch, step % steps_per_epoch)
             for sample in loader:
-                left = sample["left"].to(device, non_blocking=True)
-                right = sample["right"].to(device, non_blocking=True)
+                left = sample["left"].to(device, non_blocking=True).contiguous(memory_format=memory_format)
+                right = sample["right"].to(device, non_blocking=True).contiguous(memory_format=memory_format)
                 gt = sample["disp"].to(device, non_blocking=True)
                 valid = sample["valid"].to(device, non_blocking=True)
                 # A diverging forward pass would also poison the batch-norm running statistics; keep a copy
