@@ -71,7 +71,7 @@ DEFAULT_CONFIG: dict[str, Any] = {
         "cycle_momentum": False,
         "grad_clip": 0.1,  # clip gradients by value, as the authors
         "precision": "fp32",
-        # channels-last (NHWC) tensors: oneDNN's faster layout on the CPU (10-20 % per step for
+        # channels-last (NHWC) tensors: oneDNN's faster layout on the CPU (1.24x per step for
         # LightStereo-S, see the README); None: on for the CPU, off on CUDA
         "channels_last": None,
         "seed": 0,
