@@ -323,9 +323,15 @@ def test_channels_last_training_matches_the_default_layout(tmp_path, capsys):
     assert [r["step"] for r in la] == [1, 2]
     assert la[0]["loss"] == pytest.approx(lb[0]["loss"], rel=1e-5)
     assert la[1]["loss"] == pytest.approx(lb[1]["loss"], rel=1e-2)
+    # The run really trained NHWC: its checkpoint keeps the 4-D weights' strides.
+    ckpt = model_state(runs["true"] / "checkpoints" / "last.ckpt")
+    plain = model_state(runs["false"] / "checkpoints" / "last.ckpt")
+    convs = [k for k, v in ckpt.items() if v.dim() == 4 and v.shape[1] > 1 and v.shape[2] > 1]
+    assert convs and all(ckpt[k].is_contiguous(memory_format=torch.channels_last) and not ckpt[k].is_contiguous()
+                         for k in convs)
+    assert all(plain[k].is_contiguous() for k in convs)
     # The NHWC weights are saved as ordinary contiguous tensors and load into a fresh model.
     model = lightstereo.create_model("lightstereo_s", max_disp=32, weights=runs["true"] / "model.safetensors")
-    ckpt = model_state(runs["true"] / "checkpoints" / "last.ckpt")
     for k, v in model.state_dict().items():
         assert torch.equal(v, ckpt[k]), k
 
