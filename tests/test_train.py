@@ -358,14 +358,19 @@ def test_precise_bn_averages_batch_statistics_and_keeps_weights():
         recompute_bn_statistics(net, [])
 
 
-def test_export_weights_precise_bn(tmp_path, capsys):
+def test_export_weights_precise_bn(tmp_path, capsys, monkeypatch):
     out = tmp_path / "run"
     assert cli_main(["train", "--config", str(tiny_recipe(tmp_path)), "--out", str(out), "--no-progress",
                      "--steps", "2"]) == 0
     ckpt = out / "checkpoints" / "last.ckpt"
     assert cli_main(["export-weights", str(ckpt), str(tmp_path / "plain.safetensors")]) == 0
+    reads = []
+    real_load = torch.load
+    monkeypatch.setattr(torch, "load", lambda path, *a, **k: reads.append(path) or real_load(path, *a, **k))
     assert cli_main(["export-weights", str(ckpt), str(tmp_path / "pbn.safetensors"), "--precise-bn", "3"]) == 0
+    monkeypatch.undo()
     assert "over 3 training batches of 2" in capsys.readouterr().out
+    assert [Path(p) for p in reads] == [ckpt]  # the checkpoint (model + optimiser) is read once, not twice
     plain = lightstereo.load_model(tmp_path / "plain.safetensors").state_dict()
     pbn = lightstereo.load_model(tmp_path / "pbn.safetensors").state_dict()
     changed = [k for k in plain if "running_" in k and not torch.equal(plain[k], pbn[k])]

@@ -25,19 +25,23 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("output would overwrite the checkpoint; choose another path")
     if args.precise_bn < 0:
         raise ValueError(f"--precise-bn must be >= 0, got {args.precise_bn}")
-    model = load_model(args.checkpoint)  # reads the training checkpoint's lightstereo_config and weights
     metadata = {"source": Path(args.checkpoint).name}
     if args.precise_bn:
-        from ..models.weights import CheckpointError
+        from ..models.weights import CheckpointError, model_from_checkpoint_dict
         from ..train import load_training_checkpoint, recompute_bn_statistics, training_batches
 
-        try:
-            cfg = load_training_checkpoint(args.checkpoint)["config"]
+        try:  # one read gives both the weights and the run's data config
+            ckpt = load_training_checkpoint(args.checkpoint)
+            cfg = ckpt["config"]
         except (CheckpointError, KeyError) as exc:  # an inference file: no data config to draw batches from
             raise ValueError(f"--precise-bn needs a training checkpoint with its config ({exc})") from None
+        model = model_from_checkpoint_dict(ckpt, args.checkpoint)
+        del ckpt  # the optimiser state is not needed while the batches run
         n = recompute_bn_statistics(model, training_batches(cfg, args.precise_bn, args.bn_seed))
         print(f"recomputed BatchNorm statistics over {n} training batches of {cfg['train']['batch_size']}")
         metadata["precise_bn"] = f"{n} batches, seed {args.bn_seed}"
+    else:
+        model = load_model(args.checkpoint)  # reads the training checkpoint's lightstereo_config and weights
     save_checkpoint(model.eval(), out, half=args.half, metadata=metadata)
     n = sum(p.numel() for p in model.parameters())
     print(f"wrote {out} ({model.config.name}, max_disp {model.config.max_disp}, {n:,} parameters"

@@ -244,9 +244,18 @@ def load_model(path: str | os.PathLike) -> LightStereo:
 
     path = resolve_weights(path, None)
     state, cfg = read_checkpoint(path)
-    cfg = cfg or infer_config(state)
-    model = LightStereo(cfg)
-    load_state_strict(model, state, str(path))
+    return _build(state, cfg, str(path))
+
+
+def model_from_checkpoint_dict(obj: dict, source: str) -> LightStereo:
+    """The model held by an already-read checkpoint dict (e.g. a training checkpoint), in eval mode."""
+    state, cfg = _unwrap(obj, Path(source))
+    return _build(state, cfg, source)
+
+
+def _build(state: dict[str, torch.Tensor], cfg: LightStereoConfig | None, source: str) -> LightStereo:
+    model = LightStereo(cfg or infer_config(state))
+    load_state_strict(model, state, source)
     return model.eval()
 
 
