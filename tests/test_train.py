@@ -194,6 +194,40 @@ def test_resume_equals_an_uninterrupted_run(tmp_path):
     assert [r["loss"] for r in la] == [r["loss"] for r in lb]
 
 
+def tensorboard_scalars(run_dir: Path) -> dict[str, list[tuple[int, float]]]:
+    """Every scalar TensorBoard shows for a run folder, as (step, value) in step order."""
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    acc = EventAccumulator(str(run_dir / "tb"), size_guidance={"scalars": 0})
+    acc.Reload()
+    return {tag: [(e.step, e.value) for e in acc.Scalars(tag)] for tag in acc.Tags()["scalars"]}
+
+
+def test_tensorboard_events_match_the_logs_across_a_resume(tmp_path):
+    pytest.importorskip("tensorboard")
+    recipe = tiny_recipe(tmp_path, tensorboard=True)
+    common = ["train", "--config", str(recipe), "--out", str(tmp_path / "run"), "--no-progress"]
+    assert cli_main(common + ["--set", "train.stop_at_step=3"]) == 0
+    assert cli_main(common + ["--resume", "auto"]) == 0
+    scalars = tensorboard_scalars(tmp_path / "run")
+    logs = read_jsonl(tmp_path / "run" / "log.jsonl")
+    vals = read_jsonl(tmp_path / "run" / "val.jsonl")
+    # Each step once, in order, with the logged value: nothing before the resume point is purged,
+    # nothing is doubled.
+    assert [s for s, _ in scalars["train/loss"]] == [r["step"] for r in logs] == [1, 2, 3, 4, 5, 6]
+    assert [v for _, v in scalars["train/loss"]] == pytest.approx([r["loss"] for r in logs], rel=1e-6)
+    assert [s for s, _ in scalars["train/lr"]] == [1, 2, 3, 4, 5, 6]
+    assert [s for s, _ in scalars["val/epe"]] == [v["step"] for v in vals] == [3, 6]
+    assert [v for _, v in scalars["val/epe"]] == pytest.approx([v["epe"] for v in vals], rel=1e-6)
+    assert [s for s, _ in scalars["val/bad2"]] == [3, 6]
+    # As after a crash: events were written up to step 6, the run goes on from the step-4 checkpoint.
+    # Steps 5 and 6 are written again and must show once.
+    assert cli_main(common + ["--resume", str(tmp_path / "run" / "checkpoints" / "step_0000004.ckpt")]) == 0
+    again = tensorboard_scalars(tmp_path / "run")
+    assert [s for s, _ in again["train/loss"]] == [1, 2, 3, 4, 5, 6]
+    assert [s for s, _ in again["val/epe"]] == [3, 6]
+
+
 def test_nonfinite_losses_are_skipped_then_abort(tmp_path, monkeypatch, capsys):
     import lightstereo.losses as losses
 

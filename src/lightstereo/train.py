@@ -819,7 +819,10 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
             try:
                 from torch.utils.tensorboard import SummaryWriter
 
-                writer = SummaryWriter(str(out_dir / "tb"), purge_step=step if step else None)
+                # On a resume, TensorBoard drops the earlier files' events from purge_step on: those of
+                # steps after the checkpoint, which this run writes again. The checkpoint's own step
+                # (logged, maybe validated) was done and stays.
+                writer = SummaryWriter(str(out_dir / "tb"), purge_step=step + 1 if step else None)
             except ImportError:
                 writer = None
 
