@@ -6,8 +6,9 @@ Motorcycle from the Middlebury 2014 scenes, default exposure, downscaled 4x (741
 7-60 px). This script writes it in the MiddEval3 layout, so the usual commands read it::
 
     python scripts/motorcycle_pair.py data/motorcycle
-    lightstereo eval --dataset middlebury2014 --root data/motorcycle --no-progress
-    lightstereo eval --dataset middlebury2014 --root data/motorcycle --method sgbm --no-progress
+    lightstereo eval --dataset middlebury2014 --root data/motorcycle --data-option resolution=Q
+    lightstereo eval --dataset middlebury2014 --root data/motorcycle --data-option resolution=Q \
+        --method sgbm --max-disp 64
 
 Files written under ``OUT/trainingQ/Motorcycle/``: ``im0.png``, ``im1.png``, ``disp0GT.pfm`` (``inf``
 where unknown, 7.3 % of the pixels) and ``calib.txt`` (the calibration of the downscaled images, from
@@ -26,10 +27,10 @@ import argparse
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from lightstereo.data.io import write_pfm
+from lightstereo.data.io import write_image, write_pfm
+from lightstereo.utils import atomic_path
 
 SCENE = "Motorcycle"
 # Calibration of scikit-image's 4x-downscaled copy (skimage.data.stereo_motorcycle's docstring).
@@ -53,16 +54,15 @@ def write_scene(out: Path) -> Path:
         raise RuntimeError(f"scikit-image is needed for the Motorcycle pair: {exc}") from exc
     left, right, disp = skimage.data.stereo_motorcycle()
     disp = np.asarray(disp, dtype=np.float32)
-    disp = np.where(np.isfinite(disp), disp, np.inf).astype(np.float32)
+    disp[~np.isfinite(disp)] = np.inf  # Middlebury's "unknown"
     scene = out / "trainingQ" / SCENE
     scene.mkdir(parents=True, exist_ok=True)
-    for name, img in (("im0.png", left), ("im1.png", right)):
-        tmp = scene / f".{name}.tmp.png"
-        if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2BGR)):
-            raise OSError(f"could not write {tmp}")
-        tmp.replace(scene / name)
-    write_pfm(scene / "disp0GT.pfm", disp)  # atomic
-    (scene / "calib.txt").write_text(calib_text(disp.shape[1], disp.shape[0]))
+    # each writer is atomic: an interrupted run leaves no half-written file
+    write_image(scene / "im0.png", left)
+    write_image(scene / "im1.png", right)
+    write_pfm(scene / "disp0GT.pfm", disp)
+    with atomic_path(scene / "calib.txt") as tmp:
+        tmp.write_text(calib_text(disp.shape[1], disp.shape[0]))
     return scene
 
 

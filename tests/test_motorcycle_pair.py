@@ -1,5 +1,4 @@
 """scripts/motorcycle_pair.py: scikit-image's Middlebury 2014 Motorcycle pair as a Middlebury scene folder."""
-import importlib.util
 import subprocess
 import sys
 from pathlib import Path
