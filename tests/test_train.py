@@ -419,6 +419,60 @@ def test_export_weights_precise_bn(tmp_path, capsys, monkeypatch):
     assert not (tmp_path / "x.safetensors").exists()
 
 
+def test_average_models_means_weights_and_refuses_other_variants():
+    from lightstereo.models.weights import average_models
+
+    torch.manual_seed(0)
+    a, b, c = (lightstereo.create_model("lightstereo_s", max_disp=32) for _ in range(3))
+    with torch.no_grad():  # distinct BatchNorm statistics and counters too
+        for i, m in enumerate((a, b, c)):
+            for name, buf in m.named_buffers():
+                buf.fill_(i + 1) if "num_batches" in name else buf.add_(torch.randn_like(buf))
+    mean = average_models([a, b, c]).state_dict()
+    sa, sb, sc = a.state_dict(), b.state_dict(), c.state_dict()
+    for k, v in mean.items():
+        if v.is_floating_point():
+            torch.testing.assert_close(v, (sa[k].double() + sb[k].double() + sc[k].double()).div(3).float())
+        else:
+            assert torch.equal(v, sc[k])  # counters: the last model's
+    assert sum(not torch.equal(sa[k], sb[k]) for k in sa) > 100  # the three really differ
+    assert all(torch.equal(v, sa[k]) for k, v in average_models([a]).state_dict().items())
+    with pytest.raises(lightstereo.CheckpointError, match="cannot average"):
+        average_models([a, lightstereo.create_model("lightstereo_s", max_disp=64)])
+    with pytest.raises(ValueError, match="at least one"):
+        average_models([])
+
+
+def test_export_weights_averages_checkpoints(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert cli_main(["train", "--config", str(tiny_recipe(tmp_path, steps=4, keep_checkpoints=5)), "--out", str(out),
+                     "--no-progress"]) == 0
+    ckpts = [out / "checkpoints" / f"step_{s:07d}.ckpt" for s in (2, 4)]
+    assert all(p.is_file() for p in ckpts)
+    singles = []
+    for i, p in enumerate(ckpts):
+        assert cli_main(["export-weights", str(p), str(tmp_path / f"s{i}.safetensors")]) == 0
+        singles.append(lightstereo.load_model(tmp_path / f"s{i}.safetensors").state_dict())
+    capsys.readouterr()
+    assert cli_main(["export-weights", *map(str, ckpts), str(tmp_path / "mean.safetensors")]) == 0
+    assert "averaged the weights of 2 checkpoints" in capsys.readouterr().out
+    mean = lightstereo.load_model(tmp_path / "mean.safetensors").state_dict()
+    differ = [k for k in mean if mean[k].is_floating_point() and not torch.equal(singles[0][k], singles[1][k])]
+    assert len(differ) > 100  # two steps apart, so the mean is not either checkpoint
+    for k in differ:
+        torch.testing.assert_close(mean[k], (singles[0][k] + singles[1][k]) / 2, rtol=1e-5, atol=1e-6)
+    # With --precise-bn the averaged weights stay and only the statistics are re-estimated.
+    assert cli_main(["export-weights", *map(str, ckpts), str(tmp_path / "pbn.safetensors"), "--precise-bn", "2"]) == 0
+    pbn = lightstereo.load_model(tmp_path / "pbn.safetensors").state_dict()
+    assert all(torch.equal(pbn[k], mean[k]) for k in mean if "running_" not in k and "num_batches" not in k)
+    assert any(not torch.equal(pbn[k], mean[k]) for k in mean if "running_" in k)
+    capsys.readouterr()
+    assert cli_main(["export-weights", str(ckpts[0]), str(ckpts[0]), str(tmp_path / "dup.safetensors")]) == 2
+    err = capsys.readouterr().err
+    assert "given twice" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "dup.safetensors").exists()
+
+
 def test_shipped_recipes_merge():
     from lightstereo.train import load_recipe
 

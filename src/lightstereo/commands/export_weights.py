@@ -1,4 +1,9 @@
-"""``lightstereo export-weights``: a training checkpoint -> the inference format (safetensors + config)."""
+"""``lightstereo export-weights``: training checkpoints -> the inference format (safetensors + config).
+
+Given several checkpoints it writes the mean of their weights (stochastic weight averaging, e.g. the
+step checkpoints of the second half of a run); ``--precise-bn`` then re-estimates the BatchNorm
+statistics for the averaged weights.
+"""
 from __future__ import annotations
 
 import argparse
@@ -6,42 +11,64 @@ from pathlib import Path
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("checkpoint", help="training checkpoint (e.g. runs/x/checkpoints/best.ckpt)")
+    parser.add_argument("checkpoint", nargs="+",
+                        help="training checkpoint (e.g. runs/x/checkpoints/best.ckpt); several: write the mean of "
+                             "their weights")
     parser.add_argument("output", help="output .safetensors file")
     parser.add_argument("--half", action="store_true", help="store fp16 tensors (half the size; loaded as fp32)")
     parser.add_argument("--precise-bn", type=int, default=0, metavar="N",
                         help="first recompute the BatchNorm statistics over N batches of the run's own training "
-                             "data (its saved config), weights untouched; 0 (default) keeps them as trained")
+                             "data (the saved config of the last checkpoint), weights untouched; 0 (default) keeps "
+                             "them as trained (averaged, for several checkpoints)")
     parser.add_argument("--bn-seed", type=int, default=0, help="order of those batches (default 0)")
+
+
+def _source(paths: list[str]) -> str:
+    names = [Path(p).name for p in paths]
+    return names[0] if len(names) == 1 else f"mean of {len(names)}: " + ", ".join(names)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..models import load_model, save_checkpoint
+    from ..models.weights import average_models
 
     out = Path(args.output)
+    paths = list(args.checkpoint)
     if out.suffix != ".safetensors":
         raise ValueError(f"output must end in .safetensors, got {out}")
-    if Path(args.checkpoint).resolve() == out.resolve():
-        raise ValueError("output would overwrite the checkpoint; choose another path")
+    if any(Path(p).resolve() == out.resolve() for p in paths):
+        raise ValueError("output would overwrite a checkpoint; choose another path")
+    if len({Path(p).resolve() for p in paths}) != len(paths):
+        raise ValueError("a checkpoint is given twice; each is averaged once")
     if args.precise_bn < 0:
         raise ValueError(f"--precise-bn must be >= 0, got {args.precise_bn}")
-    metadata = {"source": Path(args.checkpoint).name}
-    if args.precise_bn:
-        from ..models.weights import CheckpointError, model_from_checkpoint_dict
-        from ..train import load_training_checkpoint, recompute_bn_statistics, training_batches
+    metadata = {"source": _source(paths)}
+    cfg = None
+    models = []
+    for path in paths:
+        if args.precise_bn:
+            from ..models.weights import CheckpointError, model_from_checkpoint_dict
+            from ..train import load_training_checkpoint
 
-        try:  # one read gives both the weights and the run's data config
-            ckpt = load_training_checkpoint(args.checkpoint)
-            cfg = ckpt["config"]
-        except (CheckpointError, KeyError) as exc:  # an inference file: no data config to draw batches from
-            raise ValueError(f"--precise-bn needs a training checkpoint with its config ({exc})") from None
-        model = model_from_checkpoint_dict(ckpt, args.checkpoint)
-        del ckpt  # the optimiser state is not needed while the batches run
+            try:  # one read gives both the weights and the run's data config
+                ckpt = load_training_checkpoint(path)
+                cfg = ckpt["config"]
+            except (CheckpointError, KeyError) as exc:  # an inference file: no data config to draw batches from
+                raise ValueError(f"--precise-bn needs a training checkpoint with its config ({exc})") from None
+            models.append(model_from_checkpoint_dict(ckpt, path))
+            del ckpt  # the optimiser state is not needed
+        else:
+            models.append(load_model(path))  # a training checkpoint's lightstereo_config and weights, or a file
+    model = models[0] if len(models) == 1 else average_models(models)
+    del models
+    if len(paths) > 1:
+        print(f"averaged the weights of {len(paths)} checkpoints")
+    if args.precise_bn:
+        from ..train import recompute_bn_statistics, training_batches
+
         n = recompute_bn_statistics(model, training_batches(cfg, args.precise_bn, args.bn_seed))
         print(f"recomputed BatchNorm statistics over {n} training batches of {cfg['train']['batch_size']}")
         metadata["precise_bn"] = f"{n} batches, seed {args.bn_seed}"
-    else:
-        model = load_model(args.checkpoint)  # reads the training checkpoint's lightstereo_config and weights
     save_checkpoint(model.eval(), out, half=args.half, metadata=metadata)
     n = sum(p.numel() for p in model.parameters())
     print(f"wrote {out} ({model.config.name}, max_disp {model.config.max_disp}, {n:,} parameters"

@@ -253,6 +253,33 @@ def model_from_checkpoint_dict(obj: dict, source: str) -> LightStereo:
     return _build(state, cfg, source)
 
 
+def average_models(models: list[LightStereo]) -> LightStereo:
+    """The uniform mean of several models' weights (stochastic weight averaging), as a new model.
+
+    Floating-point tensors, BatchNorm running statistics included, are averaged in float64; integer
+    buffers (BatchNorm batch counters) are taken from the last model. The averaged running statistics
+    do not belong to the averaged weights, so re-estimate them before use
+    (:func:`lightstereo.train.recompute_bn_statistics`).
+
+    Raises:
+        ValueError: no models, or models of different variants.
+    """
+    if not models:
+        raise ValueError("average_models needs at least one model")
+    first = models[0].config
+    for m in models[1:]:
+        if m.config != first:
+            raise CheckpointError(f"cannot average {_describe(m.config)} with {_describe(first)}")
+    states = [m.state_dict() for m in models]
+    mean = {}
+    for k, v in states[-1].items():
+        if v.is_floating_point():
+            mean[k] = (sum(s[k].double() for s in states) / len(states)).to(v.dtype)
+        else:
+            mean[k] = v.clone()
+    return _build(mean, first, "average")
+
+
 def _build(state: dict[str, torch.Tensor], cfg: LightStereoConfig | None, source: str) -> LightStereo:
     model = LightStereo(cfg or infer_config(state))
     load_state_strict(model, state, source)
