@@ -462,7 +462,8 @@ def test_export_weights_averages_checkpoints(tmp_path, capsys):
     for k in differ:
         torch.testing.assert_close(mean[k], (singles[0][k] + singles[1][k]) / 2, rtol=1e-5, atol=1e-6)
     # With --precise-bn the averaged weights stay and only the statistics are re-estimated.
-    assert cli_main(["export-weights", *map(str, ckpts), str(tmp_path / "pbn.safetensors"), "--precise-bn", "2"]) == 0
+    # Options may also stand between the checkpoints and the output.
+    assert cli_main(["export-weights", *map(str, ckpts), "--precise-bn", "2", str(tmp_path / "pbn.safetensors")]) == 0
     pbn = lightstereo.load_model(tmp_path / "pbn.safetensors").state_dict()
     assert all(torch.equal(pbn[k], mean[k]) for k in mean if "running_" not in k and "num_batches" not in k)
     assert any(not torch.equal(pbn[k], mean[k]) for k in mean if "running_" in k)

@@ -20,7 +20,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("evaluate", "evaluate on a benchmark with its exact metrics"),
     "check-data": ("check_data", "check a dataset tree: counts, sizes, disparity range, problems"),
     "train": ("train", "train or fine-tune from a recipe"),
-    "export-weights": ("export_weights", "turn a training checkpoint into inference weights"),
+    "export-weights": ("export_weights", "turn training checkpoints into inference weights (one, or the mean of several)"),
     "export": ("export", "export to ONNX, OpenVINO or TorchScript and verify against PyTorch"),
     "bench": ("bench", "latency, memory, MACs and accuracy of each inference backend"),
 }
@@ -61,7 +61,9 @@ def main(argv: list[str] | None = None) -> int:
     module = importlib.import_module(f"lightstereo.commands.{known._module}")
     sub = argparse.ArgumentParser(prog=f"lightstereo {known.command}", description=COMMANDS[known.command][1])
     module.add_arguments(sub)
-    args = sub.parse_args(argv[argv.index(known.command) + 1:])
+    # A command whose positionals may come on both sides of its options (CKPT... --half OUT) says so.
+    parse = sub.parse_intermixed_args if getattr(module, "INTERMIXED_ARGS", False) else sub.parse_args
+    args = parse(argv[argv.index(known.command) + 1:])
     args.command = known.command
     try:
         return int(module.run(args) or 0)

@@ -10,6 +10,9 @@ import argparse
 from pathlib import Path
 
 
+INTERMIXED_ARGS = True  # export-weights A.ckpt B.ckpt --half OUT.safetensors
+
+
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("checkpoint", nargs="+",
                         help="training checkpoint (e.g. runs/x/checkpoints/best.ckpt); several: write the mean of "
