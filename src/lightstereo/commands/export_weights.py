@@ -46,13 +46,13 @@ def run(args: argparse.Namespace) -> int:
     if args.precise_bn < 0:
         raise ValueError(f"--precise-bn must be >= 0, got {args.precise_bn}")
     metadata = {"source": _source(paths)}
+    if args.precise_bn:
+        from ..models.weights import CheckpointError, model_from_checkpoint_dict
+        from ..train import load_training_checkpoint, recompute_bn_statistics, training_batches
     cfg = None
     models = []
     for path in paths:
         if args.precise_bn:
-            from ..models.weights import CheckpointError, model_from_checkpoint_dict
-            from ..train import load_training_checkpoint
-
             try:  # one read gives both the weights and the run's data config
                 ckpt = load_training_checkpoint(path)
                 cfg = ckpt["config"]
@@ -67,8 +67,6 @@ def run(args: argparse.Namespace) -> int:
     if len(paths) > 1:
         print(f"averaged the weights of {len(paths)} checkpoints")
     if args.precise_bn:
-        from ..train import recompute_bn_statistics, training_batches
-
         n = recompute_bn_statistics(model, training_batches(cfg, args.precise_bn, args.bn_seed))
         print(f"recomputed BatchNorm statistics over {n} training batches of {cfg['train']['batch_size']}")
         metadata["precise_bn"] = f"{n} batches, seed {args.bn_seed}"
