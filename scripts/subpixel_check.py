@@ -27,12 +27,6 @@ from lightstereo.predict import StereoPredictor
 BINS = 5
 
 
-def _bicubic_sample(self: synthetic.Layer, x: np.ndarray, y: np.ndarray) -> np.ndarray:
-    mx = (x - self.x0).astype(np.float32)
-    my = (y - self.y0).astype(np.float32)
-    return cv2.remap(self.texture, mx, my, cv2.INTER_CUBIC, borderMode=cv2.BORDER_REFLECT_101)
-
-
 def measure(predictor: StereoPredictor, dataset: synthetic.SyntheticStereo) -> tuple[dict, np.ndarray]:
     """Mean per-image metrics (non-occluded) and a [N, 2] array of (true fraction, error) pairs."""
     rows, pairs = [], []
@@ -63,13 +57,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     dataset = synthetic.SyntheticStereo(num_samples=args.samples, height=256, width=448, max_disp=128, seed=args.seed)
     results = {}
-    bilinear = synthetic.Layer.sample_texture
-    for name, sampler in (("bilinear", bilinear), ("bicubic", _bicubic_sample)):
-        synthetic.Layer.sample_texture = sampler
+    default = synthetic.Layer.interpolation
+    for name, interpolation in (("bilinear", cv2.INTER_LINEAR), ("bicubic", cv2.INTER_CUBIC)):
+        synthetic.Layer.interpolation = interpolation
         try:
             results[name] = measure(predictor, dataset)
         finally:
-            synthetic.Layer.sample_texture = bilinear
+            synthetic.Layer.interpolation = default
     print(f"{args.samples} synthetic pairs (seed {args.seed}, 256x448), non-occluded pixels, per-image means")
     print(f"{'render':10s} {'EPE':>7s} {'bad-0.5':>8s} {'bad-1':>7s} {'bad-2':>7s}")
     for name, (m, _) in results.items():

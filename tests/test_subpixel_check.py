@@ -5,6 +5,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
+import cv2
 import numpy as np
 
 from lightstereo.data import synthetic
@@ -21,10 +22,9 @@ def load_script():
 
 
 def test_bicubic_render_changes_the_right_view_only_slightly_and_keeps_the_truth(monkeypatch):
-    script = load_script()
     ds = synthetic.SyntheticStereo(num_samples=1, height=48, width=96, max_disp=24, seed=5)
     a = ds[0]
-    monkeypatch.setattr(synthetic.Layer, "sample_texture", script._bicubic_sample)
+    monkeypatch.setattr(synthetic.Layer, "interpolation", cv2.INTER_CUBIC)  # what the script sets
     b = ds[0]
     np.testing.assert_array_equal(a["disp"], b["disp"])
     np.testing.assert_array_equal(a["occluded"], b["occluded"])
@@ -35,9 +35,9 @@ def test_bicubic_render_changes_the_right_view_only_slightly_and_keeps_the_truth
 
 def test_report_and_sampler_restored(capsys):
     script = load_script()
-    original = synthetic.Layer.sample_texture
+    original = synthetic.Layer.interpolation
     assert script.main(["--samples", "1"]) == 0
-    assert synthetic.Layer.sample_texture is original
+    assert synthetic.Layer.interpolation == original == cv2.INTER_LINEAR
     out = capsys.readouterr().out.splitlines()
     rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in out if line.startswith(("bilinear", "bicubic"))}
     assert set(rows) == {"bilinear", "bicubic"}

@@ -131,6 +131,9 @@ class Layer:
     x1: int  # exclusive
     y1: int
 
+    # Texture resampling (a class-wide setting, not a field): bilinear, as every release has rendered.
+    interpolation = cv2.INTER_LINEAR
+
     def covers(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         """Shape membership, restricted to the layer's box so that both views see one bounded surface."""
         inside_box = (x >= self.x0) & (x <= self.x1 - 1) & (y >= self.y0) & (y <= self.y1 - 1)
@@ -144,7 +147,7 @@ class Layer:
     def sample_texture(self, x: np.ndarray, y: np.ndarray) -> np.ndarray:
         mx = (x - self.x0).astype(np.float32)
         my = (y - self.y0).astype(np.float32)
-        return cv2.remap(self.texture, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+        return cv2.remap(self.texture, mx, my, self.interpolation, borderMode=cv2.BORDER_REFLECT_101)
 
     def inverse_x(self, xr: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Left x of this surface seen at right-view x ``xr`` on integer rows ``y``.
