@@ -428,7 +428,7 @@ def test_average_models_means_weights_and_refuses_other_variants():
         for i, m in enumerate((a, b, c)):
             for name, buf in m.named_buffers():
                 buf.fill_(i + 1) if "num_batches" in name else buf.add_(torch.randn_like(buf))
-    mean = average_models([a, b, c]).state_dict()
+    mean = average_models(m for m in (a, b, c)).state_dict()  # a generator: one model at a time
     sa, sb, sc = a.state_dict(), b.state_dict(), c.state_dict()
     for k, v in mean.items():
         if v.is_floating_point():
@@ -467,6 +467,11 @@ def test_export_weights_averages_checkpoints(tmp_path, capsys):
     pbn = lightstereo.load_model(tmp_path / "pbn.safetensors").state_dict()
     assert all(torch.equal(pbn[k], mean[k]) for k in mean if "running_" not in k and "num_batches" not in k)
     assert any(not torch.equal(pbn[k], mean[k]) for k in mean if "running_" in k)
+    # An inference file may be averaged with a training checkpoint, whose config gives the batches.
+    assert cli_main(["export-weights", str(tmp_path / "s0.safetensors"), str(ckpts[1]), "--precise-bn", "2",
+                     str(tmp_path / "mixed.safetensors")]) == 0
+    mixed = lightstereo.load_model(tmp_path / "mixed.safetensors").state_dict()
+    assert all(torch.equal(mixed[k], pbn[k]) for k in mean)  # same weights, same batches, same statistics
     capsys.readouterr()
     assert cli_main(["export-weights", str(ckpts[0]), str(ckpts[0]), str(tmp_path / "dup.safetensors")]) == 2
     err = capsys.readouterr().err

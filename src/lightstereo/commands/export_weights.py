@@ -21,8 +21,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--half", action="store_true", help="store fp16 tensors (half the size; loaded as fp32)")
     parser.add_argument("--precise-bn", type=int, default=0, metavar="N",
                         help="first recompute the BatchNorm statistics over N batches of the run's own training "
-                             "data (the saved config of the last checkpoint), weights untouched; 0 (default) keeps "
-                             "them as trained (averaged, for several checkpoints)")
+                             "data (the saved config of the last training checkpoint among the inputs; inference "
+                             "files may be averaged in), weights untouched; 0 (default) keeps them as trained "
+                             "(averaged, for several checkpoints)")
     parser.add_argument("--bn-seed", type=int, default=0, help="order of those batches (default 0)")
 
 
@@ -50,20 +51,26 @@ def run(args: argparse.Namespace) -> int:
         from ..models.weights import CheckpointError, model_from_checkpoint_dict
         from ..train import load_training_checkpoint, recompute_bn_statistics, training_batches
     cfg = None
-    models = []
-    for path in paths:
-        if args.precise_bn:
-            try:  # one read gives both the weights and the run's data config
-                ckpt = load_training_checkpoint(path)
+
+    def models():  # one at a time: the mean is a running sum
+        nonlocal cfg
+        for path in paths:
+            if args.precise_bn:
+                try:  # one read gives both the weights and the run's data config
+                    ckpt = load_training_checkpoint(path)
+                except CheckpointError:  # an inference file: averaged in, but it has no data config
+                    yield load_model(path)
+                    continue
                 cfg = ckpt["config"]
-            except (CheckpointError, KeyError) as exc:  # an inference file: no data config to draw batches from
-                raise ValueError(f"--precise-bn needs a training checkpoint with its config ({exc})") from None
-            models.append(model_from_checkpoint_dict(ckpt, path))
-            del ckpt  # the optimiser state is not needed
-        else:
-            models.append(load_model(path))  # a training checkpoint's lightstereo_config and weights, or a file
-    model = models[0] if len(models) == 1 else average_models(models)
-    del models
+                yield model_from_checkpoint_dict(ckpt, path)
+                del ckpt  # the optimiser state is not needed
+            else:
+                yield load_model(path)  # a training checkpoint's lightstereo_config and weights, or a file
+
+    model = next(models()) if len(paths) == 1 else average_models(models())
+    if args.precise_bn and cfg is None:
+        raise ValueError("--precise-bn needs a training checkpoint with its config among the inputs, to draw "
+                         "its batches from")
     if len(paths) > 1:
         print(f"averaged the weights of {len(paths)} checkpoints")
     if args.precise_bn:

@@ -18,6 +18,7 @@ import collections
 import json
 import os
 import pickle
+from collections.abc import Iterable
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -253,30 +254,32 @@ def model_from_checkpoint_dict(obj: dict, source: str) -> LightStereo:
     return _build(state, cfg, source)
 
 
-def average_models(models: list[LightStereo]) -> LightStereo:
+def average_models(models: Iterable[LightStereo]) -> LightStereo:
     """The uniform mean of several models' weights (stochastic weight averaging), as a new model.
 
     Floating-point tensors, BatchNorm running statistics included, are averaged in float64; integer
     buffers (BatchNorm batch counters) are taken from the last model. The averaged running statistics
     do not belong to the averaged weights, so re-estimate them before use
-    (:func:`lightstereo.train.recompute_bn_statistics`).
+    (:func:`lightstereo.train.recompute_bn_statistics`). ``models`` may be a generator: the mean is a
+    running sum, so only one model need be in memory besides it.
 
     Raises:
         ValueError: no models, or models of different variants.
     """
-    if not models:
-        raise ValueError("average_models needs at least one model")
-    first = models[0].config
-    for m in models[1:]:
-        if m.config != first:
+    first, total, last, count = None, {}, {}, 0
+    for m in models:
+        if first is None:
+            first = m.config
+        elif m.config != first:
             raise CheckpointError(f"cannot average {_describe(m.config)} with {_describe(first)}")
-    states = [m.state_dict() for m in models]
-    mean = {}
-    for k, v in states[-1].items():
-        if v.is_floating_point():
-            mean[k] = (sum(s[k].double() for s in states) / len(states)).to(v.dtype)
-        else:
-            mean[k] = v.clone()
+        for k, v in m.state_dict().items():
+            if v.is_floating_point():
+                total[k] = total[k] + v.double() if k in total else v.double()
+            last[k] = v
+        count += 1
+    if first is None:
+        raise ValueError("average_models needs at least one model")
+    mean = {k: (total[k] / count).to(v.dtype) if v.is_floating_point() else v.clone() for k, v in last.items()}
     return _build(mean, first, "average")
 
 
