@@ -241,6 +241,98 @@ class RandomErase:
         return f"RandomErase(prob={self.prob}, max_patches={self.max_patches}, size_range={self.size_range})"
 
 
+class CameraEffects:
+    """What a real camera pair adds to a rendered scene: lens blur, shading, sensor noise, JPEG.
+
+    Rendered views are perfect point samples: a left pixel and its match have identical values. Real
+    pairs never do, and a network trained only on perfect matches learns to trust exact equality.
+    Applied in this order, each effect drawn afresh per sample:
+
+    1. lens blur: a Gaussian of sigma ``s * u`` per view, ``s`` uniform in ``[0, blur]`` and ``u`` in
+       ``[0.75, 1.25]`` drawn separately for each view (the two lenses are never focused alike);
+    2. shading: a smooth gain field per view, ``1 - v r^2 + t . (x, y)``, with ``(x, y)`` in [-1, 1] across the image and
+       ``r`` the distance from its centre (1 at the corners), vignetting ``v`` in ``[0, shading]`` and tilt ``t`` with
+       components in ``[-shading / 2, shading / 2]``, independent between views (vignetting,
+       view-dependent reflections);
+    3. sensor noise: Poisson-Gaussian, standard deviation ``sqrt(read^2 + shot * I)`` in 8-bit levels
+       for intensity ``I``, ``read`` uniform in ``[0, noise]`` and ``shot`` in ``[0, shot]``, shared by
+       both views but with independent realisations per view and channel;
+    4. JPEG: both views re-encoded at one quality drawn from ``jpeg_quality``.
+
+    The geometry (disparities, masks) is untouched.
+
+    Args:
+        blur: largest blur sigma in pixels; ``blur_prob`` the probability of blurring.
+        shading: largest vignetting strength; ``shading_prob`` the probability of shading.
+        noise: largest read-noise standard deviation in 8-bit levels; ``shot``: largest shot-noise gain
+            (variance per level of intensity); ``noise_prob`` the probability of adding noise.
+        jpeg_quality: ``(low, high)`` JPEG quality range; ``jpeg_prob`` the probability of re-encoding.
+    """
+
+    def __init__(self, blur: float = 1.0, blur_prob: float = 0.5, shading: float = 0.15, shading_prob: float = 0.5,
+                 noise: float = 3.0, shot: float = 0.05, noise_prob: float = 0.8,
+                 jpeg_quality: tuple[int, int] = (60, 95), jpeg_prob: float = 0.2) -> None:
+        for name, value in (("blur", blur), ("shading", shading), ("noise", noise), ("shot", shot)):
+            if not math.isfinite(value) or value < 0:
+                raise ValueError(f"camera effect {name} must be a non-negative number, got {value}")
+        for name, value in (("blur_prob", blur_prob), ("shading_prob", shading_prob), ("noise_prob", noise_prob),
+                            ("jpeg_prob", jpeg_prob)):
+            if not 0.0 <= value <= 1.0:
+                raise ValueError(f"camera effect {name} must be a probability in [0, 1], got {value}")
+        if shading >= 1:
+            raise ValueError(f"camera effect shading must be below 1 (it would darken corners to black), got {shading}")
+        q = (int(jpeg_quality[0]), int(jpeg_quality[1]))
+        if not 1 <= q[0] <= q[1] <= 100:
+            raise ValueError(f"jpeg_quality must be an ordered range within [1, 100], got {jpeg_quality}")
+        self.blur, self.blur_prob = float(blur), float(blur_prob)
+        self.shading, self.shading_prob = float(shading), float(shading_prob)
+        self.noise, self.shot, self.noise_prob = float(noise), float(shot), float(noise_prob)
+        self.jpeg_quality, self.jpeg_prob = q, float(jpeg_prob)
+
+    @staticmethod
+    def _gain(h: int, w: int, vignette: float, tilt: tuple[float, float]) -> np.ndarray:
+        y = (np.arange(h, dtype=np.float32) - (h - 1) / 2) / max(h / 2, 1)
+        x = (np.arange(w, dtype=np.float32) - (w - 1) / 2) / max(w / 2, 1)
+        r2 = (x[None, :] ** 2 + y[:, None] ** 2) / 2  # 1 at the corners
+        return (1 - vignette * r2 + tilt[0] * x[None, :] + tilt[1] * y[:, None])[..., None]
+
+    def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
+        views = [sample["left"].astype(np.float32), sample["right"].astype(np.float32)]
+        h, w = views[0].shape[:2]
+        if rng.random() < self.blur_prob and self.blur > 0:
+            s = rng.uniform(0, self.blur)
+            for i in range(2):
+                sigma = s * rng.uniform(0.75, 1.25)
+                if sigma > 0.05:
+                    views[i] = cv2.GaussianBlur(views[i], (0, 0), sigma, borderType=cv2.BORDER_REFLECT_101)
+        if rng.random() < self.shading_prob and self.shading > 0:
+            for i in range(2):
+                tilt = tuple(rng.uniform(-self.shading / 2, self.shading / 2, 2))
+                views[i] = views[i] * self._gain(h, w, rng.uniform(0, self.shading), tilt)
+        if rng.random() < self.noise_prob and (self.noise > 0 or self.shot > 0):
+            read, shot = rng.uniform(0, self.noise), rng.uniform(0, self.shot)
+            for i in range(2):
+                std = np.sqrt(read ** 2 + shot * np.clip(views[i], 0, 255))
+                views[i] = views[i] + std * rng.standard_normal(views[i].shape, dtype=np.float32)
+        out = dict(sample)
+        images = [np.clip(np.rint(v), 0, 255).astype(np.uint8) for v in views]
+        if rng.random() < self.jpeg_prob:
+            quality = int(rng.integers(self.jpeg_quality[0], self.jpeg_quality[1] + 1))
+            for i in range(2):
+                ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(images[i][..., ::-1]),
+                                       [cv2.IMWRITE_JPEG_QUALITY, quality])
+                if not ok:
+                    raise RuntimeError("OpenCV could not encode a JPEG")
+                images[i] = np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
+        out["left"], out["right"] = images
+        return out
+
+    def __repr__(self) -> str:
+        return (f"CameraEffects(blur={self.blur}, blur_prob={self.blur_prob}, shading={self.shading}, "
+                f"shading_prob={self.shading_prob}, noise={self.noise}, shot={self.shot}, "
+                f"noise_prob={self.noise_prob}, jpeg_quality={self.jpeg_quality}, jpeg_prob={self.jpeg_prob})")
+
+
 def _resample_nearest(value: np.ndarray, out_size: tuple[int, int]) -> np.ndarray:
     """Nearest-neighbour resize by pixel centres; exact for masks and for disparity values."""
     h, w = value.shape[:2]
@@ -455,11 +547,12 @@ class PadToMultiple:
 
 def build_transforms(crop: tuple[int, int] | None = (320, 736), *, color_jitter: dict | bool | None = None,
                      erase: dict | bool | None = None, scale: dict | bool | None = None,
-                     vertical_jitter: dict | bool | None = None, pad_multiple: int = 32) -> Compose:
+                     vertical_jitter: dict | bool | None = None, camera: dict | bool | None = None,
+                     pad_multiple: int = 32) -> Compose:
     """The training pipeline from a recipe's ``augment`` section.
 
     Order: photometric jitter and erasing on the full image, then scaling, then cropping, vertical
-    jitter, normalisation, padding. Each optional stage is off when None/False, on with its defaults
+    jitter, camera effects (on the crop, as a sensor sees it), normalisation, padding. Each optional stage is off when None/False, on with its defaults
     when True, or configured by a dict of its keyword arguments.
     """
     def kwargs(spec):
@@ -479,6 +572,8 @@ def build_transforms(crop: tuple[int, int] | None = (320, 736), *, color_jitter:
         stages.append(RandomCrop(tuple(crop)))
     if vertical_jitter:
         stages.append(VerticalJitter(**kwargs(vertical_jitter)))
+    if camera:
+        stages.append(CameraEffects(**kwargs(camera)))
     stages.append(ToTensor())
     if pad_multiple:
         stages.append(PadToMultiple(pad_multiple))
