@@ -33,7 +33,7 @@ def tiny_recipe(tmp_path: Path, **train_overrides) -> Path:
             "val": {"name": "synthetic", "options": {"num_samples": 2, "height": 64, "width": 128, "seed": 77}},
             "num_workers": 0,
             "augment": {"crop": [64, 128], "color_jitter": True, "erase": {"prob": 0.5, "size_range": [8, 16]},
-                        "scale": {"min_log2": -0.1, "max_log2": 0.2}},
+                        "scale": {"min_log2": -0.1, "max_log2": 0.2}, "camera": {"jpeg_prob": 0.5}},
         },
         "train": {"batch_size": 2, "steps": 6, "lr": 1e-3, "log_every": 1, "val_every": 3, "ckpt_every": 2,
                   "keep_checkpoints": 2, "device": "cpu", "threads": 1, "tensorboard": False, **train_overrides},
@@ -306,12 +306,16 @@ def test_config_errors_are_one_line(tmp_path, capsys):
         (["--set", "novalue"], "--set expects key=value"),
         (["--precision", "fp16"], "fp16 needs a CUDA device"),
         (["--set", "train.channels_last=maybe"], "train.channels_last must be true, false or null"),
+        (["--set", "data.augment.camera={blurr: 1}"], "data.augment: CameraEffects.__init__() got an unexpected"),
+        (["--set", "data.augment.colour=true"], "data.augment: build_transforms() got an unexpected keyword"),
+        (["--set", "data.augment.camera={noise_prob: 2}"], "noise_prob must be a probability"),
     ]
     for extra, message in bad:
         capsys.readouterr()
         rc = cli_main(["train", "--config", str(recipe), "--out", str(tmp_path / "x"), "--no-progress"] + extra)
         err = capsys.readouterr().err
-        assert rc == 2 and message in err, (extra, err)
+        assert rc == 2 and message in err and len(err.strip().splitlines()) == 1, (extra, err)
+        assert not (tmp_path / "x").exists(), extra
     capsys.readouterr()
     assert cli_main(["train", "--config", str(tmp_path / "nope.yaml")]) == 2
     assert "recipe not found" in capsys.readouterr().err

@@ -224,6 +224,10 @@ def check_config(cfg: dict) -> None:
     for key in ("log_every", "val_every", "ckpt_every"):
         if int(t[key]) < 1:
             raise ValueError(f"train.{key} must be >= 1, got {t[key]}")
+    try:  # an unknown stage or setting would otherwise surface as a TypeError inside a data-loader worker
+        _build_transform(cfg)
+    except TypeError as exc:
+        raise ValueError(f"data.augment: {exc}") from None
 
 
 def dump_config(cfg: dict, path: str | os.PathLike) -> None:

@@ -5,8 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from lightstereo.data.transforms import (Compose, PadToMultiple, PhotometricJitter, RandomCrop, RandomErase,
-                                         RandomScale, ToTensor, VerticalJitter, build_transforms, sample_seed)
+from lightstereo.data.transforms import (CameraEffects, Compose, PadToMultiple, PhotometricJitter, RandomCrop, RandomErase,
+                                         RandomScale, ToTensor, VerticalJitter, build_transforms,
+                                         sample_seed)
 from lightstereo.models.lightstereo import IMAGENET_MEAN, IMAGENET_STD
 from lightstereo.padding import Padding
 
@@ -195,6 +196,94 @@ def test_random_erase_fills_right_patches_with_mean_colour_only():
     np.testing.assert_array_equal(out["right"][ys[0], xs[0]], mean)
 
 
+_CAMERA_OFF = {"blur_prob": 0.0, "shading_prob": 0.0, "noise_prob": 0.0, "jpeg_prob": 0.0}
+
+
+def _camera(**on) -> CameraEffects:
+    return CameraEffects(**{**_CAMERA_OFF, **on})
+
+
+def test_camera_effects_change_the_images_only_and_are_seeded():
+    pair = slanted_pair(48, 64)
+    t = CameraEffects(blur_prob=1.0, shading_prob=1.0, noise_prob=1.0, jpeg_prob=1.0)
+    a, b, c = t(pair, np.random.default_rng(3)), t(pair, np.random.default_rng(3)), t(pair, np.random.default_rng(4))
+    for key in ("disp", "disp_right", "valid", "name"):
+        assert a[key] is pair[key], key
+    for view in ("left", "right"):
+        assert a[view].dtype == np.uint8 and a[view].shape == pair[view].shape
+        np.testing.assert_array_equal(a[view], b[view])
+        assert not np.array_equal(a[view], pair[view]) and not np.array_equal(a[view], c[view])
+    off = _camera()(pair, np.random.default_rng(0))
+    np.testing.assert_array_equal(off["left"], pair["left"])
+    np.testing.assert_array_equal(off["right"], pair["right"])
+
+
+def test_camera_noise_is_independent_between_views_and_grows_with_intensity():
+    flat = {"left": np.full((128, 128, 3), 120, np.uint8), "right": np.full((128, 128, 3), 120, np.uint8),
+            "disp": np.ones((128, 128), np.float32)}
+    out = _camera(noise_prob=1.0, noise=4.0, shot=0.0)(flat, np.random.default_rng(1))
+    nl, nr = out["left"].astype(float) - 120, out["right"].astype(float) - 120
+    assert 0.5 < nl.std() < 4.5 and 0.5 < nr.std() < 4.5
+    assert abs(np.corrcoef(nl.ravel(), nr.ravel())[0, 1]) < 0.03  # a real pair's noise never matches
+    assert abs(nl.mean()) < 0.1  # zero-mean
+    halves = flat.copy()
+    halves["left"] = np.full((128, 128, 3), 20, np.uint8)
+    halves["left"][:, 64:] = 220
+    out = _camera(noise_prob=1.0, noise=0.0, shot=0.2)(halves, np.random.default_rng(2))
+    res = out["left"].astype(float) - halves["left"]
+    # Shot noise: the standard deviation goes as the square root of intensity, sqrt(220 / 20) = 3.3.
+    assert 2.5 < res[:, 64:].std() / res[:, :64].std() < 4.2
+
+
+def test_camera_blur_differs_between_views_and_smooths_both():
+    pair = slanted_pair(64, 96)
+    pair["left"] = pair["right"] = np.random.default_rng(0).integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    out = _camera(blur_prob=1.0, blur=1.5)(pair, np.random.default_rng(7))
+
+    def roughness(img):
+        return np.abs(np.diff(img.astype(float), axis=1)).mean()
+
+    for view in ("left", "right"):
+        assert roughness(out[view]) < 0.8 * roughness(pair[view])
+    assert not np.array_equal(out["left"], out["right"])  # each lens has its own focus
+
+
+def test_camera_shading_gain_is_hand_computable():
+    gain = CameraEffects._gain(9, 13, 0.2, (0.0, 0.0))[..., 0]
+    assert gain.shape == (9, 13)
+    assert gain[4, 6] == pytest.approx(1.0)
+    # Corners sit at r = 1 up to the half-pixel of the grid: 1 - v r^2 with r^2 = ((12/13)^2 + (8/9)^2) / 2.
+    r2 = ((12 / 13) ** 2 + (8 / 9) ** 2) / 2
+    for corner in (gain[0, 0], gain[0, -1], gain[-1, 0], gain[-1, -1]):
+        assert corner == pytest.approx(1 - 0.2 * r2, rel=1e-5)
+    tilted = CameraEffects._gain(9, 13, 0.0, (0.1, 0.0))[..., 0]
+    assert tilted[4, -1] - tilted[4, 0] == pytest.approx(0.2 * 12 / 13, rel=1e-5)
+    flat = {"left": np.full((33, 49, 3), 200, np.uint8), "right": np.full((33, 49, 3), 200, np.uint8),
+            "disp": np.ones((33, 49), np.float32)}
+    out = _camera(shading_prob=1.0, shading=0.3)(flat, np.random.default_rng(0))
+    assert not np.array_equal(out["left"], out["right"])  # the two views are shaded independently
+    assert out["left"][16, 24, 0] == 200 and out["right"][16, 24, 0] == 200  # no gain at the centre
+
+
+def test_camera_jpeg_reencodes_both_views_close_to_the_original():
+    pair = slanted_pair(64, 96)
+    out = _camera(jpeg_prob=1.0, jpeg_quality=(90, 90))(pair, np.random.default_rng(0))
+    luma = np.array([0.299, 0.587, 0.114])
+    for view in ("left", "right"):
+        # Brightness survives quality 90 closely; colour less so (JPEG halves the chroma resolution).
+        err = out[view] @ luma - pair[view] @ luma
+        assert 0 < np.abs(err).mean() < 2.0
+
+
+def test_build_transforms_places_camera_effects_on_the_crop_before_normalising():
+    t = build_transforms((32, 64), camera=True, vertical_jitter=True)
+    names = [type(s).__name__ for s in t.transforms]
+    assert names == ["RandomCrop", "VerticalJitter", "CameraEffects", "ToTensor", "PadToMultiple"]
+    t = build_transforms((32, 64), camera={"noise": 1.0, "jpeg_prob": 0.0})
+    cam = t.transforms[1]
+    assert cam.noise == 1.0 and cam.jpeg_prob == 0.0 and cam.blur == 1.0
+
+
 def test_to_tensor_normalises_with_imagenet_statistics():
     sample = {"left": np.full((2, 3, 3), 255, np.uint8), "right": np.zeros((2, 3, 3), np.uint8),
               "disp": np.array([[1, 0, 2], [np.inf, 3, 4]], np.float32), "name": "x"}
@@ -270,3 +359,11 @@ def test_invalid_settings_are_refused():
                             "disp": np.zeros((10, 10), np.float32)}, np.random.default_rng(0))
     with pytest.raises(ValueError, match="ToTensor"):
         PadToMultiple()(slanted_pair(8, 8))
+    with pytest.raises(ValueError, match="blur"):
+        CameraEffects(blur=-1)
+    with pytest.raises(ValueError, match="noise_prob"):
+        CameraEffects(noise_prob=1.5)
+    with pytest.raises(ValueError, match="shading"):
+        CameraEffects(shading=1.0)
+    with pytest.raises(ValueError, match="jpeg_quality"):
+        CameraEffects(jpeg_quality=(95, 60))
