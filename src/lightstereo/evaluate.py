@@ -135,7 +135,7 @@ def sgbm_predict_fn(max_disp: int = 192, **overrides) -> PredictFn:
 
 
 def model_predict_fn(model: str | None = None, weights: str | None = None, device: str = "auto",
-                     max_disp: int | None = None) -> PredictFn:
+                     max_disp: int | None = None, scale: float | str = 1.0) -> PredictFn:
     """A LightStereo network as a method, through :class:`lightstereo.predict.StereoPredictor`.
 
     The predictor pads each pair to a multiple of 32 (top and right, as the authors do) and crops the
@@ -148,6 +148,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             when there are none and the network is untrained).
         device: ``auto``, ``cpu``, ``cuda``, ``cuda:1`` ...
         max_disp: disparity range, pixels (default: the checkpoint's, or 192).
+        scale: the predictor's inference scale (1.0, the benchmarks' protocol, or a factor, or
+            ``"auto"``; see :class:`lightstereo.predict.StereoPredictor`).
 
     Returns:
         ``predict_fn`` with a ``label`` attribute naming the network and weights.
@@ -164,16 +166,18 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         if max_disp is not None and max_disp != net.config.max_disp:
             raise ValueError(f"{weights} was trained with max_disp {net.config.max_disp}, not {max_disp}: "
                              f"leave --max-disp out")
-        predictor = StereoPredictor(net, device=device)
+        predictor = StereoPredictor(net, device=device, scale=scale)
     else:
         predictor = StereoPredictor(model=model or "lightstereo_s", weights=weights, device=device,
-                                    max_disp=192 if max_disp is None else max_disp)
+                                    max_disp=192 if max_disp is None else max_disp, scale=scale)
 
     def predict(left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return np.asarray(predictor(left, right).disparity, dtype=np.float32)
 
     predict.label = predictor.config.name + (f" ({weights})" if weights is not None else " (untrained)"
                                               if predictor.untrained else f" ({predictor.weights})")
+    if predictor.scale != 1.0:
+        predict.label += f", scale {predictor.scale}"
     return predict
 
 

@@ -31,7 +31,7 @@ from .models.lightstereo import IMAGENET_MEAN, IMAGENET_STD, SIZE_MULTIPLE, Ligh
 from .padding import pad_to_multiple
 
 __all__ = ["StereoPredictor", "StereoResult", "MIN_SIDE", "to_rgb_float", "estimate_peak_memory",
-           "available_memory", "lr_consistency"]
+           "available_memory", "lr_consistency", "parse_scale", "scaled_size"]
 
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
 BACKENDS = ("torch",)
@@ -49,6 +49,16 @@ _BYTES_PER_PIXEL_PER_DISP = 2.0
 _COST_VOLUME_COPIES = 4.0
 _FIXED_OVERHEAD = 64 * 2**20  # interpreter-side buffers, the padded inputs, the outputs
 _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
+
+# Inference scale. The network resolves disparity on a 1/4-resolution cost volume, so a small image
+# with a small disparity range gets finer matching when upsampled first. "auto" runs a first pass at
+# the input size, then upsamples so that the 99th percentile of that pass's disparity lands at
+# AUTO_SCALE_TARGET x max_disp, by at most AUTO_SCALE_MAX, and not at all below AUTO_SCALE_MIN.
+SCALE_RANGE = (0.125, 4.0)
+AUTO_SCALE_QUANTILE = 99.0
+AUTO_SCALE_TARGET = 0.5
+AUTO_SCALE_MAX = 2.0
+AUTO_SCALE_MIN = 1.1
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -101,6 +111,41 @@ def to_rgb_float(image: np.ndarray, name: str = "image") -> np.ndarray:
     if f.ndim == 2:
         f = np.repeat(f[..., None], 3, axis=2)
     return np.ascontiguousarray(f)
+
+
+def parse_scale(scale: float | str) -> float | str:
+    """A validated inference scale: a factor in ``SCALE_RANGE`` or ``"auto"``."""
+    if isinstance(scale, str):
+        text = scale.strip().lower()
+        if text == "auto":
+            return "auto"
+        try:
+            scale = float(text)
+        except ValueError:
+            raise ValueError(f"scale must be a number or 'auto', got {scale!r}") from None
+    scale = float(scale)
+    if not (math.isfinite(scale) and SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]):
+        raise ValueError(f"scale must lie in [{SCALE_RANGE[0]:g}, {SCALE_RANGE[1]:g}] (or be 'auto'), got {scale:g}")
+    return scale
+
+
+def scaled_size(height: int, width: int, scale: float) -> tuple[int, int]:
+    """The ``(height, width)`` the network sees at ``scale``."""
+    return max(1, int(round(height * scale))), max(1, int(round(width * scale)))
+
+
+def _resize(a: np.ndarray, height: int, width: int, image: bool = True) -> np.ndarray:
+    import cv2
+
+    if a.shape[:2] == (height, width):
+        return a
+    # Down: area averaging (no aliasing). Up: cubic for images (sharper than linear), linear for
+    # disparity and confidence maps (cubic would overshoot at depth edges).
+    if height * width < a.shape[0] * a.shape[1]:
+        interp = cv2.INTER_AREA
+    else:
+        interp = cv2.INTER_CUBIC if image else cv2.INTER_LINEAR
+    return np.ascontiguousarray(cv2.resize(a, (width, height), interpolation=interp))
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray) -> tuple[int, int]:
@@ -241,6 +286,8 @@ class StereoResult:
             check was not run.
         left: uint8 ``[H, W, 3]`` RGB left image (for colouring points).
         disparity_right: float32 ``[H, W]`` right-view disparity when the left-right check ran, else None.
+        scale: the factor the pair was resized by for the network (1.0: its own size); the maps above
+            are always at the input resolution, in input pixels.
     """
 
     disparity: np.ndarray
@@ -248,6 +295,7 @@ class StereoResult:
     valid: np.ndarray
     left: np.ndarray
     disparity_right: np.ndarray | None = None
+    scale: float = 1.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -321,6 +369,11 @@ class StereoPredictor:
             mark pixels whose two disparities disagree by more than ``lr_threshold`` px invalid.
         lr_threshold: pixels.
         check_memory: estimate the peak memory before running and refuse pairs that would not fit.
+        scale: resize both images by this factor for the network and bring the disparity back to the
+            input size (in input pixels); ``"auto"`` upsamples pairs whose disparities are small for
+            the network's range (a first pass at the input size decides, see ``AUTO_SCALE_*``; pairs
+            already using the range run once, unscaled). Upsampling costs about ``scale ** 2`` times
+            the time and memory.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -331,13 +384,15 @@ class StereoPredictor:
 
     def __init__(self, model: str | LightStereo = "lightstereo_s", weights: str | os.PathLike | None = None,
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
-                 lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True) -> None:
+                 lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
+                 scale: float | str = 1.0) -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
         from .utils import resolve_device
 
         self.device = resolve_device(str(device)) if not isinstance(device, torch.device) else device
+        self.scale = parse_scale(scale)
         backend = str(backend).lower()
         backends_module = None
         if backend not in BACKENDS:
@@ -389,9 +444,25 @@ class StereoPredictor:
     def check_memory(self, height: int, width: int) -> None:
         """Raise ``MemoryError`` when a ``height x width`` pair would not fit in the available memory.
 
-        The message says by which factor to downscale both images. Does nothing when the available
-        memory cannot be told (e.g. on MPS).
+        A fixed ``scale`` is accounted for (the network sees the resized pair); with ``"auto"`` the
+        input size is checked and the automatic factor is lowered to what fits. The message says by
+        which factor to downscale both images. Does nothing when the available memory cannot be told
+        (e.g. on MPS).
         """
+        if isinstance(self.scale, float) and self.scale != 1.0:
+            sh, sw = scaled_size(height, width, self.scale)
+            try:
+                self._check_memory_at(sh, sw)
+            except MemoryError as exc:
+                raise MemoryError(f"at scale {self.scale:g}, {exc}") from None
+            return
+        self._check_memory_at(height, width)
+
+    def _fits(self, height: int, width: int) -> bool:
+        avail = available_memory(self.device)
+        return avail is None or self.estimate_memory(height, width) <= avail * _MEMORY_HEADROOM
+
+    def _check_memory_at(self, height: int, width: int) -> None:
         avail = available_memory(self.device)
         if avail is None:
             return
@@ -453,15 +524,64 @@ class StereoPredictor:
         h, w = _check_pair(left_rgb, right_rgb)
         if self.check_memory_enabled:
             self.check_memory(h, w)
-        left_t, right_t = self._normalise(left_rgb), self._normalise(right_rgb)
-        disp, conf = self._run_padded(left_t, right_t)
+        if self.scale == "auto":
+            disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, 1.0, with_right=False)
+            scale = self.auto_scale(disp)
+            if scale == 1.0:
+                if self.lr_check:
+                    disp_right = self._predict_at(left_rgb, right_rgb, 1.0, with_right=True)[2]
+            else:
+                disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, with_right=self.lr_check)
+        else:
+            scale = self.scale
+            disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, with_right=self.lr_check)
         valid = np.ones((h, w), dtype=bool)
+        if disp_right is not None:
+            valid = lr_consistency(disp, disp_right, self.lr_threshold)
+        left_u8 = np.rint(left_rgb * 255.0).astype(np.uint8)
+        return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
+                            scale=float(scale))
+
+    def auto_scale(self, disparity: np.ndarray) -> float:
+        """The factor ``scale="auto"`` picks for a pair whose unscaled disparity is ``disparity``.
+
+        ``AUTO_SCALE_TARGET * max_disp`` over the 99th percentile of the disparity, capped at
+        ``AUTO_SCALE_MAX`` and lowered until the resized pair fits in memory; 1.0 when that comes out
+        below ``AUTO_SCALE_MIN`` (or the map is empty or non-finite).
+        """
+        d = np.asarray(disparity, dtype=np.float64)
+        h, w = d.shape[:2]
+        d = d[np.isfinite(d)]
+        if d.size == 0:
+            return 1.0
+        high = float(np.percentile(d, AUTO_SCALE_QUANTILE))
+        scale = AUTO_SCALE_MAX if high <= 0 else min(AUTO_SCALE_MAX, AUTO_SCALE_TARGET * self.max_disp / high)
+        while scale >= AUTO_SCALE_MIN and self.check_memory_enabled and not self._fits(*scaled_size(h, w, scale)):
+            scale *= 0.9
+        return float(scale) if scale >= AUTO_SCALE_MIN else 1.0
+
+    def _predict_at(self, left_rgb: np.ndarray, right_rgb: np.ndarray, scale: float,
+                    with_right: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+        """Disparity, confidence and (``with_right``) the right view's disparity, with the network run on
+        the pair resized by ``scale``; all three at the input size, in input pixels."""
+        h, w = left_rgb.shape[:2]
+        sh, sw = scaled_size(h, w, scale)
+        if min(sh, sw) < MIN_SIDE:
+            raise ValueError(f"at scale {scale:g} the {w}x{h} pair becomes {sw}x{sh}, below the {MIN_SIDE} px minimum")
+        left_s = np.clip(_resize(left_rgb, sh, sw), 0.0, 1.0)
+        right_s = np.clip(_resize(right_rgb, sh, sw), 0.0, 1.0)
+        left_t, right_t = self._normalise(left_s), self._normalise(right_s)
+        disp, conf = self._run_padded(left_t, right_t)
         disp_right = None
-        if self.lr_check:
+        if with_right:
             # The mirrored pair (flip(right), flip(left)) is an ordinary left/right pair whose "left"
             # disparity is the right view's, mirrored. Flip before padding so padding stays top/right.
             d_r, _ = self._run_padded(right_t.flip(-1), left_t.flip(-1))
             disp_right = np.ascontiguousarray(d_r[:, ::-1])
-            valid = lr_consistency(disp, disp_right, self.lr_threshold)
-        left_u8 = np.rint(left_rgb * 255.0).astype(np.uint8)
-        return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right)
+        if (sh, sw) != (h, w):
+            fx = np.float32(sw / w)  # the factor x coordinates, and so disparities, were stretched by
+            disp = _resize(disp, h, w, image=False) / fx
+            conf = np.clip(_resize(conf, h, w, image=False), 0.0, 1.0)
+            if disp_right is not None:
+                disp_right = _resize(disp_right, h, w, image=False) / fx
+        return disp.astype(np.float32), conf.astype(np.float32), disp_right

@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1, ...")
     parser.add_argument("--max-disp", type=int, default=None,
                         help="disparity range of the method, pixels (default: the checkpoint's, or 192)")
+    parser.add_argument("--scale", default="1", metavar="FACTOR|auto",
+                        help="resize each pair by FACTOR for the network, or 'auto' (see lightstereo predict "
+                             "--help); default 1, the benchmarks' protocol")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")
@@ -77,6 +80,14 @@ def _check_args(args: argparse.Namespace) -> None:
         raise CLIError("--method evaluates another method: do not combine it with --model/--weights")
     if args.max_samples is not None and args.max_samples < 1:
         raise CLIError(f"--max-samples must be at least 1, got {args.max_samples}")
+    from ..predict import parse_scale
+
+    try:
+        scale = parse_scale(args.scale)
+    except ValueError as exc:
+        raise CLIError(f"--scale: {exc}") from None
+    if args.method is not None and scale != 1.0:
+        raise CLIError("--scale applies to the network; --method runs another method at the pair's own size")
     if args.max_disp is not None and args.max_disp < 1:
         raise CLIError(f"--max-disp must be positive, got {args.max_disp}")
     if args.report_images < 0:
@@ -131,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
             device = args.device
             if use_cuda and dist_info.world_size > 1:
                 device = f"cuda:{dist_info.local_rank}"
-            predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp)
+            predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp, scale=args.scale)
             method = predict_fn.label
 
         on_sample = _make_on_sample(args)

@@ -50,6 +50,10 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="auto",
                         help="auto (the fastest installed for the device), torch, torch-compile, onnxruntime, "
                              "openvino (default: %(default)s)")
+    parser.add_argument("--scale", default="1", metavar="FACTOR|auto",
+                        help="resize each pair by FACTOR for the network (disparities come back at the input "
+                             "size, in input pixels); auto upsamples pairs whose disparities are small for the "
+                             "network's range, after a first pass at the input size (default: %(default)s)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -342,7 +346,7 @@ def build_predictor(args: argparse.Namespace, lr_check: bool):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         predictor = StereoPredictor(args.model, weights=args.weights, device=args.device, max_disp=args.max_disp,
-                                    backend=args.backend, lr_check=lr_check)
+                                    backend=args.backend, lr_check=lr_check, scale=args.scale)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return predictor
@@ -395,6 +399,8 @@ def run(args: argparse.Namespace) -> int:
             line += f", {100.0 * result.valid.mean():.1f}% pass the left-right check"
         if info["points"] is not None:
             line += f", {info['points']} points"
+        if result.scale != 1.0:
+            line += f", run at scale {result.scale:.2f}"
         line += f", {times[-1]:.2f} s"
         lines.append(line)
         if len(pairs) >= 2:
