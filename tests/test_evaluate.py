@@ -184,6 +184,8 @@ def test_report_is_html_with_embedded_images(kitti_tree, tmp_path):
     (["--method", "sgbm", "--data-option", "nokey"], "--data-option expects key=value"),
     (["--method", "sgbm", "--data-option", "a.b=1"], "plain key"),
     (["--method", "sgbm", "--data-option", "no_such_option=1"], "bad --data-option"),
+    (["--method", "sgbm", "--scale", "2"], "--scale applies to the network"),
+    (["--scale", "sometimes"], "--scale: scale must be a number or 'auto'"),
 ])
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(kitti_tree, tmp_path, capsys, extra, message):
     out = tmp_path / "o.json"
@@ -305,3 +307,11 @@ def test_model_path_pads_runs_and_crops_back(tmp_path):
     assert r["pooled"]["n_valid"] == 40 * 72
     assert main(["eval", "--dataset", "kitti2015", "--root", str(tmp_path / "k"), "--weights", str(ckpt),
                  "--max-disp", "64", "--device", "cpu", "--no-progress"]) == 2
+    # --scale reaches the predictor; the method's label says so.
+    assert main(["eval", "--dataset", "kitti2015", "--root", str(tmp_path / "k"), "--weights", str(ckpt),
+                 "--device", "cpu", "--scale", "1.5", "--save-preds", str(out / "p15"), "--json",
+                 str(out / "r15.json"), "--no-progress"]) == 0
+    scaled = StereoPredictor(net, device="cpu", scale=1.5)(left, right)
+    assert scaled.scale == 1.5
+    np.testing.assert_allclose(read_pfm(out / "p15" / "000000_10.pfm"), scaled.disparity, atol=1e-5)
+    assert json.loads((out / "r15.json").read_text())["method"].endswith("scale 1.5")

@@ -373,3 +373,91 @@ def test_ply_refuses_bad_input(tmp_path):
     with pytest.raises(ValueError, match="one line"):
         write_ply(tmp_path / "a.ply", np.zeros((2, 3)), comment="a\nb")
     assert not list(tmp_path.iterdir())
+
+
+# --------------------------------------------------------------------------------------- scale
+
+def _constant_network(value: float, calls: list):
+    """A stand-in for the network: disparity ``value`` (in the pixels it is given) everywhere."""
+    def infer(left, right):
+        calls.append(tuple(left.shape[-2:]))
+        b, _, h, w = left.shape
+        return torch.full((b, 1, h, w), float(value)), torch.full((b, 1, h, w), 0.5)
+    return infer
+
+
+def test_parse_scale_accepts_factors_and_auto_only():
+    assert predict_mod.parse_scale("auto") == "auto" and predict_mod.parse_scale(" AUTO ") == "auto"
+    assert predict_mod.parse_scale("1.5") == 1.5 and predict_mod.parse_scale(2) == 2.0
+    for bad in ("0", "-1", "5", "nan", "big", 0.01):
+        with pytest.raises(ValueError, match="scale"):
+            predict_mod.parse_scale(bad)
+    assert predict_mod.scaled_size(375, 450, 1.5) == (562, 675)  # round half to even on 562.5
+
+
+@pytest.mark.parametrize("scale", [0.5, 1.5, 2.0])
+def test_a_fixed_scale_runs_the_resized_pair_and_returns_input_pixels(predictor, monkeypatch, scale):
+    p = StereoPredictor(predictor.model, device="cpu", scale=scale)
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(12.0, calls))
+    left, right = _pair(75, 130)
+    r = p(left, right)
+    sh, sw = predict_mod.scaled_size(75, 130, scale)
+    assert calls == [(-(-sh // 32) * 32, -(-sw // 32) * 32)]  # the resized pair, padded to 32
+    assert r.disparity.shape == (75, 130) and r.confidence.shape == (75, 130) and r.scale == scale
+    # 12 px of the resized image are 12 / (sw / 130) px of the input.
+    np.testing.assert_allclose(r.disparity, 12.0 * 130 / sw, rtol=1e-5)
+    np.testing.assert_allclose(r.confidence, 0.5, atol=1e-6)
+
+
+def test_scale_1_is_the_unscaled_network_exactly(predictor):
+    left, right = _pair(64, 96, seed=3)
+    r = StereoPredictor(predictor.model, device="cpu", scale=1.0)(left, right)
+    d, c = _by_hand(predictor.model, left, right)
+    np.testing.assert_array_equal(r.disparity, d)
+    assert r.scale == 1.0
+
+
+@pytest.mark.parametrize("first, expected", [(6.0, 2.0), (20.0, 1.2), (23.0, 1.0)])
+def test_auto_scale_aims_the_high_disparities_at_the_target(predictor, monkeypatch, first, expected):
+    # max_disp 48, target 0.5 x 48 = 24 px: a first pass at 6 px wants 4x (capped at 2), at 20 px
+    # 1.2x, at 23 px 1.04x, which is below the 1.1 minimum: the first pass is the answer.
+    assert (predict_mod.AUTO_SCALE_TARGET, predict_mod.AUTO_SCALE_MAX, predict_mod.AUTO_SCALE_MIN) == (0.5, 2.0, 1.1)
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(first, calls))
+    r = p(*_pair(64, 96))
+    assert r.scale == pytest.approx(expected)
+    assert len(calls) == (1 if expected == 1.0 else 2)
+    if expected != 1.0:
+        sh, sw = predict_mod.scaled_size(64, 96, expected)
+        assert calls[1] == (-(-sh // 32) * 32, -(-sw // 32) * 32)
+        np.testing.assert_allclose(r.disparity, first * 96 / sw, rtol=1e-5)
+    else:
+        np.testing.assert_allclose(r.disparity, first)
+
+
+def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(6.0, calls))
+    r = p(*_pair(64, 96))
+    # The first pass (no right view), then the left and the mirrored pair at 2x.
+    assert calls == [(64, 96), (128, 192), (128, 192)]
+    np.testing.assert_allclose(r.disparity_right, 3.0, rtol=1e-5)
+    assert r.valid[:, 3:].all() and not r.valid[:, :3].any()  # x - 3 < 0 has no match
+
+
+def test_auto_scale_stays_within_memory_and_a_fixed_one_says_so(predictor, monkeypatch):
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    h, w = 600, 800
+    usable = lambda hh, ww: predict_mod.estimate_peak_memory(hh, ww, MAX_DISP)  # noqa: E731
+    budget = usable(*predict_mod.scaled_size(h, w, 1.5)) / predict_mod._MEMORY_HEADROOM
+    monkeypatch.setattr(predict_mod, "available_memory", lambda device: budget)
+    s = p.auto_scale(np.full((h, w), 6.0, np.float32))
+    assert 1.1 <= s <= 1.5 and usable(*predict_mod.scaled_size(h, w, s)) <= budget * predict_mod._MEMORY_HEADROOM
+    fixed = StereoPredictor(predictor.model, device="cpu", scale=2.0)
+    fixed.check_memory(*predict_mod.scaled_size(h, w, 0.5))  # 400x300 at 2x is 800x600: fits
+    with pytest.raises(MemoryError, match="^at scale 2, .*downscale both images"):
+        fixed.check_memory(h, w)
+    assert p.auto_scale(np.full((4, 4), np.nan)) == 1.0

@@ -32,13 +32,13 @@ def _write_pair(left_path: Path, right_path: Path, h: int = 64, w: int = 96, see
     return left
 
 
-def _reference(left_path: Path, right_path: Path, weights=None, lr_check=False):
+def _reference(left_path: Path, right_path: Path, weights=None, lr_check=False, **kwargs):
     """What the CLI must have computed: the predictor built the way the CLI builds it (seed 0)."""
     seed_everything(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = lightstereo.StereoPredictor("lightstereo_s", weights=weights, device="cpu", max_disp=MAX_DISP,
-                                        lr_check=lr_check)
+                                        lr_check=lr_check, **kwargs)
     return p(left_path, right_path)
 
 
@@ -160,6 +160,17 @@ def test_lr_check_marks_invalid_pixels_in_both_files(tmp_path):
     assert np.array_equal(np.isinf(pfm), ~ref.valid)
     assert np.array_equal(png == 0, ~ref.valid)
     np.testing.assert_array_equal(pfm[ref.valid], ref.disparity[ref.valid])
+
+
+def test_scale_runs_the_resized_pair_and_says_so(tmp_path, capsys):
+    _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=4)
+    out = tmp_path / "out"
+    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(out), *BASE,
+                 "--scale", "1.5"]) == 0
+    assert "run at scale 1.50" in capsys.readouterr().out
+    ref = _reference(tmp_path / "l.png", tmp_path / "r.png", scale=1.5)
+    assert ref.scale == 1.5 and ref.disparity.shape == (64, 96)
+    np.testing.assert_array_equal(read_pfm(out / "l_disp.pfm"), ref.disparity)
 
 
 def test_weights_path_is_used_and_no_warning(tmp_path, capsys):
@@ -321,6 +332,9 @@ def test_bad_model_and_weights(pair, tmp_path, capsys):
     _fails(capsys, [*args, "--weights", "kitti-m"], out, r"weights tag 'kitti-m' is for lightstereo_m, "
                                                          r"not lightstereo_s")
     _fails(capsys, [*args, "--backend", "tensorrt"], out, r"unknown backend 'tensorrt'")
+    _fails(capsys, [*args, "--scale", "0"], out, r"scale must lie in \[0.125, 4\] \(or be 'auto'\), got 0")
+    _fails(capsys, [*args, "--scale", "twice"], out, r"scale must be a number or 'auto', got 'twice'")
+    _fails(capsys, [*args, "--scale", "0.25"], out, r"at scale 0.25 the 96x64 pair becomes 24x16, below the 32 px")
     _fails(capsys, [*args[:-4], "--max-disp", "50", "--device", "cpu"], out, r"max_disp must be a positive multiple of 4")
 
 
