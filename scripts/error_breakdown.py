@@ -135,6 +135,7 @@ def main(argv=None) -> int:
     ap.add_argument("--height", type=int, default=256)
     ap.add_argument("--width", type=int, default=448)
     ap.add_argument("--max-disp", type=int, default=128, help="largest disparity in the scenes")
+    ap.add_argument("--scale", default="1", help="the predictor's inference scale (default 1: the network as is)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
                          "second table with signed errors")
@@ -144,7 +145,7 @@ def main(argv=None) -> int:
     from lightstereo.predict import StereoPredictor
 
     try:
-        predictor = StereoPredictor(args.model, weights=args.weights, backend="torch")
+        predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale)
     except (FileNotFoundError, ValueError, KeyError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -51,7 +51,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --samples must be >= 1, got {args.samples}", file=sys.stderr)
         return 2
     try:
-        predictor = StereoPredictor("lightstereo_s", weights=args.weights, device="cpu")
+        predictor = StereoPredictor("lightstereo_s", weights=args.weights, device="cpu", scale=1.0)
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2

@@ -297,7 +297,7 @@ def test_model_path_pads_runs_and_crops_back(tmp_path):
                  "--no-progress"]) == 0
     saved = read_pfm(out / "p" / "000000_10.pfm")
     assert saved.shape == (40, 72)
-    direct = StereoPredictor(net, device="cpu")(left, right)  # the same weights as the checkpoint
+    direct = StereoPredictor(net, device="cpu", scale=1.0)(left, right)  # eval's default scale
     np.testing.assert_allclose(saved, direct.disparity, atol=1e-5)
     r = json.loads((out / "r.json").read_text())
     assert r["method"].startswith("lightstereo_s")

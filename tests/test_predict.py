@@ -23,7 +23,7 @@ def predictor() -> StereoPredictor:
     torch.manual_seed(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return StereoPredictor("lightstereo_s", device="cpu", max_disp=MAX_DISP)
+        return StereoPredictor("lightstereo_s", device="cpu", max_disp=MAX_DISP, scale=1.0)
 
 
 def _pair(h: int, w: int, shift: int = 4, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -234,7 +234,7 @@ def test_lr_consistency_by_hand():
 
 def test_lr_check_runs_the_mirrored_swapped_pair(predictor):
     left, right = _pair(64, 96, seed=9)
-    lr = StereoPredictor(predictor.model, device="cpu", lr_check=True)
+    lr = StereoPredictor(predictor.model, device="cpu", lr_check=True, scale=1.0)
     r = lr(left, right)
     d_mirror, _ = _by_hand(predictor.model, right[:, ::-1].copy(), left[:, ::-1].copy())
     np.testing.assert_allclose(r.disparity_right, d_mirror[:, ::-1], rtol=0, atol=1e-5)
@@ -418,11 +418,12 @@ def test_scale_1_is_the_unscaled_network_exactly(predictor):
     assert r.scale == 1.0
 
 
-@pytest.mark.parametrize("first, expected", [(6.0, 2.0), (20.0, 1.2), (23.0, 1.0)])
+@pytest.mark.parametrize("first, expected", [(6.0, 2.0), (20.0, 1.6), (30.0, 1.0)])
 def test_auto_scale_aims_the_high_disparities_at_the_target(predictor, monkeypatch, first, expected):
-    # max_disp 48, target 0.5 x 48 = 24 px: a first pass at 6 px wants 4x (capped at 2), at 20 px
-    # 1.2x, at 23 px 1.04x, which is below the 1.1 minimum: the first pass is the answer.
-    assert (predict_mod.AUTO_SCALE_TARGET, predict_mod.AUTO_SCALE_MAX, predict_mod.AUTO_SCALE_MIN) == (0.5, 2.0, 1.1)
+    # max_disp 48, target 2/3 x 48 = 32 px: a first pass at 6 px wants 5.3x (capped at 2), at 20 px
+    # 1.6x, at 30 px 1.07x, which is below the 1.1 minimum: the first pass is the answer.
+    assert (predict_mod.AUTO_SCALE_TARGET, predict_mod.AUTO_SCALE_MAX, predict_mod.AUTO_SCALE_MIN) == (2 / 3, 2.0, 1.1)
+    assert StereoPredictor(predictor.model, device="cpu").scale == "auto"  # the default
     p = StereoPredictor(predictor.model, device="cpu", scale="auto")
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(first, calls))

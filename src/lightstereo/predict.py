@@ -51,12 +51,14 @@ _FIXED_OVERHEAD = 64 * 2**20  # interpreter-side buffers, the padded inputs, the
 _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 
 # Inference scale. The network resolves disparity on a 1/4-resolution cost volume, so a small image
-# with a small disparity range gets finer matching when upsampled first. "auto" runs a first pass at
-# the input size, then upsamples so that the 99th percentile of that pass's disparity lands at
-# AUTO_SCALE_TARGET x max_disp, by at most AUTO_SCALE_MAX, and not at all below AUTO_SCALE_MIN.
+# with a small disparity range gets finer matching when upsampled first. "auto" (the default) runs a
+# first pass at the input size, then upsamples so that the 99th percentile of that pass's disparity
+# lands at AUTO_SCALE_TARGET x max_disp, by at most AUTO_SCALE_MAX, and not at all below
+# AUTO_SCALE_MIN. The target and the cap were chosen among four settings by a rule declared before
+# their figures (docs/model_card.md, "Inference scale"), on the tuning sets, not on Cones.
 SCALE_RANGE = (0.125, 4.0)
 AUTO_SCALE_QUANTILE = 99.0
-AUTO_SCALE_TARGET = 0.5
+AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
 AUTO_SCALE_MIN = 1.1
 
@@ -370,10 +372,11 @@ class StereoPredictor:
         lr_threshold: pixels.
         check_memory: estimate the peak memory before running and refuse pairs that would not fit.
         scale: resize both images by this factor for the network and bring the disparity back to the
-            input size (in input pixels); ``"auto"`` upsamples pairs whose disparities are small for
-            the network's range (a first pass at the input size decides, see ``AUTO_SCALE_*``; pairs
-            already using the range run once, unscaled). Upsampling costs about ``scale ** 2`` times
-            the time and memory.
+            input size (in input pixels); ``"auto"``, the default, upsamples pairs whose disparities
+            are small for the network's range (a first pass at the input size decides, see
+            ``AUTO_SCALE_*``; pairs already using the range run once, unscaled); 1.0 runs the network
+            on the pair as given, as the benchmarks' protocols do. Upsampling costs about
+            ``scale ** 2`` times the time and memory, plus the first pass.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -385,7 +388,7 @@ class StereoPredictor:
     def __init__(self, model: str | LightStereo = "lightstereo_s", weights: str | os.PathLike | None = None,
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
-                 scale: float | str = 1.0) -> None:
+                 scale: float | str = "auto") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights

@@ -50,10 +50,11 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="auto",
                         help="auto (the fastest installed for the device), torch, torch-compile, onnxruntime, "
                              "openvino (default: %(default)s)")
-    parser.add_argument("--scale", default="1", metavar="FACTOR|auto",
+    parser.add_argument("--scale", default="auto", metavar="FACTOR|auto",
                         help="resize each pair by FACTOR for the network (disparities come back at the input "
                              "size, in input pixels); auto upsamples pairs whose disparities are small for the "
-                             "network's range, after a first pass at the input size (default: %(default)s)")
+                             "network's range, after a first pass at the input size; 1 runs the pair as given "
+                             "(default: %(default)s)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
