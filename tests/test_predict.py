@@ -291,7 +291,7 @@ def test_weights_file_is_loaded(tmp_path, predictor):
     path = lightstereo.save_checkpoint(predictor.model, tmp_path / "s48.safetensors")
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # trained weights: no warning
-        p = StereoPredictor("lightstereo_s", weights=path, device="cpu", max_disp=MAX_DISP)
+        p = StereoPredictor("lightstereo_s", weights=path, device="cpu", max_disp=MAX_DISP, scale=1.0)
     assert not p.untrained
     left, right = _pair(64, 96)
     np.testing.assert_array_equal(p(left, right).disparity, predictor(left, right).disparity)
