@@ -447,6 +447,12 @@ def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypa
     assert calls == [(64, 96), (128, 192), (128, 192)]
     np.testing.assert_allclose(r.disparity_right, 3.0, rtol=1e-5)
     assert r.valid[:, 3:].all() and not r.valid[:, :3].any()  # x - 3 < 0 has no match
+    # A first pass that keeps scale 1 is the answer: only the mirrored pair runs after it.
+    calls.clear()
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(30.0, calls))
+    r = p(*_pair(64, 96))
+    assert r.scale == 1.0 and calls == [(64, 96), (64, 96)]
+    np.testing.assert_allclose(r.disparity_right, 30.0)
 
 
 def test_auto_scale_stays_within_memory_and_a_fixed_one_says_so(predictor, monkeypatch):

@@ -527,17 +527,16 @@ class StereoPredictor:
         h, w = _check_pair(left_rgb, right_rgb)
         if self.check_memory_enabled:
             self.check_memory(h, w)
-        if self.scale == "auto":
-            disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, 1.0, with_right=False)
+        scale = self.scale
+        if scale == "auto":
+            # The first pass decides; when it keeps scale 1 it is the answer, and only the mirrored pass
+            # of the left-right check is still to run.
+            disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             scale = self.auto_scale(disp)
-            if scale == 1.0:
-                if self.lr_check:
-                    disp_right = self._predict_at(left_rgb, right_rgb, 1.0, with_right=True)[2]
-            else:
-                disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, with_right=self.lr_check)
+        if scale == 1.0 and self.scale == "auto":
+            disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if self.lr_check else None
         else:
-            scale = self.scale
-            disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, with_right=self.lr_check)
+            disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=self.lr_check)
         valid = np.ones((h, w), dtype=bool)
         if disp_right is not None:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
@@ -563,10 +562,11 @@ class StereoPredictor:
             scale *= 0.9
         return float(scale) if scale >= AUTO_SCALE_MIN else 1.0
 
-    def _predict_at(self, left_rgb: np.ndarray, right_rgb: np.ndarray, scale: float,
-                    with_right: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
-        """Disparity, confidence and (``with_right``) the right view's disparity, with the network run on
-        the pair resized by ``scale``; all three at the input size, in input pixels."""
+    def _predict_at(self, left_rgb: np.ndarray, right_rgb: np.ndarray, scale: float, left: bool = True,
+                    right: bool = False) -> tuple[np.ndarray | None, np.ndarray | None, np.ndarray | None]:
+        """Disparity and confidence (``left``) and the right view's disparity (``right``), with the
+        network run on the pair resized by ``scale``; at the input size, in input pixels (None when
+        not asked for)."""
         h, w = left_rgb.shape[:2]
         sh, sw = scaled_size(h, w, scale)
         if min(sh, sw) < MIN_SIDE:
@@ -574,17 +574,21 @@ class StereoPredictor:
         left_s = np.clip(_resize(left_rgb, sh, sw), 0.0, 1.0)
         right_s = np.clip(_resize(right_rgb, sh, sw), 0.0, 1.0)
         left_t, right_t = self._normalise(left_s), self._normalise(right_s)
-        disp, conf = self._run_padded(left_t, right_t)
-        disp_right = None
-        if with_right:
+        disp = conf = disp_right = None
+        if left:
+            disp, conf = self._run_padded(left_t, right_t)
+        if right:
             # The mirrored pair (flip(right), flip(left)) is an ordinary left/right pair whose "left"
             # disparity is the right view's, mirrored. Flip before padding so padding stays top/right.
             d_r, _ = self._run_padded(right_t.flip(-1), left_t.flip(-1))
             disp_right = np.ascontiguousarray(d_r[:, ::-1])
         if (sh, sw) != (h, w):
             fx = np.float32(sw / w)  # the factor x coordinates, and so disparities, were stretched by
-            disp = _resize(disp, h, w, image=False) / fx
-            conf = np.clip(_resize(conf, h, w, image=False), 0.0, 1.0)
+            if disp is not None:
+                disp = _resize(disp, h, w, image=False) / fx
+                conf = np.clip(_resize(conf, h, w, image=False), 0.0, 1.0)
             if disp_right is not None:
                 disp_right = _resize(disp_right, h, w, image=False) / fx
-        return disp.astype(np.float32), conf.astype(np.float32), disp_right
+        if disp is not None:
+            disp, conf = disp.astype(np.float32), conf.astype(np.float32)
+        return disp, conf, disp_right
