@@ -124,3 +124,32 @@ def test_far_background_option():
     assert sum(d <= 8.0 for d in default_bg) < 20
     with pytest.raises(ValueError, match="far_background"):
         SyntheticStereo(2, 64, 96, 32, far_background=1.5)
+
+
+def _sample_digest(sample) -> str:
+    import hashlib
+
+    h = hashlib.sha256()
+    for key in ("left", "right", "disp", "disp_right", "occluded", "valid"):
+        h.update(np.ascontiguousarray(sample[key]).tobytes())
+    return h.hexdigest()
+
+
+# Digests of the default family as rendered at commit 524fce3, before scene families existed (numpy and
+# OpenCV of the project's environment). A change here means the default scenes, which the shipped
+# weights were trained on, are no longer those of earlier releases.
+_DEFAULT_DIGESTS = {
+    (7, 0.0, (25, 70)): ["15721984f01f898d1129e2ff10bc3b1b94071fcf7de4c7a7ac1dfc223903f163",
+                         "679aa24302c62358caa19a302ac07821bd8a36a118f605a8e632ca1b580934f2",
+                         "01d3cedea561072b10f61dd75df32df982392132e3f7b120714dc40c487f2727"],
+    (7, 0.5, (5, 20)): ["c931f167cb85787e948ef60774c07b74178879f405fbece384712ef1bb12455a",
+                        "6ba9fa918a6fb821f8d01378935b574023d4a7ea8101e9b9a2963686756eb9ed",
+                        "151fb55053432a946e745d6b94c9de63522eec95d8d446738c21500e582a8f36"],
+}
+
+
+@pytest.mark.parametrize("key", list(_DEFAULT_DIGESTS))
+def test_default_scenes_are_byte_identical_to_earlier_releases(key):
+    seed, far_background, num_objects = key
+    ds = SyntheticStereo(3, 64, 96, 32, seed=seed, far_background=far_background, num_objects=num_objects)
+    assert [_sample_digest(ds[i]) for i in range(3)] == _DEFAULT_DIGESTS[key]
