@@ -9,6 +9,8 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
+from .layers import DepthwiseConv2d
+
 
 class InvertedResidual(nn.Module):
     """MobileNetV2 block: 1x1 expand -> ReLU6 -> 3x3 depthwise -> ReLU6 -> 1x1 linear project."""
@@ -22,7 +24,7 @@ class InvertedResidual(nn.Module):
         self.pwconv = nn.Sequential(
             nn.Conv2d(in_channels, hidden, 1, 1, 0, bias=False), nn.BatchNorm2d(hidden), nn.ReLU6(inplace=True))
         self.dwconv = nn.Sequential(
-            nn.Conv2d(hidden, hidden, 3, stride, 1, groups=hidden, bias=False), nn.BatchNorm2d(hidden),
+            DepthwiseConv2d(hidden, 3, stride, 1, bias=False), nn.BatchNorm2d(hidden),
             nn.ReLU6(inplace=True))
         # "pwliner" (sic) is the authors' name for the linear projection; kept for checkpoint parity.
         self.pwliner = nn.Sequential(nn.Conv2d(hidden, out_channels, 1, 1, 0, bias=False), nn.BatchNorm2d(out_channels))
@@ -43,12 +45,12 @@ class MSCA(nn.Module):
         super().__init__()
         dim = cost_channels
         self.conv0 = nn.Conv2d(feature_channels, dim, 1)
-        self.conv0_1 = nn.Conv2d(dim, dim, (1, 7), padding=(0, 3), groups=dim)
-        self.conv0_2 = nn.Conv2d(dim, dim, (7, 1), padding=(3, 0), groups=dim)
-        self.conv1_1 = nn.Conv2d(dim, dim, (1, 11), padding=(0, 5), groups=dim)
-        self.conv1_2 = nn.Conv2d(dim, dim, (11, 1), padding=(5, 0), groups=dim)
-        self.conv2_1 = nn.Conv2d(dim, dim, (1, 21), padding=(0, 10), groups=dim)
-        self.conv2_2 = nn.Conv2d(dim, dim, (21, 1), padding=(10, 0), groups=dim)
+        self.conv0_1 = DepthwiseConv2d(dim, (1, 7), padding=(0, 3))
+        self.conv0_2 = DepthwiseConv2d(dim, (7, 1), padding=(3, 0))
+        self.conv1_1 = DepthwiseConv2d(dim, (1, 11), padding=(0, 5))
+        self.conv1_2 = DepthwiseConv2d(dim, (11, 1), padding=(5, 0))
+        self.conv2_1 = DepthwiseConv2d(dim, (1, 21), padding=(0, 10))
+        self.conv2_2 = DepthwiseConv2d(dim, (21, 1), padding=(10, 0))
         self.conv3 = nn.Conv2d(dim, dim, 1)
 
     def forward(self, cost: torch.Tensor, features: torch.Tensor) -> torch.Tensor:

@@ -14,6 +14,45 @@ ActFactory = Callable[[], nn.Module] | None
 NormFactory = Callable[[int], nn.Module] | None
 
 
+# oneDNN's bf16 depthwise kernel for narrow layers ("brdgmm", picked on AVX-512 / AMX CPUs) never
+# returns from its JIT code generation for fewer than 24 channels in channels-last: seen on an Intel
+# Sapphire Rapids with torch 2.15 for a 1x21 depthwise conv with 8, 12 or 16 channels, which is MSCA's
+# widest strip at max_disp 32-92 (max_disp / 4 cost channels). 24 channels and more, fp32, and the
+# contiguous layout all return at once.
+BF16_DEPTHWISE_MIN_CHANNELS = 24
+
+
+def _cpu_bf16_active(x: torch.Tensor) -> bool:
+    """Whether a convolution of ``x`` would run in bf16 on the CPU (a bf16 tensor, or bf16 autocast)."""
+    if x.device.type != "cpu":
+        return False
+    if x.dtype == torch.bfloat16:
+        return True
+    return torch.is_autocast_enabled("cpu") and torch.get_autocast_dtype("cpu") == torch.bfloat16
+
+
+class DepthwiseConv2d(nn.Conv2d):
+    """A depthwise ``Conv2d`` (``groups == in_channels``) that never meets oneDNN's narrow bf16 kernel.
+
+    On the CPU under bf16 (autocast or bf16 weights) a layer with fewer than
+    :data:`BF16_DEPTHWISE_MIN_CHANNELS` channels runs in float32 in the contiguous layout, and its output
+    is cast back to bf16, as the bf16 kernel would have returned it; every other case is a plain
+    ``Conv2d``. Its parameters and state-dict keys are those of ``nn.Conv2d``.
+    """
+
+    def __init__(self, channels: int, kernel_size, stride=1, padding=0, bias: bool = True) -> None:
+        super().__init__(channels, channels, kernel_size, stride, padding, groups=channels, bias=bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.in_channels >= BF16_DEPTHWISE_MIN_CHANNELS or not _cpu_bf16_active(x):
+            return super().forward(x)
+        bias = None if self.bias is None else self.bias.float()
+        with torch.autocast("cpu", enabled=False):
+            out = self._conv_forward(x.float().contiguous(), self.weight.float(), bias)
+        layout = torch.channels_last if x.is_contiguous(memory_format=torch.channels_last) else torch.contiguous_format
+        return out.to(torch.bfloat16).contiguous(memory_format=layout)
+
+
 def leaky_relu_02() -> nn.Module:
     return nn.LeakyReLU(negative_slope=0.2, inplace=True)
 
