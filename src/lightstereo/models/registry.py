@@ -9,6 +9,8 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from .errors import CheckpointError
+
 PACKAGE_WEIGHTS = Path(__file__).resolve().parent.parent / "weights"
 HF_REPO = "XiandaGuo/OpenStereo"
 
@@ -79,7 +81,7 @@ def resolve_weights(weights: str | os.PathLike, model: str | None) -> Path:
     Raises:
         FileNotFoundError: neither an existing file nor a known tag.
         WeightsNotAvailable: a known tag whose file cannot be fetched (with what to do instead).
-        lightstereo.models.weights.CheckpointError: a tag registered for another variant.
+        CheckpointError: a tag registered for another variant.
     """
     p = Path(weights)
     if p.is_file():
@@ -91,8 +93,6 @@ def resolve_weights(weights: str | os.PathLike, model: str | None) -> Path:
         raise FileNotFoundError(f"unknown weights {str(weights)!r}: not a file, and not a known tag "
                                 f"({', '.join(sorted(_WEIGHTS))})")
     if model is not None and entry.model != model:
-        from .weights import CheckpointError
-
         raise CheckpointError(f"weights tag {entry.tag!r} is for {entry.model}, not {model}")
     if not entry.hub:
         path = PACKAGE_WEIGHTS / entry.filename

@@ -25,13 +25,10 @@ from types import SimpleNamespace
 import torch
 
 from ..utils import atomic_path
+from .errors import CheckpointError
 from .lightstereo import LightStereo, LightStereoConfig, model_config
 
 FORMAT_VERSION = "1"
-
-
-class CheckpointError(ValueError):
-    """A weights file that is unreadable, or does not fit the network it is loaded into."""
 
 
 # --------------------------------------------------------------------------------------- reading
