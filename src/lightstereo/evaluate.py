@@ -85,6 +85,12 @@ PROTOCOLS: dict[str, Protocol] = {p.name: p for p in (
     Protocol("eth3d", "bad1", ("noc", "all"), None, "per_image_mean",
              "ETH3D two-view: bad-1 (error > 1 px) on non-occluded pixels, averaged over images",
              default_split="train"),
+    Protocol("drivingstereo", "d1", ("all",), None, "pooled",
+             "DrivingStereo (half-size images): D1-all (error > 3 px and > 5 % of gt) on all pixels with "
+             "LiDAR-derived ground truth, pooled over all pixels as KITTI", default_split="test"),
+    Protocol("folder", "epe", ("all",), None, "per_image_mean",
+             "your own folder: EPE, D1 and bad-N on every pixel with ground truth (disp/ or depth/, within "
+             "mask/ when given), averaged over images", default_split="all"),
     Protocol("synthetic", "epe", ("all", "noc"), None, "per_image_mean",
              "lightstereo synthetic scenes (held-out seed): EPE and bad-2 on all pixels with ground truth, "
              "averaged over images", default_split="test"),

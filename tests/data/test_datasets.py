@@ -492,7 +492,8 @@ def test_build_dataset(tmp_path):
     make_kitti(tmp_path, ds.KITTI2015)
     data = ds.build_dataset("KITTI2015", tmp_path, "train", use_noc=True)
     assert isinstance(data, ds.KITTI2015) and data.nonocc and len(data) == 2
-    assert set(ds.DATASET_NAMES) == {"sceneflow", "kitti2012", "kitti2015", "middlebury2014", "eth3d", "synthetic"}
+    assert set(ds.DATASET_NAMES) == {"sceneflow", "kitti2012", "kitti2015", "middlebury2014", "eth3d", "drivingstereo",
+                                     "folder", "synthetic"}
     with pytest.raises(ValueError, match="unknown dataset 'sintel'"):
         ds.build_dataset("sintel", tmp_path)
     with pytest.raises(ValueError, match="needs a root folder"):

@@ -19,7 +19,8 @@ _SPECIFIC = {
     "pass_name": ("pass_name", ("sceneflow",)),
     "resolution": ("resolution", ("middlebury2014",)),
     "nonocc": ("nonocc", ("kitti2012", "kitti2015", "middlebury2014", "eth3d", "synthetic")),
-    "file_list": ("file_list", ("sceneflow", "kitti2012", "kitti2015", "middlebury2014", "eth3d")),
+    "file_list": ("file_list", ("sceneflow", "kitti2012", "kitti2015", "middlebury2014", "eth3d", "drivingstereo",
+                                "folder")),
 }
 
 
@@ -34,6 +35,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resolution", choices=("Q", "H", "F"), help="middlebury2014: MiddEval3 resolution")
     parser.add_argument("--nonocc", action="store_true", default=None,
                         help="count only non-occluded pixels as valid (where the benchmark has masks)")
+    parser.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
+                        help="a keyword argument of the dataset class, value parsed as YAML (repeatable), as in "
+                             "lightstereo eval; e.g. for folder: --data-option focal=721.5 --data-option baseline=0.54")
     parser.add_argument("--limit", type=int, default=0, help="load only the first N pairs (default: all)")
     parser.add_argument("--max-problems", type=int, default=10, help="list at most this many problems (default 10)")
 
@@ -50,6 +54,12 @@ def _dataset_kwargs(args: argparse.Namespace) -> dict:
         if option == "subsets":
             value = tuple(s.strip() for s in value.split(",") if s.strip())
         kwargs[keyword] = value
+    from .evaluate import parse_data_options
+
+    for key, value in parse_data_options(getattr(args, "data_option", [])).items():
+        if key in kwargs or key == "strict":
+            raise ValueError(f"--data-option {key} repeats an option set otherwise")
+        kwargs[key] = value
     if args.dataset != "synthetic":
         kwargs["strict"] = False  # collect every scanning problem instead of stopping at the first
     return kwargs
@@ -69,7 +79,10 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("--limit must be >= 0 and --max-problems >= 1")
     if args.dataset != "synthetic" and not args.root:
         raise ValueError(f"--dataset {args.dataset} needs --root DIR")
-    dataset = build_dataset(args.dataset, args.root, args.split, **_dataset_kwargs(args))
+    try:
+        dataset = build_dataset(args.dataset, args.root, args.split, **_dataset_kwargs(args))
+    except TypeError as exc:  # an option the dataset class does not take
+        raise ValueError(f"{args.dataset}: bad --data-option ({exc})") from None
     problems = [str(p) for p in getattr(dataset, "problems", [])]
     total = len(dataset)
     count = min(total, args.limit) if args.limit else total

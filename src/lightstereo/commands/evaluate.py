@@ -15,12 +15,14 @@ KITTI_DATASETS = ("kitti2012", "kitti2015")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", required=True,
-                        help="sceneflow, kitti2012, kitti2015, middlebury2014, eth3d or synthetic")
+                        help="sceneflow, kitti2012, kitti2015, middlebury2014, eth3d, drivingstereo, folder (your own "
+                             "pairs, see README) or synthetic")
     parser.add_argument("--root", default=None, help="the dataset's root folder (not needed for synthetic)")
     parser.add_argument("--split", default=None,
                         help="train or test (default: the dataset protocol's, e.g. test for SceneFlow)")
     parser.add_argument("--protocol", default=None,
-                        help="scoring protocol: sceneflow, kitti2015, kitti2012, middlebury2014, eth3d, synthetic "
+                        help="scoring protocol: sceneflow, kitti2015, kitti2012, middlebury2014, eth3d, drivingstereo, "
+                             "folder, synthetic "
                              "(default: the dataset's own)")
     parser.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
                         help="a keyword argument of the dataset class, value parsed as YAML (repeatable), e.g. "

@@ -11,10 +11,13 @@ _LAZY = {
     # io
     "read_pfm": "io", "write_pfm": "io", "read_kitti_disparity": "io", "write_kitti_disparity": "io",
     "read_image": "io", "read_middlebury_calib": "io", "read_kitti_calib": "io", "Calibration": "io",
+    "read_disparity_map": "io", "read_depth_map": "io", "disparity_from_depth": "io",
     # datasets
     "SceneFlow": "datasets", "KITTI2012": "datasets", "KITTI2015": "datasets", "Middlebury2014": "datasets",
     "ETH3D": "datasets", "StereoDataset": "datasets", "build_dataset": "datasets", "DATASET_NAMES": "datasets",
-    "stereo_collate": "datasets",
+    "stereo_collate": "datasets", "StereoFolder": "datasets", "DrivingStereo": "datasets",
+    # mixing
+    "WeightedMixture": "mixing", "mixture_order": "mixing",
     # synthetic
     "SyntheticStereo": "synthetic",
 }

@@ -18,7 +18,10 @@ from ..utils import atomic_path
 
 __all__ = [
     "Calibration",
+    "disparity_from_depth",
     "read_calib",
+    "read_depth_map",
+    "read_disparity_map",
     "read_image",
     "read_kitti_calib",
     "read_kitti_disparity",
@@ -33,6 +36,8 @@ PathLike = str | os.PathLike
 
 # KITTI stores disparity as uint16 = round(d * 256), 0 meaning "no ground truth".
 KITTI_DISP_SCALE = 256.0
+# 16-bit depth PNGs (Kinect, RealSense, most depth sensors' tools) hold millimetres.
+DEPTH_PNG_SCALE = 1000.0
 
 _WHITESPACE = b" \t\r\n"
 
@@ -492,3 +497,107 @@ def read_calib(path: PathLike) -> Calibration:
     if re.search(r"^\s*(P_rect_02|P2)\s*:", text, flags=re.MULTILINE):
         return read_kitti_calib(path)
     raise ValueError(f"{path}: unrecognised calibration file (no Middlebury cam0= line, no KITTI P2:/P_rect_02: line)")
+
+
+# ------------------------------------------------------------------------- generic ground-truth maps
+
+
+def _read_map(path: Path, png_scale: float, what: str) -> np.ndarray:
+    """A single-channel float32 map from ``.pfm``, ``.npy`` or a 16-bit ``.png`` divided by ``png_scale``."""
+    suffix = path.suffix.lower()
+    if suffix == ".pfm":
+        arr = read_pfm(path)
+        if arr.ndim == 3:  # a colour PFM holding the map in its first channel
+            arr = arr[:, :, 0]
+    elif suffix == ".npy":
+        if not path.is_file():
+            raise FileNotFoundError(f"no such file: {path}")
+        try:
+            arr = np.load(path, allow_pickle=False)
+        except (ValueError, OSError, EOFError) as exc:
+            raise ValueError(f"{path}: not a readable .npy array ({exc})") from None
+        if arr.ndim == 3 and arr.shape[2] == 1:
+            arr = arr[:, :, 0]
+        if arr.ndim != 2 or not (np.issubdtype(arr.dtype, np.floating) or np.issubdtype(arr.dtype, np.integer)):
+            raise ValueError(f"{path}: a {what} .npy must be a 2-D real array, got shape {arr.shape} "
+                             f"dtype {arr.dtype}")
+    elif suffix == ".png":
+        img = read_image(path)
+        if img.ndim != 2 or img.dtype != np.uint16:
+            kind = f"{img.dtype} with {1 if img.ndim == 2 else img.shape[2]} channel(s)"
+            raise ValueError(f"{path}: a {what} PNG must be 16-bit single-channel, got {kind}")
+        arr = img.astype(np.float32) / np.float32(png_scale)
+    else:
+        raise ValueError(f"{path}: unknown {what} format {path.suffix!r} (expected .pfm, .npy or 16-bit .png)")
+    return np.ascontiguousarray(arr, dtype=np.float32)
+
+
+def read_disparity_map(path: PathLike, png_scale: float = KITTI_DISP_SCALE) -> tuple[np.ndarray, np.ndarray]:
+    """Read a disparity map in any of the formats users keep them in.
+
+    Args:
+        path: ``.pfm`` (pixels), ``.npy`` (a 2-D array in pixels) or 16-bit ``.png`` holding
+            ``disparity * png_scale``.
+        png_scale: PNG code values per pixel of disparity (256, KITTI's, by default).
+
+    Returns:
+        ``(disp, valid)``: float32 ``[H, W]`` pixels, 0 wherever ``valid`` is False, and bool ``[H, W]``,
+        True where the file holds a finite value > 0 (0, ``inf`` and NaN mean unknown).
+
+    Raises:
+        FileNotFoundError: the file does not exist.
+        ValueError: unknown suffix, unreadable file, or a PNG that is not 16-bit single-channel.
+    """
+    if not png_scale > 0:
+        raise ValueError(f"read_disparity_map: png_scale must be > 0, got {png_scale}")
+    disp = _read_map(Path(path), png_scale, "disparity")
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(disp) & (disp > 0)
+    return np.where(valid, disp, np.float32(0)).astype(np.float32), valid
+
+
+def read_depth_map(path: PathLike, png_scale: float = DEPTH_PNG_SCALE) -> tuple[np.ndarray, np.ndarray]:
+    """Read a depth map: ``.npy`` or ``.pfm`` in metres, or a 16-bit ``.png`` in ``1 / png_scale`` metres.
+
+    Args:
+        path: the depth file.
+        png_scale: PNG code values per metre (1000, millimetres, by default).
+
+    Returns:
+        ``(depth, valid)``: float32 ``[H, W]`` metres, 0 wherever ``valid`` is False, and bool ``[H, W]``,
+        True where the depth is finite and > 0.
+
+    Raises:
+        FileNotFoundError, ValueError: as :func:`read_disparity_map`.
+    """
+    if not png_scale > 0:
+        raise ValueError(f"read_depth_map: png_scale must be > 0, got {png_scale}")
+    depth = _read_map(Path(path), png_scale, "depth")
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(depth) & (depth > 0)
+    return np.where(valid, depth, np.float32(0)).astype(np.float32), valid
+
+
+def disparity_from_depth(depth: np.ndarray, valid: np.ndarray, focal_px: float, baseline_m: float,
+                         doffs: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Disparity ``d = focal_px * baseline_m / depth - doffs``, the inverse of
+    :meth:`Calibration.depth_from_disparity`.
+
+    Args:
+        depth: ``[H, W]`` depth in metres.
+        valid: bool ``[H, W]``, where ``depth`` is known.
+        focal_px: rectified focal length, pixels.
+        baseline_m: distance between the camera centres, metres.
+        doffs: x-difference of the principal points (Middlebury's ``doffs``), pixels.
+
+    Returns:
+        ``(disp, valid)``: float32 pixels (0 where invalid) and bool, valid where the depth was and the
+        disparity is finite and > 0.
+    """
+    if not (focal_px > 0 and baseline_m > 0):
+        raise ValueError(f"disparity_from_depth: focal ({focal_px} px) and baseline ({baseline_m} m) must be > 0")
+    z = np.asarray(depth, dtype=np.float64)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        disp = np.where(valid, float(focal_px) * float(baseline_m) / z - float(doffs), 0.0)
+        ok = np.asarray(valid, bool) & np.isfinite(disp) & (disp > 0)
+    return np.where(ok, disp, 0.0).astype(np.float32), ok
