@@ -328,3 +328,23 @@ def test_drivingstereo_release_layout(tmp_path, capsys):
         ds.DrivingStereo(tmp_path, "snowy")
     with pytest.raises(FileNotFoundError, match="expected folder not found"):
         ds.DrivingStereo(tmp_path, "rainy")
+
+
+def test_middlebury_reader_takes_the_2021_scenes(tmp_path):
+    rng = np.random.default_rng(8)
+    written = {}
+    for scene in ("artroom1", "chess2"):
+        d = (rng.random((H, W)) * 30 + 1).astype(np.float32)
+        d[0, 0] = np.inf
+        io.write_image(tmp_path / scene / "im0.png", rgb(rng))
+        io.write_image(tmp_path / scene / "im1.png", rgb(rng))
+        io.write_pfm(tmp_path / scene / "disp0.pfm", d)
+        io.write_pfm(tmp_path / scene / "disp1.pfm", d + 1)
+        written[scene] = d
+    (tmp_path / "ambient").mkdir()  # the 2021 download's other folders hold no disp0.pfm: skipped
+    data = ds.Middlebury2014(tmp_path, with_calib=False)
+    assert [data.files(i).name for i in range(len(data))] == ["artroom1", "chess2"]
+    s = data[1]
+    np.testing.assert_array_equal(s["disp"], np.where(np.isfinite(written["chess2"]), written["chess2"], 0))
+    assert not s["valid"][0, 0] and s["valid"].sum() == H * W - 1
+    np.testing.assert_array_equal(s["disp_right"][1:], written["chess2"][1:] + 1)

@@ -554,12 +554,14 @@ class Middlebury2014(_SceneFolders):
         trainingQ/Adirondack/calib.txt        cam0, cam1, doffs, baseline (mm), width, height, ndisp
         testQ/Australia/im0.png, im1.png, calib.txt        no ground truth
 
-    Full 2014 scenes tree (training split only)::
+    Full 2014 scenes tree, or the 2021 scenes (``data/`` of the 2021 download), training split only::
 
-        Adirondack-perfect/im0.png, im1.png, disp0.pfm, disp1.pfm, calib.txt
+        Adirondack-perfect/im0.png, im1.png, disp0.pfm, disp1.pfm, calib.txt      (2014)
+        artroom1/im0.png, im1.png, disp0.pfm, disp1.pfm, calib.txt                (2021)
 
-    The layout is detected; the full layout takes the ``-perfect`` scenes (rectified exactly) and gives
-    ``disp_right`` from ``disp1.pfm``. Names are the scene folder names.
+    The layout is detected; the full 2014 layout takes the ``-perfect`` scenes (rectified exactly), the
+    2021 layout every folder with ``im0.png`` and ``disp0.pfm``; both give ``disp_right`` from
+    ``disp1.pfm``. Names are the scene folder names.
 
     Args:
         root: the folder described above.
@@ -590,12 +592,17 @@ class Middlebury2014(_SceneFolders):
                 gt = base / folder if self.split == "train" else None
                 return self._scene_pairs(base / folder, gt, "disp0GT.pfm")
         perfect = sorted(p for p in self.root.glob("*-perfect") if p.is_dir())
-        if perfect:
+        # The 2021 scenes share the full 2014 layout, without the -perfect suffix (one rectification each).
+        scenes_2021 = sorted(p for p in self.root.iterdir() if p.is_dir() and (p / "disp0.pfm").is_file()
+                             and (p / "im0.png").is_file() and not p.name.endswith("-imperfect"))
+        scenes = perfect or scenes_2021
+        if scenes:
             if self.split != "train":
-                raise ValueError(f"Middlebury2014: the full 2014 scenes layout in {self.root} has no test split")
-            return [self._derive(s / "im0.png", s / "im1.png", s / "disp0.pfm") for s in perfect]
-        raise FileNotFoundError(f"Middlebury2014: neither {self.root / folder} (MiddEval3) nor "
-                                f"<scene>-perfect folders (full 2014 scenes) found in {self.root}")
+                raise ValueError(f"Middlebury2014: the full scenes layout in {self.root} has no test split")
+            return [self._derive(s / "im0.png", s / "im1.png", s / "disp0.pfm") for s in scenes]
+        raise FileNotFoundError(f"Middlebury2014: neither {self.root / folder} (MiddEval3) nor scene folders "
+                                f"with im0.png and disp0.pfm (<scene>-perfect of 2014, or the 2021 scenes) "
+                                f"found in {self.root}")
 
 
 class ETH3D(_SceneFolders):
