@@ -153,3 +153,143 @@ def test_default_scenes_are_byte_identical_to_earlier_releases(key):
     seed, far_background, num_objects = key
     ds = SyntheticStereo(3, 64, 96, 32, seed=seed, far_background=far_background, num_objects=num_objects)
     assert [_sample_digest(ds[i]) for i in range(3)] == _DEFAULT_DIGESTS[key]
+
+
+# ------------------------------------------------------------------------------ scene families
+
+from lightstereo.data.synthetic import (KITTI_WIDTH, LAYOUTS, Camera, Face,  # noqa: E402
+                                        driving_scene, faces_to_layers, room_scene)
+
+_FAMILY_SCENES = {"driving": driving_scene, "room": room_scene}
+
+
+@pytest.mark.parametrize("family,seed", [("driving", 0), ("driving", 1), ("room", 0), ("room", 1)])
+def test_family_right_view_warped_by_gt_reproduces_left(family, seed):
+    h, w, max_disp = 96, 160, 48
+    layers, _ = _FAMILY_SCENES[family](np.random.default_rng(seed), h, w, max_disp)
+    out = render(_coordinate_textures(layers), h, w)
+    disp, occ = out["disp"], out["occluded"]
+    assert np.isfinite(disp).all() and disp.min() >= 0.25 and disp.max() <= max_disp - 1
+    warped = _warp_right_to_left(out["right"], disp)
+    xr = np.arange(w)[None, :] - disp
+    x0 = np.clip(np.floor(xr).astype(int), 0, w - 1)
+    x1 = np.clip(x0 + 1, 0, w - 1)
+    rows = np.arange(h)[:, None]
+    layer_left = out["left"][..., 2]
+    same = (out["right"][rows, x0, 2] == layer_left) & (out["right"][rows, x1, 2] == layer_left)
+    check = ~occ & same & (xr >= 0) & (xr <= w - 1)
+    assert check.mean() > 0.5
+    x_err = np.abs(warped[..., 0] - out["left"][..., 0])[check]
+    y_err = np.abs(warped[..., 1] - out["left"][..., 1])[check]
+    assert x_err.max() < 0.1 and np.median(x_err) < 0.03 and y_err.max() < 1e-3
+    # The two views' z-buffers agree: a visible left pixel's match sees the same disparity in the right
+    # view; an occluded one's match sees something nearer (boundary pixels aside).
+    nearest = np.clip(np.rint(xr).astype(int), 0, w - 1)
+    inside = (xr >= 0.5) & (xr <= w - 1.5)
+    d_right = out["disp_right"][rows, nearest]
+    vis, hid = ~occ & inside, occ & inside
+    assert (np.abs(d_right - disp) < 0.5)[vis].mean() > 0.97
+    if hid.sum() > 20:
+        assert (d_right > disp + 0.01)[hid].mean() > 0.7  # thin occluders' nearest pixel can miss them
+    np.testing.assert_array_equal(occ[~inside & (xr < 0)], True)
+
+
+def test_faces_project_to_the_planes_disparity_and_exact_occlusion():
+    # A wall at 5 m and a square at 5/3 m seen by f = 100 px, baseline 0.5 m: disparities 10 and 30 px,
+    # the square spanning x in (100.5, 139.5), y in (20.5, 59.5): the hand-made scene of the test above.
+    cam = Camera(f=100.0, cx=80.0, cy=40.0, baseline=0.5)
+
+    def quad(x0, x1, y0, y1, z):
+        pts = [(x0, y0), (x1, y0), (x1, y1), (x0, y1)]
+        return np.array([[(x - cam.cx) * z / cam.f, (y - cam.cy) * z / cam.f, z] for x, y in pts])
+
+    flat = np.zeros((4, 4, 3), np.float32)
+    wall = Face(quad(-40, 320, -30, 110, 5.0), flat, 1.0)
+    square = Face(quad(100.5, 139.5, 20.5, 59.5, 5.0 / 3.0), flat, 1.0)
+    layers = faces_to_layers([wall, square], cam, 80, 200, 64)
+    assert [round(layer.d0, 9) for layer in layers] == [10.0, 30.0]
+    assert all(abs(layer.gx) < 1e-12 and abs(layer.gy) < 1e-12 for layer in layers)
+    out = render(layers, 80, 200)
+    expected = np.zeros((80, 200), bool)
+    expected[:, :10] = True
+    expected[21:60, 81:101] = True
+    np.testing.assert_array_equal(out["occluded"], expected)
+    np.testing.assert_allclose(out["disp"][21:60, 101:140], 30.0, rtol=1e-6)
+    # A plane slanted in depth (x = 2 m, a wall beside the road): d = B / 2 m * (x - cx), linear in x.
+    side = Face(np.array([[2.0, -1.0, 3.0], [2.0, -1.0, 30.0], [2.0, 1.0, 30.0], [2.0, 1.0, 3.0]]), flat, 1.0)
+    (layer,) = faces_to_layers([side], cam, 80, 200, 64)
+    assert layer.gx == pytest.approx(0.25) and layer.gy == pytest.approx(0.0, abs=1e-12)
+    assert float(layer.disparity(np.array([120.0]), np.array([40.0]))[0]) == pytest.approx(0.25 * 40)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_driving_road_disparity_is_linear_in_the_row_and_kitti_sized(seed):
+    h, w, max_disp = 96, 160, 64
+    layers, cam = driving_scene(np.random.default_rng(seed), h, w, max_disp)
+    out = render(_coordinate_textures(layers), h, w)
+    road = out["left"][..., 2] == 1  # layer 0 is the sky, layer 1 the road
+    ys, xs = np.nonzero(road)
+    assert ys.size > 0.2 * h * w and (ys > cam.cy).all()
+    slope = float(layers[1].gy)
+    expected = np.clip(slope * (ys - cam.cy), 0.25, max_disp - 1)
+    np.testing.assert_allclose(out["disp"][ys, xs], expected, rtol=1e-5, atol=1e-4)
+    assert layers[1].gx == pytest.approx(0.0, abs=1e-12)
+    # The bottom row is at 150-200 px scaled from a KITTI-wide frame.
+    bottom = slope * (h - cam.cy)
+    assert 150 * w / KITTI_WIDTH - 1e-6 <= bottom <= 200 * w / KITTI_WIDTH + 1e-6
+    # The sky sits at 0.25 px and a far background below 2 px shows somewhere above the horizon.
+    assert layers[0].d0 == 0.25
+    assert (out["disp"][: int(cam.cy)] <= 2.0).mean() > 0.02
+
+
+def test_families_are_deterministic_and_mixed_by_ratio():
+    for family in ("driving", "room"):
+        a = SyntheticStereo(3, 48, 80, 32, seed=4, layout=family)
+        b = SyntheticStereo(3, 48, 80, 32, seed=4, layout=family)
+        s = a[1]
+        for key in ("left", "right", "disp", "occluded"):
+            np.testing.assert_array_equal(s[key], b[1][key])
+        assert not np.array_equal(s["disp"], a[2]["disp"])
+        assert s["name"] == f"synthetic_{family}_4_000001"
+        assert s["disp"].min() >= 0.25 and s["disp"].max() <= 31
+    ratios = {"default": 0.4, "driving": 0.35, "room": 0.25}
+    mixed = SyntheticStereo(2000, 48, 80, 32, seed=9, layout=ratios)
+    families = [mixed.family(i) for i in range(2000)]
+    assert families == [SyntheticStereo(2000, 48, 80, 32, seed=9, layout=ratios).family(i) for i in range(2000)]
+    for name, share in ratios.items():
+        assert abs(families.count(name) / 2000 - share) < 0.04, (name, families.count(name))
+    # A mixed dataset's default samples are the default family's samples of the same index.
+    plain = SyntheticStereo(2000, 48, 80, 32, seed=9)
+    i = families.index("default")
+    np.testing.assert_array_equal(mixed[i]["left"], plain[i]["left"])
+    j = families.index("room")
+    np.testing.assert_array_equal(mixed[j]["disp"], SyntheticStereo(2000, 48, 80, 32, seed=9, layout="room")[j]["disp"])
+    assert SyntheticStereo(5, 48, 80, 32, layout={"room": 2.0, "driving": 0}).layout_weights == {"room": 1.0}
+
+
+def test_photometric_effects_leave_the_ground_truth_alone():
+    # Driving samples get exposure differences and glare, room samples a grey-level share: the geometry
+    # is the scene function's own.
+    for family, fn in _FAMILY_SCENES.items():
+        ds = SyntheticStereo(12, 48, 80, 32, seed=2, layout=family)
+        for i in (0, 1):
+            layers, _ = fn(np.random.default_rng([2, i]), 48, 80, 32.0)
+            np.testing.assert_array_equal(ds[i]["disp"], render(layers, 48, 80)["disp"])
+    rooms = SyntheticStereo(12, 48, 80, 32, seed=2, layout="room")
+    grey = [bool((s["left"][..., 0] == s["left"][..., 1]).all() and (s["right"][..., 1] == s["right"][..., 2]).all())
+            for s in (rooms[i] for i in range(12))]
+    assert 0 < sum(grey) < 12
+
+
+def test_layout_errors():
+    assert LAYOUTS == ("default", "driving", "room")
+    with pytest.raises(ValueError, match="unknown synthetic layout 'forest'"):
+        SyntheticStereo(2, 48, 80, 32, layout="forest")
+    with pytest.raises(ValueError, match="unknown synthetic layout 'sea'"):
+        SyntheticStereo(2, 48, 80, 32, layout={"default": 1.0, "sea": 1.0})
+    with pytest.raises(ValueError, match="non-negative with a positive sum"):
+        SyntheticStereo(2, 48, 80, 32, layout={"default": -1.0, "room": 2.0})
+    with pytest.raises(ValueError, match="non-negative with a positive sum"):
+        SyntheticStereo(2, 48, 80, 32, layout={"room": 0.0})
+    with pytest.raises(ValueError, match="family name or a mapping"):
+        SyntheticStereo(2, 48, 80, 32, layout=3)

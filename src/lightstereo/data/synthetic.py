@@ -403,6 +403,626 @@ def render(layers: list[Layer], height: int, width: int) -> dict[str, np.ndarray
     return {"left": left, "right": right, "disp": disp, "disp_right": zr.astype(np.float32), "occluded": occluded}
 
 
+# ------------------------------------------------------------------------- perspective scene families
+#
+# The driving and room families are built from planar convex polygons in camera coordinates (metres;
+# x right, y down, z forward), projected by a pinhole camera. A plane n.P = h seen by a rectified pair of
+# baseline B has disparity d(x, y) = B / h * (n_x (x - cx) + n_y (y - cy) + n_z f): affine in (x, y), so each
+# polygon is one Layer with a slanted-plane disparity and the renderer's exact right view and occlusion
+# mask carry over unchanged. Textures are painted in plane coordinates (perspective-correct), then stored
+# in left-image coordinates like every other layer.
+
+LAYOUTS = ("default", "driving", "room")
+KITTI_WIDTH = 1242  # the driving family's ground disparity is quoted for a frame this wide
+MAX_SLOPE_X = 0.8  # dd/dx above this would fold the right view (and near 1 the surface is edge-on to it)
+
+
+@dataclass
+class Camera:
+    """A rectified pinhole pair: focal length and principal point in pixels, baseline in metres."""
+
+    f: float
+    cx: float
+    cy: float
+    baseline: float = 1.0
+
+    def project(self, points: np.ndarray) -> np.ndarray:
+        """``[N, 3]`` camera-frame points (z > 0) to ``[N, 2]`` left-image pixels."""
+        return np.stack([self.cx + self.f * points[:, 0] / points[:, 2],
+                         self.cy + self.f * points[:, 1] / points[:, 2]], axis=1)
+
+
+@dataclass
+class Face:
+    """A planar convex polygon in camera coordinates and how to paint it.
+
+    ``corners`` is ``[N, 3]`` in order around the polygon; the texture's axes run along
+    ``corners[1] - corners[0]`` and ``corners[-1] - corners[0]``, ``texel`` metres per texture pixel.
+    """
+
+    corners: np.ndarray
+    texture: np.ndarray  # float32 [h, w, 3], plane coordinates
+    texel: float
+    light: tuple | None = None  # (position [3], strength, ambient): smooth point-light shading
+    origin: np.ndarray | None = None  # texture origin on the plane; None: corners[0]
+
+    def plane(self) -> tuple[np.ndarray, float]:
+        """Unit normal ``n`` and offset ``h > 0`` with ``n . P = h`` on the face."""
+        c = self.corners
+        n = np.cross(c[1] - c[0], c[-1] - c[0])
+        n = n / max(float(np.linalg.norm(n)), 1e-12)
+        h = float(n @ c[0])
+        return (n, h) if h >= 0 else (-n, -h)
+
+
+def _clip_polygon(points: np.ndarray, axis_value, keep_above: bool, axis: int) -> np.ndarray:
+    """Sutherland-Hodgman: the part of a convex polygon with ``p[axis] >= v`` (or ``<=``)."""
+    out = []
+    n = len(points)
+    for i in range(n):
+        p, q = points[i], points[(i + 1) % n]
+        sp = (p[axis] - axis_value) if keep_above else (axis_value - p[axis])
+        sq = (q[axis] - axis_value) if keep_above else (axis_value - q[axis])
+        if sp >= 0:
+            out.append(p)
+        if (sp >= 0) != (sq >= 0):
+            out.append(p + (q - p) * (sp / (sp - sq)))
+    return np.array(out, dtype=np.float64).reshape(-1, points.shape[1])
+
+
+def _convex_polygon_shape(points: np.ndarray) -> Shape:
+    """A ``polygon`` Shape (half-planes around the centroid) for convex ``[N, 2]`` image points."""
+    c = points.mean(axis=0)
+    halfplanes = []
+    for i in range(len(points)):
+        p, q = points[i], points[(i + 1) % len(points)]
+        e = q - p
+        length = float(np.hypot(*e))
+        if length < 1e-9:
+            continue
+        nx, ny = e[1] / length, -e[0] / length
+        off = nx * (p[0] - c[0]) + ny * (p[1] - c[1])
+        if off < 0:  # make the normal point away from the centroid
+            nx, ny, off = -nx, -ny, -off
+        halfplanes.append((float(nx), float(ny), float(off)))
+    r = float(np.hypot(*(points - c).T).max())
+    return Shape("polygon", float(c[0]), float(c[1]), 0.0, {"r": r, "halfplanes": halfplanes})
+
+
+def _face_image_polygon(face: Face, cam: Camera, height: int, width_ext: int,
+                        z_near: float) -> np.ndarray | None:
+    poly = _clip_polygon(face.corners, z_near, True, 2)
+    if len(poly) < 3:
+        return None
+    pts = cam.project(poly)
+    for axis, lo, hi in ((0, -2.0, width_ext + 2.0), (1, -1.0, height + 1.0)):
+        pts = _clip_polygon(pts, lo, True, axis)
+        if len(pts) < 3:
+            return None
+        pts = _clip_polygon(pts, hi, False, axis)
+        if len(pts) < 3:
+            return None
+    return pts
+
+
+def _face_disparity_coefficients(face: Face, cam: Camera) -> tuple[float, float, float] | None:
+    """``(d at (cx, cy), dd/dx, dd/dy)`` of the face's plane, or None when it is edge-on."""
+    n, h = face.plane()
+    if h < 1e-6:
+        return None
+    b = cam.baseline
+    return b * cam.f * n[2] / h, b * n[0] / h, b * n[1] / h
+
+
+def _paint_face(face: Face, cam: Camera, x0: int, y0: int, x1: int, y1: int) -> np.ndarray:
+    """The face's texture resampled on the left-image pixel grid of its box (perspective-correct)."""
+    n, h = face.plane()
+    xs = (np.arange(x0, x1, dtype=np.float64) - cam.cx) / cam.f
+    ys = (np.arange(y0, y1, dtype=np.float64) - cam.cy) / cam.f
+    rx, ry = np.meshgrid(xs, ys)
+    denom = n[0] * rx + n[1] * ry + n[2]
+    depth = h / np.maximum(denom, 1e-3)  # z of the ray's hit; pixels beyond the plane's horizon are never shown
+    depth = np.minimum(depth, 1e4)
+    pts = np.stack([rx * depth, ry * depth, depth], axis=-1)
+    origin = face.corners[0] if face.origin is None else face.origin
+    ax_s = face.corners[1] - origin
+    ax_t = face.corners[-1] - origin
+    ax_s = ax_s / np.linalg.norm(ax_s)
+    ax_t = ax_t - ax_s * (ax_t @ ax_s)
+    ax_t = ax_t / np.linalg.norm(ax_t)
+    rel = pts - origin
+    th, tw = face.texture.shape[:2]
+    s = np.clip(rel @ ax_s / face.texel, -tw, 2 * tw).astype(np.float32)
+    t = np.clip(rel @ ax_t / face.texel, -th, 2 * th).astype(np.float32)
+    sharp = cv2.remap(face.texture, s, t, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+    # Far away one pixel spans many texels: blend towards a blurred copy there (a crude mip-map).
+    footprint = (depth / cam.f / face.texel).astype(np.float32)
+    blurred_tex = cv2.GaussianBlur(face.texture, (0, 0), 2.5)
+    blurred = cv2.remap(blurred_tex, s, t, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT_101)
+    w = np.clip((footprint - 1.0) / 3.0, 0.0, 1.0)[..., None]
+    tex = sharp * (1 - w) + blurred * w
+    if face.light is not None:
+        pos, strength, ambient = face.light
+        to_light = np.asarray(pos, np.float64) - pts
+        dist = np.linalg.norm(to_light, axis=-1)
+        # Lambert with inverse-square fall-off, the normal turned towards the camera.
+        lambert = np.clip(-(to_light @ n) / np.maximum(dist, 1e-3), 0, 1) / np.maximum(dist * dist, 0.25)
+        tex = tex * np.minimum(ambient + strength * lambert, 1.6)[..., None].astype(np.float32)
+    tex = cv2.GaussianBlur(np.ascontiguousarray(tex, dtype=np.float32), (0, 0), 0.6)
+    return np.clip(tex, 0, 255).astype(np.float32)
+
+
+def faces_to_layers(faces: list[Face], cam: Camera, height: int, width: int, max_disp: float,
+                    z_near: float = 0.2) -> list[Layer]:
+    """One Layer per face that is in front of the camera, inside the view and not edge-on.
+
+    Faces whose plane has ``dd/dx >= MAX_SLOPE_X`` (nearly edge-on to the right camera) are dropped.
+    """
+    width_ext = width + int(max_disp) + 2
+    layers = []
+    for face in faces:
+        coeffs = _face_disparity_coefficients(face, cam)
+        if coeffs is None or coeffs[1] >= MAX_SLOPE_X:
+            continue
+        pts = _face_image_polygon(face, cam, height, width_ext, z_near)
+        if pts is None:
+            continue
+        x0 = int(max(-2, math.floor(pts[:, 0].min()) - 1))
+        x1 = int(min(width_ext + 2, math.ceil(pts[:, 0].max()) + 2))
+        y0 = int(max(0, math.floor(pts[:, 1].min()) - 1))
+        y1 = int(min(height, math.ceil(pts[:, 1].max()) + 2))
+        if x1 - x0 < 2 or y1 - y0 < 1:
+            continue
+        d0, gx, gy = coeffs
+        layers.append(Layer(_convex_polygon_shape(pts), float(d0), float(gx), float(gy), 0.0, 0.0, cam.cx, cam.cy,
+                            0.25, max_disp - 1.0, _paint_face(face, cam, x0, y0, x1, y1), x0, y0, x1, y1))
+    return layers
+
+
+def _view_polygon(face: Face, cam: Camera, height: int, width: int, z_near: float) -> np.ndarray | None:
+    """The face's polygon in the left image, clipped to the image rectangle (None when outside)."""
+    pts = _clip_polygon(face.corners, z_near, True, 2)
+    if len(pts) < 3:
+        return None
+    pts = cam.project(pts)
+    for axis, hi in ((0, float(width)), (1, float(height))):
+        pts = _clip_polygon(pts, 0.0, True, axis)
+        if len(pts) < 3:
+            return None
+        pts = _clip_polygon(pts, hi, False, axis)
+        if len(pts) < 3:
+            return None
+    return pts
+
+
+def _polygon_area(pts: np.ndarray) -> float:
+    x, y = pts[:, 0], pts[:, 1]
+    return 0.5 * abs(float(x @ np.roll(y, -1) - y @ np.roll(x, -1)))
+
+
+def _rect(origin, along, up, width: float, height: float) -> np.ndarray:
+    """Corners of the rectangle ``origin + s along + t up``, s in [0, width], t in [0, height]."""
+    o, a, u = (np.asarray(v, np.float64) for v in (origin, along, up))
+    return np.array([o, o + width * a, o + width * a + height * u, o + height * u])
+
+
+def _box_faces(rng: np.random.Generator, centre, size, yaw: float, texture_fn, texel: float,
+               light=None) -> list[Face]:
+    """The faces of a box (centre of its base, size (w, h, l) in metres, yaw about the vertical)
+    that face the camera at the origin (back faces are culled: they are never visible)."""
+    w, h, l = size
+    c, s = math.cos(yaw), math.sin(yaw)
+    ex = np.array([c, 0.0, -s]) * w / 2
+    ez = np.array([s, 0.0, c]) * l / 2
+    up = np.array([0.0, -h, 0.0])
+    base = np.asarray(centre, np.float64)
+    faces = []
+    # (a corner of the face, its two edge vectors); the outward normal is checked against the camera.
+    candidates = [
+        (base - ex - ez, 2 * ex, up, -ez),  # rear (towards -z before yaw)
+        (base - ex + ez, 2 * ex, up, ez),  # front
+        (base - ex - ez, 2 * ez, up, -ex),  # left side
+        (base + ex - ez, 2 * ez, up, ex),  # right side
+        (base - ex - ez + up, 2 * ex, 2 * ez, up),  # top
+    ]
+    for corner, a, b, outward in candidates:
+        centre_face = corner + a / 2 + b / 2
+        if float(outward @ (-centre_face)) <= 0:  # faces away from the camera
+            continue
+        la, lb = float(np.linalg.norm(a)), float(np.linalg.norm(b))
+        corners = np.array([corner, corner + a, corner + a + b, corner + b])
+        faces.append(Face(corners, texture_fn(rng, max(2, int(lb / texel)), max(2, int(la / texel))), texel, light))
+    return faces
+
+
+def _plane_texture(rng: np.random.Generator, width_m: float, height_m: float, max_texels: int = 160_000,
+                   min_texel: float = 0.01, allow_flat: bool = True) -> tuple[np.ndarray, float]:
+    """A generic texture (see :func:`make_texture`) for a surface of this size, and its metres per texel."""
+    texel = max(min_texel, math.sqrt(width_m * height_m / max_texels))
+    tw, th = max(2, int(math.ceil(width_m / texel))), max(2, int(math.ceil(height_m / texel)))
+    return make_texture(rng, th, tw, allow_flat=allow_flat), texel
+
+
+def _weak_texture(rng: np.random.Generator, h: int, w: int, grey: bool = False) -> np.ndarray:
+    """A nearly uniform paint or plaster: one colour, faint fractal noise, a few stains."""
+    base = rng.uniform(120, 245) * np.ones(3, np.float32) if grey or rng.random() < 0.5 else rng.uniform(60, 240, 3)
+    tex = np.broadcast_to(base.astype(np.float32), (h, w, 3)).copy()
+    amp = rng.uniform(0.5, 6.0)
+    tex += amp * _fractal_noise(rng, h, w)[..., None]
+    tex += rng.normal(0, rng.uniform(0.3, 2.0), (h, w, 1)).astype(np.float32)
+    return np.clip(tex, 0, 255).astype(np.float32)
+
+
+def _asphalt(rng: np.random.Generator, width_m: float, length_m: float, texel: float,
+             lane_x: list[float], dashed: list[bool], shadows: list[tuple[float, float, float, float]]) -> np.ndarray:
+    """Road surface in plane coordinates (s: lateral from the left edge, t: forward), in [0, 255]."""
+    tw, th = max(2, int(width_m / texel)), max(2, int(length_m / texel))
+    grey = rng.uniform(55, 140)
+    tint = np.array([1.0, 1.0, 1.0]) + rng.uniform(-0.06, 0.06, 3)
+    tex = grey + rng.uniform(2, 12) * _fractal_noise(rng, th, tw)
+    tex += rng.normal(0, rng.uniform(1, 5), (th, tw))  # aggregate grain
+    tex = np.repeat(tex[..., None], 3, axis=2) * tint
+    s = (np.arange(tw) + 0.5) * texel
+    t = (np.arange(th) + 0.5) * texel
+    paint = rng.uniform(170, 235)
+    period, dash = rng.uniform(8, 15), rng.uniform(2, 4)
+    phase = rng.uniform(0, period)
+    for x, is_dashed in zip(lane_x, dashed):
+        width = rng.uniform(0.1, 0.2)
+        cols = np.abs(s - x) < width / 2
+        rows = ((t + phase) % period < dash) if is_dashed else np.ones(th, bool)
+        wear = 0.75 + 0.25 * rng.random()
+        tex[np.ix_(rows, cols)] = tex[np.ix_(rows, cols)] * (1 - wear) + paint * wear
+    # Soft shadows of what stands beside the road (trees, buildings) and under vehicles.
+    light = np.ones((th, tw), np.float32)
+    if rng.random() < 0.6:
+        blotch = _fractal_noise(rng, th, tw)
+        light *= np.where(blotch > rng.uniform(0.0, 0.6), rng.uniform(0.4, 0.7), 1.0).astype(np.float32)
+    for s0, s1, t0, t1 in shadows:
+        i0, i1 = max(0, int(t0 / texel)), min(th, int(t1 / texel) + 1)
+        j0, j1 = max(0, int(s0 / texel)), min(tw, int(s1 / texel) + 1)
+        light[i0:i1, j0:j1] *= rng.uniform(0.3, 0.55)
+    light = cv2.GaussianBlur(light, (0, 0), max(0.5, 0.15 / texel))
+    return np.clip(tex * light[..., None], 0, 255).astype(np.float32)
+
+
+def _windows(rng: np.random.Generator, tex: np.ndarray, texel: float) -> np.ndarray:
+    """Darken a grid of windows into a facade texture (rows of floors, columns of bays)."""
+    th, tw = tex.shape[:2]
+    floor_h, bay_w = rng.uniform(2.8, 3.6) / texel, rng.uniform(1.8, 4.0) / texel
+    win_h, win_w = floor_h * rng.uniform(0.35, 0.6), bay_w * rng.uniform(0.3, 0.7)
+    yy, xx = np.mgrid[0:th, 0:tw].astype(np.float32)
+    inside = ((yy % floor_h) > (floor_h - win_h) / 2) & ((yy % floor_h) < (floor_h + win_h) / 2)
+    inside &= ((xx % bay_w) > (bay_w - win_w) / 2) & ((xx % bay_w) < (bay_w + win_w) / 2)
+    glass = rng.uniform(20, 90, 3).astype(np.float32)
+    out = tex.copy()
+    out[inside] = out[inside] * 0.25 + glass * 0.75
+    return out
+
+
+def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: float) -> tuple[list[Layer], Camera]:
+    """A street seen from a car: road, sky, facades and fences, vehicles, poles, trees and wires.
+
+    The camera looks along the road with no roll, so the road's disparity is ``B / h_cam * (y - cy)``:
+    linear in the row below the horizon and constant along it. The baseline is set so that the bottom
+    row reaches 150-200 px on a frame ``KITTI_WIDTH`` pixels wide, scaled to ``width`` (and clamped to
+    ``max_disp - 1`` like every layer).
+    """
+    cam = Camera(f=width * rng.uniform(0.5, 0.75), cx=width * rng.uniform(0.4, 0.6), cy=height * rng.uniform(0.28, 0.48))
+    cam_h = rng.uniform(1.3, 1.9)
+    bottom = rng.uniform(150, 200) * width / KITTI_WIDTH
+    cam.baseline = bottom * cam_h / (height - cam.cy)
+    light = None
+    faces: list[Face] = []
+    # The road, with lanes; the camera drives in one of them.
+    lane_w = rng.uniform(2.8, 3.7)
+    n_lanes = int(rng.integers(1, 5))
+    ego_lane = int(rng.integers(0, n_lanes))
+    road_left = -(ego_lane + rng.uniform(0.3, 0.7)) * lane_w
+    road_right = road_left + n_lanes * lane_w
+    ground_half = 20.0  # painted half-width and length in metres; beyond, the texture repeats by reflection
+    ground_texel = rng.uniform(0.05, 0.09)
+    ground_len = 60.0
+    lane_x = [road_left + k * lane_w + ground_half for k in range(n_lanes + 1)]
+    dashed = [0 < k < n_lanes for k in range(n_lanes + 1)]
+    shadows: list[tuple[float, float, float, float]] = []
+    objects: list[tuple] = []  # (kind, centre, size, yaw)
+    for _ in range(int(rng.integers(0, 9))):  # vehicles in lanes or parked at the kerb
+        z = float(np.exp(rng.uniform(np.log(4.0), np.log(70.0))))
+        truck = rng.random() < 0.15
+        w, h, l = (rng.uniform(2.3, 2.6), rng.uniform(2.8, 3.8), rng.uniform(6, 10)) if truck else \
+            (rng.uniform(1.6, 2.0), rng.uniform(1.35, 1.9), rng.uniform(3.8, 5.0))
+        if rng.random() < 0.7:
+            x = road_left + (int(rng.integers(0, n_lanes)) + 0.5) * lane_w + rng.uniform(-0.4, 0.4)
+        else:
+            x = (road_left - w / 2 - 0.2) if rng.random() < 0.5 else (road_right + w / 2 + 0.2)
+        if abs(x) < w / 2 + 0.3 and z < 8:  # not on the bonnet
+            continue
+        objects.append(("vehicle", (x, cam_h, z + l / 2), (w, h, l), rng.uniform(-0.08, 0.08)))
+        shadows.append((x - w / 2 - 0.3 + ground_half, x + w / 2 + 0.3 + ground_half, z - 0.2, z + l + 0.3))
+    # Side of the road: fences, facades, poles and trees.
+    for side in (-1, 1):
+        edge = road_left if side < 0 else road_right
+        kerb = edge + side * rng.uniform(1.5, 4.0)
+        if rng.random() < 0.4:  # a fence or a low wall along the kerb
+            z0 = rng.uniform(0.5, 15)
+            fence_h = rng.uniform(0.6, 1.6)
+            tex, texel = _plane_texture(rng, 60.0, fence_h, max_texels=60_000, allow_flat=False)
+            faces.append(Face(_rect((kerb, cam_h, z0), (0, 0, 1), (0, -1, 0), 60.0, fence_h), tex, texel, light))
+        z = rng.uniform(0.5, 12)
+        while z < 150 and rng.random() < 0.93:  # a row of buildings with gaps and set-backs
+            length = rng.uniform(8, 40)
+            bh = rng.uniform(3, 25)
+            x = kerb + side * rng.uniform(0.5, 6)
+            tex, texel = _plane_texture(rng, length, bh, max_texels=80_000, allow_flat=False)
+            if rng.random() < 0.7:
+                tex = _windows(rng, tex, texel)
+            faces.append(Face(_rect((x, cam_h, z), (0, 0, 1), (0, -1, 0), length, bh), tex, texel, light))
+            depth = rng.uniform(5, 15)  # the end wall facing the camera
+            tex, texel = _plane_texture(rng, depth, bh, max_texels=30_000, allow_flat=False)
+            faces.append(Face(_rect((x, cam_h, z), (side, 0, 0), (0, -1, 0), depth, bh), tex, texel, light))
+            z += length + (rng.uniform(0, 12) if rng.random() < 0.5 else 0.0)
+        pole_z = float(rng.uniform(3, 20))
+        pole_tops = []
+        while pole_z < 90:
+            if rng.random() < 0.7:
+                ph = rng.uniform(4, 9)
+                objects.append(("pole", (kerb - side * rng.uniform(0.2, 1.0), cam_h, pole_z), (rng.uniform(0.12, 0.3), ph, 0.2), 0.0))
+                pole_tops.append((objects[-1][1][0], cam_h - ph + 0.3, pole_z))
+            elif rng.random() < 0.6:
+                objects.append(("tree", (kerb - side * rng.uniform(0.3, 1.5), cam_h, pole_z), (rng.uniform(0.2, 0.5), rng.uniform(2, 4), 0.3), 0.0))
+            pole_z += rng.uniform(8, 35)
+        for (xa, ya, za), (xb, yb, zb) in zip(pole_tops[:-1], pole_tops[1:]):  # wires between poles
+            thick = max(0.02, 1.3 * zb / cam.f)
+            a = np.array([xa, ya, za])
+            b = np.array([xb, yb, zb])
+            faces.append(Face(np.array([a, b, b + [0, thick, 0], a + [0, thick, 0]]),
+                              np.full((2, 2, 3), rng.uniform(10, 60), np.float32), 1.0, None))
+    for _ in range(int(rng.integers(0, 3))):  # wires across the road
+        z = rng.uniform(8, 60)
+        y = cam_h - rng.uniform(5, 9)
+        thick = max(0.02, 1.3 * z / cam.f)
+        faces.append(Face(_rect((-40, y, z), (1, 0, rng.uniform(-0.05, 0.05)), (0, 1, 0), 80.0, thick),
+                          np.full((2, 2, 3), rng.uniform(10, 60), np.float32), 1.0, None))
+    canopies = []
+    for kind, centre, size, yaw in objects:
+        if kind == "vehicle":
+            colour = rng.uniform(20, 230, 3).astype(np.float32)
+
+            def body(r, h, w, colour=colour):
+                tex = colour * (1 + 0.08 * _fractal_noise(r, h, w)[..., None])
+                tex[-max(1, int(h * r.uniform(0.25, 0.45))):] *= r.uniform(0.2, 0.5)  # windows on top (rows run upwards)
+                return np.clip(tex, 0, 255).astype(np.float32)
+
+            faces += _box_faces(rng, centre, size, yaw, body, 0.04, light)
+        elif kind == "pole":
+            faces += _box_faces(rng, centre, size, 0.0,
+                                lambda r, h, w: make_texture(r, h, w), 0.03, light)
+        else:  # a trunk and a canopy (a blob, fronto-parallel at the trunk's depth)
+            faces += _box_faces(rng, centre, size, 0.0, lambda r, h, w: make_texture(r, h, w), 0.03, light)
+            canopies.append((centre, rng.uniform(1.5, 3.5), size[1]))
+    # Far background: a skyline standing on the road at 0.5-2 px, then the sky at 0.25 px.
+    z_sky = cam.f * cam.baseline / rng.uniform(0.5, 2.0)
+    x = -z_sky * (cam.cx + 10) / cam.f
+    x_end = z_sky * (width + max_disp + 10 - cam.cx) / cam.f
+    while x < x_end:
+        wdt = rng.uniform(0.05, 0.25) * z_sky
+        bh = rng.uniform(0.0, 0.15) * z_sky
+        tex, texel = _plane_texture(rng, wdt, max(bh, 1.0), max_texels=20_000)
+        faces.append(Face(_rect((x, cam_h, z_sky), (1, 0, 0), (0, -1, 0), wdt * 1.01, cam_h + bh), tex, texel, None))
+        x += wdt
+    layers = []
+    sky = _sky_texture(rng, height, width + int(max_disp) + 6)
+    width_ext = width + int(max_disp) + 2
+    layers.append(Layer(Shape("all", width_ext / 2, height / 2, 0.0, {}), 0.25, 0.0, 0.0, 0.0, 0.0, width_ext / 2,
+                        height / 2, 0.25, max_disp - 1.0, sky, -2, 0, width_ext + 2, height))
+    road_tex = _asphalt(rng, 2 * ground_half, ground_len, ground_texel, lane_x, dashed, shadows)
+    z_far = 1.5 * z_sky  # the road runs on behind the skyline, so no sky shows below the horizon
+    faces.insert(0, Face(_rect((-3 * z_far, cam_h, 0.0), (1, 0, 0), (0, 0, 1), 6 * z_far, z_far),
+                         road_tex, ground_texel, None, origin=np.array([-ground_half, cam_h, 0.0])))
+    layers += faces_to_layers(faces, cam, height, width, max_disp)
+    for (x, y, z), radius, trunk_h in canopies:
+        centre = cam.project(np.array([[x, y - trunk_h - radius * 0.6, z]]))[0]
+        r_px = radius * cam.f / z
+        shape = Shape("blob", float(centre[0]), float(centre[1]), rng.uniform(0, np.pi),
+                      {"r": r_px, "k": [3, 5, 7], "amp": list(rng.uniform(0.05, 0.18, 3)),
+                       "phase": list(rng.uniform(0, 2 * np.pi, 3))})
+        d = cam.f * cam.baseline / z
+        layer = _make_layer(rng, shape, d, max_disp, height, width_ext, slope=0.0, curv=0.0)
+        if layer is not None:
+            green = np.array([rng.uniform(20, 90), rng.uniform(60, 150), rng.uniform(10, 70)], np.float32)
+            leaf = _fractal_noise(rng, *layer.texture.shape[:2])[..., None]
+            layer.texture = np.clip(green * (1 + 0.6 * leaf), 0, 255).astype(np.float32)
+            layers.append(layer)
+    return layers, cam
+
+
+def _sky_texture(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
+    top = np.array([rng.uniform(60, 150), rng.uniform(110, 190), rng.uniform(180, 255)], np.float32)
+    if rng.random() < 0.35:  # overcast
+        top = np.full(3, rng.uniform(150, 240), np.float32)
+    bottom = np.clip(top + rng.uniform(20, 70), 0, 255)
+    t = np.linspace(0, 1, h, dtype=np.float32)[:, None, None]
+    tex = top * (1 - t) + bottom * t
+    clouds = _fractal_noise(rng, h, w)[..., None]
+    tex = tex + rng.uniform(0, 40) * np.clip(clouds, 0, None)
+    return np.clip(np.broadcast_to(tex, (h, w, 3)), 0, 255).astype(np.float32)
+
+
+def room_scene(rng: np.random.Generator, height: int, width: int, max_disp: float) -> tuple[list[Layer], Camera]:
+    """A room: floor, walls and ceiling of a box (Manhattan layout), doors with frames, box furniture.
+
+    Surfaces are mostly large and weakly textured (paint, plaster) under a smooth point light. The
+    baseline is chosen so that the nearest visible point reaches 30-95 % of ``max_disp`` while no
+    surface comes near edge-on to the right camera.
+    """
+    cam = Camera(f=width * rng.uniform(0.45, 0.85), cx=width * rng.uniform(0.42, 0.58), cy=height * rng.uniform(0.42, 0.58))
+    grey_walls = rng.random() < 0.3
+    room_w, room_d, room_h = rng.uniform(2.5, 7.0), rng.uniform(3.0, 9.0), rng.uniform(2.3, 3.2)
+    cam_y = rng.uniform(0.3, 1.7)  # camera height above the floor
+    left = -rng.uniform(0.5, room_w - 0.8)
+    right = left + room_w
+    back = rng.uniform(1.5, room_d)
+    front = back - room_d
+    floor_y, ceil_y = cam_y, cam_y - room_h  # y points down
+    yaw, pitch = rng.uniform(-0.6, 0.6), rng.uniform(-0.3, 0.15)
+    cyaw, syaw, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+    rot = np.array([[1, 0, 0], [0, cp, -sp], [0, sp, cp]]) @ np.array([[cyaw, 0, -syaw], [0, 1, 0], [syaw, 0, cyaw]])
+    lamp = np.array([rng.uniform(left, right), ceil_y + 0.2, rng.uniform(front, back)])
+    # Strength in units of the lamp's distance to the camera squared: about unit brightness around it.
+    light = (rot @ lamp, rng.uniform(0.3, 1.0) * float(lamp @ lamp), rng.uniform(0.35, 0.8))
+    world: list[tuple[np.ndarray, callable, float]] = []  # (corners in room coordinates, texture maker, texel)
+
+    def weak(r, h, w):
+        return _weak_texture(r, h, w, grey=grey_walls)
+
+    def floor_tex(r, h, w):
+        if r.random() < 0.5:
+            return _weak_texture(r, h, w)
+        return make_texture(r, h, w)
+
+    m = 0.05  # faces overlap by this much at the room's edges, so that no pixel falls between two
+    xs, ys, zs = (left - m, right + m), (ceil_y - m, floor_y + m), (front - m, back + m)
+    room = [
+        (_rect((xs[0], floor_y, zs[0]), (1, 0, 0), (0, 0, 1), xs[1] - xs[0], zs[1] - zs[0]), floor_tex, 0.02),
+        (_rect((xs[0], ceil_y, zs[0]), (1, 0, 0), (0, 0, 1), xs[1] - xs[0], zs[1] - zs[0]), weak, 0.04),
+        (_rect((xs[0], floor_y, back), (1, 0, 0), (0, -1, 0), xs[1] - xs[0], ys[1] - ys[0]), weak, 0.03),
+        (_rect((xs[0], floor_y, front), (1, 0, 0), (0, -1, 0), xs[1] - xs[0], ys[1] - ys[0]), weak, 0.03),
+        (_rect((left, floor_y, zs[0]), (0, 0, 1), (0, -1, 0), zs[1] - zs[0], ys[1] - ys[0]), weak, 0.03),
+        (_rect((right, floor_y, zs[0]), (0, 0, 1), (0, -1, 0), zs[1] - zs[0], ys[1] - ys[0]), weak, 0.03),
+    ]
+    world += room
+    walls = [  # (origin at floor level, along, inward normal, length)
+        (np.array([left, floor_y, back]), np.array([1.0, 0, 0]), np.array([0, 0, -1.0]), room_w),
+        (np.array([left, floor_y, front]), np.array([0, 0, 1.0]), np.array([1.0, 0, 0]), room_d),
+        (np.array([right, floor_y, back]), np.array([0, 0, -1.0]), np.array([-1.0, 0, 0]), room_d),
+        (np.array([right, floor_y, front]), np.array([-1.0, 0, 0]), np.array([0, 0, 1.0]), room_w),
+    ]
+    up = np.array([0, -1.0, 0])
+    for _ in range(int(rng.integers(0, 3))):  # doors: a leaf (closed, or open into the room) in a frame
+        o, a, n_in, length = walls[int(rng.integers(len(walls)))]
+        dw, dh = rng.uniform(0.75, 1.0), rng.uniform(1.95, 2.15)
+        if length < dw + 0.5:
+            continue
+        s0 = rng.uniform(0.2, length - dw - 0.2)
+        fw, proud = rng.uniform(0.05, 0.1), rng.uniform(0.01, 0.03)
+        frame = lambda r, h, w: _weak_texture(r, h, w, grey=grey_walls) * np.float32(r.uniform(0.8, 1.05))
+        base = o + s0 * a
+        for corner, along, w_, h_ in ((base - fw * a, a, fw, dh + fw), (base + dw * a, a, fw, dh + fw),
+                                      (base + dh * up, a, dw, fw)):
+            world.append((_rect(corner + proud * n_in, along, up, w_, h_), frame, 0.01))
+        opening = rng.uniform(0.0, 1.4) if rng.random() < 0.6 else 0.0
+        if opening > 0:  # the doorway shows a dark room behind it
+            dark = lambda r, h, w: _weak_texture(r, h, w) * np.float32(r.uniform(0.15, 0.4))
+            world.append((_rect(base + 0.003 * n_in, a, up, dw, dh), dark, 0.03))
+        leaf_dir = a * math.cos(opening) + n_in * math.sin(opening)
+        leaf_tex = weak if rng.random() < 0.5 else (lambda r, h, w: make_texture(r, h, w, allow_flat=False))
+        world.append((_rect(base + 0.006 * n_in, leaf_dir, up, dw, dh), leaf_tex, 0.01))
+    for _ in range(int(rng.integers(0, 3))):  # pictures and posters
+        o, a, n_in, length = walls[int(rng.integers(len(walls)))]
+        pw, ph = rng.uniform(0.3, 1.2), rng.uniform(0.3, 1.0)
+        if length < pw + 0.2:
+            continue
+        corner = o + rng.uniform(0.1, length - pw - 0.1) * a + rng.uniform(0.9, 1.6) * up + 0.01 * n_in
+        world.append((_rect(corner, a, up, pw, ph), lambda r, h, w: make_texture(r, h, w, allow_flat=False), 0.004))
+    boxes = []
+    for _ in range(int(rng.integers(1, 7))):  # furniture: cupboards, beds, tables, shelves as boxes
+        w, h, l = rng.uniform(0.3, 2.0), rng.uniform(0.3, 2.0), rng.uniform(0.3, 1.2)
+        along_wall = rng.random() < 0.6
+        byaw = float(rng.choice([0.0, np.pi / 2])) if along_wall else rng.uniform(0, np.pi)
+        x = rng.uniform(left + 0.3, right - 0.3)
+        z = rng.uniform(front + 0.3, back - 0.3)
+        if along_wall:
+            z = back - l / 2 - 0.02 if rng.random() < 0.5 else z
+        if abs(x) < max(w, l) / 2 + 0.3 and abs(z) < max(w, l) / 2 + 0.3:  # the camera would be inside
+            continue
+        boxes.append(((x, floor_y, z), (w, h, l), byaw))
+    faces: list[Face] = []
+    tex_rng = rng
+    for corners, maker, texel in world:
+        cam_corners = corners @ rot.T
+        la = float(np.linalg.norm(corners[1] - corners[0]))
+        lb = float(np.linalg.norm(corners[-1] - corners[0]))
+        n_tex = (la / texel) * (lb / texel)
+        texel = max(texel, math.sqrt(la * lb / 200_000)) if n_tex > 200_000 else texel
+        faces.append(Face(cam_corners, maker(tex_rng, max(2, int(lb / texel) + 1), max(2, int(la / texel) + 1)),
+                          texel, light))
+    for centre, size, byaw in boxes:
+        furniture = weak if rng.random() < 0.5 else (lambda r, h, w: make_texture(r, h, w))
+        texel = max(0.01, max(size) / 300)
+        # The camera sits at the origin of the room's axes too, so back faces are culled there, then rotated.
+        for face in _box_faces(rng, centre, size, byaw, furniture, texel, light):
+            face.corners = face.corners @ rot.T
+            faces.append(face)
+    # Baseline: the nearest visible point at 30-95 % of the range, and no large surface near edge-on to
+    # the right camera (small ones that would be, slivers seen at grazing angles, are dropped instead).
+    max_d1, max_gx1 = 1e-6, 1e-6
+    for face in faces:
+        coeffs = _face_disparity_coefficients(face, cam)
+        pts = _view_polygon(face, cam, height, width, 0.05) if coeffs is not None else None
+        if pts is None:
+            continue
+        d = coeffs[0] + coeffs[1] * (pts[:, 0] - cam.cx) + coeffs[2] * (pts[:, 1] - cam.cy)
+        max_d1 = max(max_d1, float(d.max()))
+        if _polygon_area(pts) > 0.02 * height * width:
+            max_gx1 = max(max_gx1, coeffs[1])
+    target = rng.uniform(0.3, 0.95) * (max_disp - 1.0)
+    cam.baseline = min(target / max_d1, 0.7 / max_gx1)
+    width_ext = width + int(max_disp) + 2
+    backdrop = Layer(Shape("all", width_ext / 2, height / 2, 0.0, {}), 0.25, 0.0, 0.0, 0.0, 0.0, width_ext / 2,
+                     height / 2, 0.25, max_disp - 1.0, np.zeros((height, width_ext + 4, 3), np.float32), -2, 0,
+                     width_ext + 2, height)
+    return [backdrop] + faces_to_layers(faces, cam, height, width, max_disp, z_near=0.05), cam
+
+
+ROOM_GREY_SHARE = 0.35  # room samples rendered in grey levels (both views), as a monochrome camera sees
+_FAMILY_STREAM = 0x1A4007  # third seed word of the stream that picks each sample's family
+
+
+def _layout_weights(layout) -> dict[str, float]:
+    """``layout`` as normalised ``{family: weight}`` (positive weights only, in ``LAYOUTS`` order)."""
+    if isinstance(layout, str):
+        if layout not in LAYOUTS:
+            raise ValueError(f"unknown synthetic layout {layout!r} (known: {', '.join(LAYOUTS)})")
+        return {layout: 1.0}
+    if not hasattr(layout, "items"):
+        raise ValueError(f"layout must be a family name or a mapping of families to weights, got {layout!r}")
+    unknown = sorted(set(layout) - set(LAYOUTS))
+    if unknown:
+        raise ValueError(f"unknown synthetic layout {unknown[0]!r} (known: {', '.join(LAYOUTS)})")
+    weights = {k: float(layout[k]) for k in LAYOUTS if k in layout}
+    if any(not math.isfinite(w) or w < 0 for w in weights.values()) or sum(weights.values()) <= 0:
+        raise ValueError(f"layout weights must be non-negative with a positive sum, got {dict(layout)}")
+    total = sum(weights.values())
+    return {k: w / total for k, w in weights.items() if w > 0}
+
+
+def _grey(img: np.ndarray) -> np.ndarray:
+    luma = img @ np.array([0.299, 0.587, 0.114], np.float32)
+    return np.repeat(luma[..., None], 3, axis=2).astype(np.float32)
+
+
+def _exposure_and_glare(rng: np.random.Generator, left: np.ndarray, right: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Auto-exposure that differs between the views (bright ones saturate at 255), and sun glare.
+
+    The glare is a source at infinity, so it sits at the same place in both views, with a strength that
+    differs between the lenses. Ground truth is unchanged: these are photometric only.
+    """
+    h, w = left.shape[:2]
+    gain = rng.uniform(0.7, 1.6)
+    left = left * np.float32(gain)
+    right = right * np.float32(gain * rng.uniform(0.85, 1.18))
+    if rng.random() < 0.4:
+        yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+        gx, gy = rng.uniform(0, w), rng.uniform(-0.2 * h, 0.4 * h)
+        radius = rng.uniform(0.05, 0.4) * w
+        glow = np.exp(-((xx - gx) ** 2 + (yy - gy) ** 2) / (2 * radius * radius))[..., None]
+        strength = rng.uniform(60, 220)
+        left = left + np.float32(strength) * glow
+        right = right + np.float32(strength * rng.uniform(0.7, 1.3)) * glow
+    return np.clip(left, 0, 255), np.clip(right, 0, 255)
+
+
 class SyntheticStereo:
     """Procedural stereo pairs with exact ground truth, generated on the fly.
 
@@ -416,14 +1036,22 @@ class SyntheticStereo:
         num_objects: range of the number of objects per scene.
         far_background: probability of a background at 0.25-8 px (see :func:`random_scene`); 0, the
             default, renders exactly the scenes of earlier releases.
+        layout: the scene family: ``"default"`` (layered objects over a backdrop, exactly the scenes of
+            earlier releases), ``"driving"`` (:func:`driving_scene`, with exposure differences between
+            the views, saturation and glare), ``"room"`` (:func:`room_scene`, a share rendered in grey
+            levels), or a mapping of families to non-negative weights, e.g. ``{"default": 0.4,
+            "driving": 0.35, "room": 0.25}``: each sample's family is then drawn from those ratios as a
+            pure function of ``(seed, index)``. ``num_objects`` and ``far_background`` apply to the
+            default family only.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
-    ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``.
+    ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``
+    (``synthetic_<seed>_<index>`` for the default family, ``synthetic_<family>_<seed>_<index>`` otherwise).
     """
 
     def __init__(self, num_samples: int = 1000, height: int = 320, width: int = 736, max_disp: int = 192,
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
-                 far_background: float = 0.0) -> None:
+                 far_background: float = 0.0, layout: str | dict[str, float] = "default") -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
@@ -438,17 +1066,42 @@ class SyntheticStereo:
         self.transform = transform
         self.num_objects = num_objects
         self.far_background = float(far_background)
+        self.layout_weights = _layout_weights(layout)
+        self.layout = layout
 
     def __len__(self) -> int:
         return self.num_samples
 
+    def family(self, index: int) -> str:
+        """The scene family of sample ``index``: a pure function of ``(seed, index)``."""
+        if len(self.layout_weights) == 1:
+            return next(iter(self.layout_weights))
+        # Its own random stream, so a mixed dataset's default samples are those of a default-only one.
+        u = np.random.default_rng([self.seed, index, _FAMILY_STREAM]).random()
+        total = 0.0
+        for name, weight in self.layout_weights.items():
+            total += weight
+            if u < total:
+                return name
+        return name
+
     def __getitem__(self, index: int) -> dict:
         if not 0 <= index < self.num_samples:
             raise IndexError(f"index {index} out of range for {self.num_samples} samples")
+        family = self.family(index)
         rng = np.random.default_rng([self.seed, index])
-        layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects,
-                              self.far_background)
+        if family == "default":
+            layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects,
+                                  self.far_background)
+        elif family == "driving":
+            layers, _ = driving_scene(rng, self.height, self.width, float(self.max_disp))
+        else:
+            layers, _ = room_scene(rng, self.height, self.width, float(self.max_disp))
         out = render(layers, self.height, self.width)
+        if family == "driving":
+            out["left"], out["right"] = _exposure_and_glare(rng, out["left"], out["right"])
+        elif family == "room" and rng.random() < ROOM_GREY_SHARE:
+            out["left"], out["right"] = _grey(out["left"]), _grey(out["right"])
         valid = np.isfinite(out["disp"]) & (out["disp"] > 0)
         if self.nonocc:
             valid &= ~out["occluded"]
@@ -459,7 +1112,8 @@ class SyntheticStereo:
             "disp_right": out["disp_right"],
             "occluded": out["occluded"],
             "valid": valid,
-            "name": f"synthetic_{self.seed}_{index:06d}",
+            "name": (f"synthetic_{self.seed}_{index:06d}" if family == "default"
+                     else f"synthetic_{family}_{self.seed}_{index:06d}"),
         }
         if self.transform is not None:
             sample = self.transform(sample)
