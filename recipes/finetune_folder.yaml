@@ -7,7 +7,7 @@
 #
 # Small-data defaults: start from trained weights (model.weights: a tag or a .safetensors/.ckpt file), a
 # low peak learning rate (2e-5, a tenth of the paper's KITTI fine-tuning peak of 2e-4: few pairs overfit
-# fast), a 5 % warm-up, a short schedule (2,000 steps of batch 2 = 4,000 crops; raise it with --steps when you have thousands of
+# fast), a short schedule (2,000 steps of batch 2 = 4,000 crops; raise it with --steps for thousands of
 # pairs), and the paper's generalisation augmentations (colour jitter, random erase, random scale, random
 # crop), which matter most when the pairs are few. One pair in ten (evenly spaced by name, the same in
 # every run) is held out as validation; checkpoints/best.ckpt is the lowest validation EPE.
@@ -48,7 +48,7 @@ train:
   epochs: null
   lr: 2.0e-5
   weight_decay: 1.0e-5
-  pct_start: 0.05
+  pct_start: 0.01
   grad_clip: 0.1
   precision: auto
   seed: 0
