@@ -11,6 +11,10 @@ For each pair, with ``stem`` the left file's stem (its path relative to the LEFT
 - with calibration: ``{stem}_depth.pfm`` (float32, unit of the baseline, ``inf`` = no depth) and,
   with ``--ply``, ``{stem}.ply`` (coloured points in the left camera frame: X right, Y down, Z forward).
 
+With ``--calib stereo.yaml`` (from ``lightstereo calibrate``) the pairs are raw camera frames: each is
+undistorted and rectified first, and every output is in the rectified left camera (focal length
+``P1[0,0]``, baseline ``|T|``).
+
 Everything that can be checked (files, sizes, calibration, model, weights, device, memory) is checked
 before the first file is written; every file is written atomically.
 """
@@ -72,7 +76,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     calib.add_argument("--cx", type=float, default=None, help="principal point x (default: image centre)")
     calib.add_argument("--cy", type=float, default=None, help="principal point y (default: image centre)")
     calib.add_argument("--calib", default=None, metavar="FILE",
-                       help="Middlebury/ETH3D calib.txt or KITTI calibration file (instead of --focal/--baseline)")
+                       help="Middlebury/ETH3D calib.txt or KITTI calibration file (instead of --focal/--baseline), "
+                            "or a stereo.yaml from lightstereo calibrate (raw pairs: rectified first)")
     parser.add_argument("--ply", action="store_true", help="also write a coloured point cloud (needs calibration)")
     parser.add_argument("--ply-format", choices=("binary", "ascii"), default="binary", help="PLY encoding")
     parser.add_argument("--max-depth", type=float, default=None, help="leave points farther than this out of the PLY")
@@ -243,6 +248,7 @@ class Camera:
     cy: float | None
     width: int | None = None
     height: int | None = None
+    rectifier: object | None = None  # a lightstereo.calib.Rectifier when the pairs are raw camera frames
 
 
 def camera_from_args(args: argparse.Namespace) -> Camera | None:
@@ -251,10 +257,14 @@ def camera_from_args(args: argparse.Namespace) -> Camera | None:
     if args.calib is not None:
         if args.focal is not None or args.baseline is not None:
             raise CLIError("give either --calib or --focal/--baseline, not both")
+        from ..calib import StereoCalibration, is_stereo_yaml
         from ..data.io import read_calib
 
         if not Path(args.calib).is_file():
             raise FileNotFoundError(f"calibration file not found: {args.calib}")
+        if is_stereo_yaml(args.calib):
+            s = StereoCalibration.load(args.calib)
+            return Camera(s.focal_px, s.baseline, s.doffs, s.cx, s.cy, s.width, s.height, rectifier=s.rectifier())
         c = read_calib(args.calib)
         if not c.baseline > 0:
             raise CLIError(f"{args.calib}: baseline {c.baseline} is not positive")
@@ -383,6 +393,8 @@ def run(args: argparse.Namespace) -> int:
     lines, times, n_files = [], [], 0
     for pair in tqdm(pairs, desc="predict", unit="pair", disable=len(pairs) < 2, file=sys.stderr):
         left, right = read_image(pair.left), read_image(pair.right)
+        if camera is not None and camera.rectifier is not None:
+            left, right = camera.rectifier(left, right)
         t0 = time.perf_counter()
         result = predictor(left, right)
         times.append(time.perf_counter() - t0)
