@@ -1,0 +1,128 @@
+"""``lightstereo video``: a disparity video from a stereo video, an image sequence or a stereo camera.
+
+SOURCE is a video file, a folder or glob of images (quote it), or camera:N (OpenCV capture device N);
+RIGHT is the right view's video, folder or glob, or leave it out and give --sbs for side-by-side frames
+(left half = left view). The output folder receives:
+
+- disparity.mp4: the colourised disparity (Turbo, far = blue), one frame per input frame, at the input's
+  frame rate (image sequences: --fps); the colour scale is the first frame's range unless --color-range;
+- with --save-frames, frames/{index:06d}_disp.png: uint16 round(256 * d), 0 = invalid (KITTI's encoding).
+
+Each frame's disparity is what `lightstereo predict` gives for the same pair and settings. Decoding,
+inference and encoding overlap. A file that ends early (truncated), a camera that disconnects, or Ctrl-C
+end the run with what was written kept: the MP4 is finalised. A live camera drops frames while the
+network is busy, so the video shows the latest view; the frame numbers in frames/ then have gaps.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .predict import add_model_arguments
+
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = __doc__.split("\n\n", 1)[1]
+    parser.add_argument("source", metavar="SOURCE", help="video file, image folder or glob, or camera:N")
+    parser.add_argument("right", metavar="RIGHT", nargs="?", default=None,
+                        help="the right view's video, folder or glob (leave out with --sbs)")
+    parser.add_argument("-o", "--output", default="video_out", metavar="OUT_DIR", help="output folder (default: %(default)s)")
+    parser.add_argument("--sbs", action="store_true", help="side-by-side frames: left half = left view")
+    parser.add_argument("--calib", default=None, metavar="FILE",
+                        help="stereo.yaml from lightstereo calibrate: undistort and rectify each frame first "
+                             "(a Middlebury/KITTI file only checks the frame size)")
+    parser.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
+    parser.add_argument("--save-frames", action="store_true", help="also write each frame's disparity as a 16-bit PNG")
+    parser.add_argument("--fps", type=float, default=None,
+                        help="frame rate of the output (default: the source's; 30 for image sequences)")
+    parser.add_argument("--color-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
+                        help="disparity range of the colour scale, pixels (default: the first frame's)")
+    add_model_arguments(parser)
+
+
+def _frames(stream, rectifier, max_frames, expected_size):
+    for i, (left, right) in enumerate(stream):
+        if max_frames is not None and i >= max_frames:
+            return
+        if expected_size is not None and (left.shape[1], left.shape[0]) != expected_size:
+            raise ValueError(f"the calibration is for {expected_size[0]}x{expected_size[1]} frames but the "
+                             f"frames are {left.shape[1]}x{left.shape[0]}")
+        if rectifier is not None:
+            left, right = rectifier(left, right)
+        yield left, right
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ..cli import CLIError
+    from ..video import DEFAULT_FPS, DisparityVideoWriter, open_stream, run_pipeline
+    from .predict import build_predictor
+
+    if args.max_frames is not None and args.max_frames < 1:
+        raise CLIError(f"--max-frames must be at least 1, got {args.max_frames}")
+    if args.fps is not None and not (np.isfinite(args.fps) and args.fps > 0):
+        raise CLIError(f"--fps must be positive, got {args.fps}")
+    if args.color_range is not None and not args.color_range[1] > args.color_range[0]:
+        raise CLIError(f"--color-range MIN MAX needs MAX > MIN, got {args.color_range[0]} {args.color_range[1]}")
+    out_dir = Path(args.output)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise CLIError(f"output {out_dir} exists and is not a folder")
+    rectifier = expected_size = None
+    if args.calib is not None:
+        from ..calib import is_stereo_yaml
+        from ..data.io import read_calib
+        from .rectify import load_rectifying_calibration
+
+        if not Path(args.calib).is_file():
+            raise FileNotFoundError(f"calibration file not found: {args.calib}")
+        if is_stereo_yaml(args.calib):
+            calib = load_rectifying_calibration(args.calib)
+            rectifier, expected_size = calib.rectifier(), (calib.width, calib.height)
+        else:
+            c = read_calib(args.calib)
+            if c.width is not None and c.height is not None:
+                expected_size = (c.width, c.height)
+    stream = open_stream(args.source, args.right, args.sbs)
+    try:
+        fps = args.fps or stream.fps or DEFAULT_FPS
+        predictor = build_predictor(args, lr_check=False)
+        writer = DisparityVideoWriter(out_dir / "disparity.mp4", fps,
+                                      tuple(args.color_range) if args.color_range else None,
+                                      out_dir / "frames" if args.save_frames else None)
+        total = stream.count
+        if args.max_frames is not None:
+            total = min(total, args.max_frames) if total is not None else args.max_frames
+        bar = tqdm(total=None if stream.live else total, desc="video", unit="frame", file=sys.stderr,
+                   disable=total is not None and total < 2)
+        try:
+            stats = run_pipeline(_frames(stream, rectifier, args.max_frames, expected_size),
+                                 lambda pair: predictor(*pair), writer.write, live=stream.live,
+                                 on_written=lambda i: bar.update(1))
+        finally:
+            bar.close()
+            written = writer.close()
+    finally:
+        stream.close()
+    if written == 0:
+        raise CLIError(f"no frame could be read from {stream.description}")
+    if stats.stopped:
+        print(f"warning: stopped at {stats.stopped}; the outputs hold the {written} frame(s) before", file=sys.stderr)
+    elif stream.count is not None and not stream.live and args.max_frames is None and written < stream.count:
+        print(f"warning: the source ended after {written} of the {stream.count} frames it announced (a truncated "
+              f"file?); the outputs hold those {written}", file=sys.stderr)
+    w, h = writer.size
+    weights = predictor.weights if predictor.weights is not None else "none (UNTRAINED)"
+    line = (f"{written} frames ({w}x{h}) with {predictor.config.name} (weights: {weights}, backend "
+            f"{predictor.backend}, device {predictor.device}) in {stats.wall_s:.2f} s: {stats.fps:.2f} frames/s, "
+            f"median latency {1000 * np.median(stats.latency_s):.0f} ms (inference {1000 * np.median(stats.infer_s):.0f} ms)")
+    if stats.dropped:
+        line += f", {stats.dropped} frames dropped while the network was busy"
+    print(line)
+    print(f"outputs in {out_dir}: disparity.mp4 ({written} frames, {fps:g} fps, colour scale "
+          f"{writer.color_range[0]:.2f}..{writer.color_range[1]:.2f} px)" + (", frames/" if args.save_frames else ""))
+    return 0
