@@ -1,0 +1,70 @@
+"""The network, optimiser and learning-rate schedule of a run, as its config gives them."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+
+from .distributed import DistInfo, wrap_for_ddp
+
+
+@dataclass
+class ModelSetup:
+    """The network placed for training.
+
+    Attributes:
+        model: what the step calls (DistributedDataParallel under torchrun, else ``net`` itself).
+        net: the bare network.
+        memory_format: ``torch.channels_last`` or ``torch.contiguous_format`` (parameters and batches).
+        average_bn_buffers: average the batch-norm statistics across ranks before use (CPU DDP).
+    """
+
+    model: torch.nn.Module
+    net: torch.nn.Module
+    memory_format: torch.memory_format
+    average_bn_buffers: bool
+
+    @property
+    def channels_last(self) -> bool:
+        return self.memory_format == torch.channels_last
+
+
+def build_model(cfg: dict, device: torch.device, dist: DistInfo) -> ModelSetup:
+    """Create the network of ``cfg["model"]`` on ``device``, in the memory layout of ``train.channels_last``.
+
+    channels-last (NHWC) is oneDNN's faster layout on the CPU, so ``None`` means on for the CPU and off
+    on CUDA. Under torchrun the network is wrapped for DDP.
+    """
+    from ..models import create_model
+
+    m_cfg, t_cfg = cfg["model"], cfg["train"]
+    model = create_model(m_cfg["name"], weights=m_cfg["weights"], max_disp=int(m_cfg["max_disp"]),
+                         pretrained_backbone=m_cfg["pretrained_backbone"]).to(device)
+    channels_last = (device.type == "cpu") if t_cfg["channels_last"] is None else bool(t_cfg["channels_last"])
+    memory_format = torch.channels_last if channels_last else torch.contiguous_format
+    model = model.to(memory_format=memory_format)  # before the optimiser sees the parameters
+    model.train()
+    net, average = model, False
+    if dist.enabled:
+        model, net, average = wrap_for_ddp(model, device, bool(t_cfg["sync_bn"]))
+    return ModelSetup(model, net, memory_format, average)
+
+
+def build_optimisation(t_cfg: dict, net: torch.nn.Module, total_steps: int, world_size: int, precision: str,
+                       device: torch.device):
+    """AdamW, OneCycleLR and the grad scaler of the authors' recipe.
+
+    The OneCycle peak is ``train.lr`` when set, else ``train.lr_per_sample`` x the effective batch
+    (``batch_size`` x ``world_size``), the paper's rule.
+
+    Returns:
+        ``(optimizer, scheduler, scaler, max_lr)``; the scaler is enabled for fp16 only.
+    """
+    effective_batch = int(t_cfg["batch_size"]) * world_size
+    max_lr = float(t_cfg["lr"]) if t_cfg["lr"] is not None else float(t_cfg["lr_per_sample"]) * effective_batch
+    optimizer = torch.optim.AdamW(net.parameters(), lr=max_lr, weight_decay=float(t_cfg["weight_decay"]))
+    scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=max_lr, total_steps=total_steps,
+                                                    pct_start=float(t_cfg["pct_start"]),
+                                                    cycle_momentum=bool(t_cfg["cycle_momentum"]))
+    scaler = torch.amp.GradScaler(device.type, enabled=precision == "fp16")
+    return optimizer, scheduler, scaler, max_lr
