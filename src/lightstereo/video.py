@@ -14,6 +14,7 @@
 """
 from __future__ import annotations
 
+import contextlib
 import glob as globlib
 import math
 import os
@@ -45,23 +46,45 @@ def split_side_by_side(frame: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 # ----------------------------------------------------------------------------------------- sources
 
+@contextlib.contextmanager
+def _quiet_opencv() -> Iterator[None]:
+    """Keep OpenCV's own warnings (a failed device probe, ...) off stderr: our messages say what failed."""
+    import cv2
+
+    logging = getattr(getattr(cv2, "utils", None), "logging", None)
+    if logging is None:
+        yield
+        return
+    previous = logging.getLogLevel()
+    logging.setLogLevel(logging.LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        logging.setLogLevel(previous)
+
+
 class _Capture:
     """Frames of a ``cv2.VideoCapture`` (a file or a device), RGB; None at the end."""
 
     def __init__(self, spec: str, role: str) -> None:
+        # FFmpeg prints its own complaints about a damaged file ("moov atom not found") straight to stderr;
+        # read once, when OpenCV first loads FFmpeg. A user's own setting wins.
+        os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
         import cv2
 
         m = _CAMERA.match(spec)
         self.live = m is not None
         if self.live:
-            self.cap = cv2.VideoCapture(int(m.group(1)))
+            with _quiet_opencv():
+                self.cap = cv2.VideoCapture(int(m.group(1)))
             if not self.cap.isOpened():
                 raise ValueError(f"cannot open {spec} (no capture device {m.group(1)}, or it is busy)")
         else:
             path = Path(spec)
             if not path.is_file():
                 raise FileNotFoundError(f"{role} video not found: {spec}")
-            self.cap = cv2.VideoCapture(str(path))
+            with _quiet_opencv():
+                self.cap = cv2.VideoCapture(str(path))
             if not self.cap.isOpened():
                 self.cap.release()
                 raise ValueError(f"cannot open {role} video {spec}: not a video OpenCV decodes (or an MP4 "

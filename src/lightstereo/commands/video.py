@@ -16,6 +16,7 @@ network is busy, so the video shows the latest view; the frame numbers in frames
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 from pathlib import Path
 
@@ -44,13 +45,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_model_arguments(parser)
 
 
-def _frames(stream, rectifier, max_frames, expected_size):
-    for i, (left, right) in enumerate(stream):
+def _check_size(left: np.ndarray, right: np.ndarray, expected_size) -> None:
+    from ..predict import MIN_SIDE
+
+    h, w = left.shape[:2]
+    if right.shape[:2] != (h, w):
+        raise ValueError(f"left and right frames differ in size: {w}x{h} and {right.shape[1]}x{right.shape[0]}")
+    if expected_size is not None and (w, h) != expected_size:
+        raise ValueError(f"the calibration is for {expected_size[0]}x{expected_size[1]} frames but the frames "
+                         f"are {w}x{h}")
+    if min(h, w) < MIN_SIDE:
+        raise ValueError(f"frames too small: {w}x{h}, each side must be at least {MIN_SIDE} px")
+
+
+def _frames(first, rest, rectifier, max_frames, expected_size):
+    """The pairs the network sees: raw frames checked, then rectified; runs in the pipeline's reader thread."""
+    pairs = itertools.chain([first], rest)
+    for i, (left, right) in enumerate(pairs):
         if max_frames is not None and i >= max_frames:
             return
-        if expected_size is not None and (left.shape[1], left.shape[0]) != expected_size:
-            raise ValueError(f"the calibration is for {expected_size[0]}x{expected_size[1]} frames but the "
-                             f"frames are {left.shape[1]}x{left.shape[0]}")
+        _check_size(left, right, expected_size)
         if rectifier is not None:
             left, right = rectifier(left, right)
         yield left, right
@@ -89,6 +103,13 @@ def run(args: argparse.Namespace) -> int:
                 expected_size = (c.width, c.height)
     stream = open_stream(args.source, args.right, args.sbs)
     try:
+        # The first frame is read here, so that a source with no frame or of the wrong size is refused
+        # before anything is built or written.
+        rest = iter(stream)
+        first = next(rest, None)
+        if first is None:
+            raise CLIError(f"no frame could be read from {stream.description}")
+        _check_size(*first, expected_size)
         fps = args.fps or stream.fps or DEFAULT_FPS
         predictor = build_predictor(args, lr_check=False)
         writer = DisparityVideoWriter(out_dir / "disparity.mp4", fps,
@@ -100,7 +121,7 @@ def run(args: argparse.Namespace) -> int:
         bar = tqdm(total=None if stream.live else total, desc="video", unit="frame", file=sys.stderr,
                    disable=total is not None and total < 2)
         try:
-            stats = run_pipeline(_frames(stream, rectifier, args.max_frames, expected_size),
+            stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size),
                                  lambda pair: predictor(*pair), writer.write, live=stream.live,
                                  on_written=lambda i: bar.update(1))
         finally:

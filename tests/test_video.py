@@ -1,0 +1,333 @@
+"""``lightstereo video`` and its pipeline: frames equal ``predict``, outputs stay valid when a source ends
+early, the stages overlap, and bad input is refused with one line."""
+from __future__ import annotations
+
+import threading
+import time
+import warnings
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from lightstereo.cli import main
+from lightstereo.data.io import read_kitti_disparity, write_image
+from lightstereo.data.synthetic import SyntheticStereo
+from lightstereo.video import DisparityVideoWriter, PipelineStats, run_pipeline, split_side_by_side
+
+FAST = ["--device", "cpu", "--backend", "torch", "--max-disp", "48", "--scale", "1"]  # untrained, small: speed only
+
+
+def _write_video(path: Path, frames: list[np.ndarray], fps: float, fourcc: str = "FFV1") -> None:
+    h, w = frames[0].shape[:2]
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (w, h))
+    assert writer.isOpened()
+    for f in frames:
+        writer.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    writer.release()
+
+
+def _read_video(path: Path) -> tuple[list[np.ndarray], float]:
+    cap = cv2.VideoCapture(str(path))
+    assert cap.isOpened()
+    fps = cap.get(cv2.CAP_PROP_FPS)
+    frames = []
+    while True:
+        ok, f = cap.read()
+        if not ok:
+            break
+        frames.append(cv2.cvtColor(f, cv2.COLOR_BGR2RGB))
+    cap.release()
+    return frames, fps
+
+
+def _random_sbs(n: int, h: int = 64, w: int = 96, seed: int = 0) -> list[np.ndarray]:
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        left = cv2.resize(rng.integers(0, 256, (h // 4, w // 4 + 4, 3), dtype=np.uint8), (w + 16, h),
+                          interpolation=cv2.INTER_CUBIC)
+        out.append(np.concatenate([left[:, 16:], left[:, 12:w + 12]], axis=1))
+    return out
+
+
+def _refused(capsys, *argv) -> str:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(list(argv))
+    err = capsys.readouterr().err.strip().splitlines()
+    err = [line for line in err if not line.startswith("warning: no trained weights")]
+    assert rc == 2 and len(err) == 1 and err[0].startswith("error: "), (rc, err)
+    return err[0]
+
+
+def test_sbs_video_matches_predict_and_ground_truth(tmp_path, capsys):
+    """Side-by-side synthetic scenes (lossless FFV1): each frame's disparity equals `predict` on the same
+    pair with the shipped weights, and is close to the ground truth."""
+    ds = SyntheticStereo(num_samples=3, height=96, width=160, max_disp=32, seed=5)
+    samples = [ds[i] for i in range(3)]
+    _write_video(tmp_path / "sbs.avi", [np.concatenate([s["left"], s["right"]], axis=1) for s in samples], 12.0)
+    rc = main(["video", str(tmp_path / "sbs.avi"), "--sbs", "-o", str(tmp_path / "out"), "--save-frames",
+               "--device", "cpu", "--backend", "torch"])
+    text = capsys.readouterr().out
+    assert rc == 0
+    assert "3 frames (160x96)" in text and "frames/s" in text and "median latency" in text
+    video, fps = _read_video(tmp_path / "out" / "disparity.mp4")
+    assert len(video) == 3 and fps == pytest.approx(12.0) and video[0].shape == (96, 160, 3)
+    # The pairs predict sees: the decoded frames' halves (FFV1 is lossless, so these are the scenes).
+    decoded, _ = _read_video(tmp_path / "sbs.avi")
+    for i, (frame, s) in enumerate(zip(decoded, samples)):
+        left, right = split_side_by_side(frame)
+        np.testing.assert_array_equal(left, s["left"])
+        write_image(tmp_path / "left" / f"{i:06d}.png", left)
+        write_image(tmp_path / "right" / f"{i:06d}.png", right)
+    assert main(["predict", str(tmp_path / "left"), str(tmp_path / "right"), "-o", str(tmp_path / "pred"),
+                 "--device", "cpu", "--backend", "torch"]) == 0
+    capsys.readouterr()
+    for i, s in enumerate(samples):
+        d_video, v_video = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
+        d_pred, v_pred = read_kitti_disparity(tmp_path / "pred" / f"{i:06d}_disp.png")
+        np.testing.assert_array_equal(d_video, d_pred)
+        np.testing.assert_array_equal(v_video, v_pred)
+        mask = s["valid"] & ~s["occluded"]
+        err = np.abs(d_video - s["disp"])[mask]
+        assert err.mean() < 2.5 and (err > 3).mean() < 0.2, (i, err.mean(), (err > 3).mean())
+
+
+def test_image_folders_max_frames_and_fps(tmp_path, capsys):
+    """Folders of left and right images, paired by name; --max-frames and --fps; the frames equal
+    StereoPredictor's output on the same pairs, built as predict builds it."""
+    from lightstereo.commands.predict import build_predictor
+    import argparse
+
+    frames = _random_sbs(3)
+    for i, f in enumerate(frames):
+        left, right = split_side_by_side(f)
+        write_image(tmp_path / "cam" / f"left_{i:03d}.png", left)
+        write_image(tmp_path / "cam" / f"right_{i:03d}.png", right)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["video", str(tmp_path / "cam" / "left_*.png"), str(tmp_path / "cam" / "right_*.png"),
+                   "-o", str(tmp_path / "out"), "--max-frames", "2", "--fps", "5", "--save-frames", *FAST])
+    assert rc == 0
+    assert "2 frames (96x64)" in capsys.readouterr().out
+    video, fps = _read_video(tmp_path / "out" / "disparity.mp4")
+    assert len(video) == 2 and fps == pytest.approx(5.0)
+    assert sorted(p.name for p in (tmp_path / "out" / "frames").iterdir()) == ["000000_disp.png", "000001_disp.png"]
+    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        predictor = build_predictor(args, lr_check=False)
+    capsys.readouterr()
+    for i in range(2):
+        left, right = split_side_by_side(frames[i])
+        r = predictor(left, right)
+        d, valid = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
+        np.testing.assert_array_equal(d, np.clip(np.rint(r.disparity * 256), 1, 65535) / 256.0)
+        assert valid.all()
+
+
+def test_truncated_video_ends_cleanly(tmp_path, capsys):
+    _write_video(tmp_path / "full.avi", _random_sbs(8, seed=1), 10.0)
+    data = (tmp_path / "full.avi").read_bytes()
+    (tmp_path / "cut.avi").write_bytes(data[:len(data) * 6 // 10])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["video", str(tmp_path / "cut.avi"), "--sbs", "-o", str(tmp_path / "out"), *FAST])
+    captured = capsys.readouterr()
+    assert rc == 0
+    n = int(captured.out.split(" frames (")[0].split()[-1])
+    assert 1 <= n < 8
+    assert f"ended after {n} of the 8 frames" in captured.err
+    video, fps = _read_video(tmp_path / "out" / "disparity.mp4")
+    assert len(video) == n and fps == pytest.approx(10.0)
+    assert [p.name for p in (tmp_path / "out").iterdir()] == ["disparity.mp4"]  # no temporary file left
+
+
+class _FakeCamera:
+    """A capture device that delivers a few side-by-side frames, then disconnects."""
+
+    frames = _random_sbs(3, seed=2)
+    opened = True
+
+    def __init__(self, index) -> None:
+        assert isinstance(index, int)
+        self.i = 0
+
+    def isOpened(self) -> bool:
+        return type(self).opened
+
+    def get(self, prop) -> float:
+        return 15.0 if prop == cv2.CAP_PROP_FPS else 0.0
+
+    def read(self):
+        if self.i >= len(self.frames):
+            return False, None
+        self.i += 1
+        return True, cv2.cvtColor(self.frames[self.i - 1], cv2.COLOR_RGB2BGR)
+
+    def release(self) -> None:
+        pass
+
+
+def test_camera_that_disconnects_ends_cleanly(tmp_path, capsys, monkeypatch):
+    monkeypatch.setattr(cv2, "VideoCapture", _FakeCamera)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["video", "camera:0", "--sbs", "-o", str(tmp_path / "out"), *FAST])
+    assert rc == 0
+    assert "3 frames (96x64)" in capsys.readouterr().out
+    monkeypatch.undo()
+    video, fps = _read_video(tmp_path / "out" / "disparity.mp4")
+    assert len(video) == 3 and fps == pytest.approx(15.0)
+
+
+def test_pipeline_overlaps_stages_and_keeps_order():
+    step = 0.04
+
+    def frames():
+        for i in range(8):
+            time.sleep(step)  # decoding
+            yield i
+
+    def infer(x):
+        time.sleep(step)
+        return 10 * x
+
+    written = []
+
+    def write(i, r):
+        time.sleep(step)
+        written.append((i, r))
+
+    t0 = time.perf_counter()
+    stats = run_pipeline(frames(), infer, write, queue_size=2)
+    wall = time.perf_counter() - t0
+    assert written == [(i, 10 * i) for i in range(8)]
+    assert stats.frames == 8 and len(stats.latency_s) == 8 and stats.dropped == 0 and stats.stopped is None
+    # One stage after another would take 24 steps; overlapped, about 8 + 2.
+    assert wall < 16 * step, wall
+    # Concurrent requests: still written in order.
+    written.clear()
+    stats = run_pipeline(range(6), infer, write, requests=3)
+    assert written == [(i, 10 * i) for i in range(6)]
+
+
+def test_pipeline_live_drops_and_errors():
+    written = []
+    stats = run_pipeline(range(40), lambda x: (time.sleep(0.02), x)[1], lambda i, r: written.append(i),
+                         queue_size=1, live=True)
+    assert stats.dropped > 0 and stats.frames + stats.dropped == 40
+    assert written == sorted(written) and written[-1] == 39  # the latest frame always gets through
+
+    def broken(n):
+        yield from range(n)
+        raise ValueError("frame unreadable")
+
+    with pytest.raises(ValueError, match="unreadable"):
+        run_pipeline(broken(0), lambda x: x, lambda i, r: None)
+    stats = run_pipeline(broken(3), lambda x: x, lambda i, r: None)
+    assert stats.frames == 3 and "frame unreadable" in stats.stopped
+
+    def bad_write(i, r):
+        if i == 2:
+            raise OSError("disk full")
+
+    with pytest.raises(OSError, match="disk full"):
+        run_pipeline(range(10), lambda x: x, bad_write)
+    with pytest.raises(ValueError, match="at least 1"):
+        run_pipeline(range(3), lambda x: x, lambda i, r: None, queue_size=0)
+    assert PipelineStats(frames=1, wall_s=0.5).fps == pytest.approx(2.0)
+
+
+def test_writer_pads_odd_sizes_and_writes_nothing_for_no_frame(tmp_path):
+    from types import SimpleNamespace
+
+    w = DisparityVideoWriter(tmp_path / "a.mp4", 7.0, color_range=(0.0, 10.0), frames_dir=tmp_path / "f")
+    disp = np.tile(np.linspace(1, 10, 33, dtype=np.float32), (17, 1))
+    valid = np.ones_like(disp, dtype=bool)
+    valid[0, 0] = False
+    for i in range(2):
+        w.write(i, SimpleNamespace(disparity=disp, valid=valid))
+    assert not (tmp_path / "a.mp4").exists()  # only a temporary file until close()
+    assert w.close() == 2
+    video, fps = _read_video(tmp_path / "a.mp4")
+    assert len(video) == 2 and video[0].shape == (18, 34, 3) and fps == pytest.approx(7.0)
+    d, v = read_kitti_disparity(tmp_path / "f" / "000001_disp.png")
+    assert not v[0, 0] and v[1:].all()
+    np.testing.assert_allclose(d[v], disp[v], atol=1 / 512)
+    with pytest.raises(ValueError, match="frame 2 is 32x17"):
+        w2 = DisparityVideoWriter(tmp_path / "b.mp4", 7.0)
+        w2.write(0, SimpleNamespace(disparity=disp, valid=valid))
+        w2.write(2, SimpleNamespace(disparity=disp[:, :32], valid=valid[:, :32]))
+    empty = DisparityVideoWriter(tmp_path / "c.mp4", 7.0)
+    assert empty.close() == 0 and not (tmp_path / "c.mp4").exists()
+    with pytest.raises(ValueError, match=".mp4"):
+        DisparityVideoWriter(tmp_path / "d.avi", 7.0)
+    with pytest.raises(ValueError, match="fps"):
+        DisparityVideoWriter(tmp_path / "d.mp4", 0.0)
+
+
+def test_video_refuses_bad_input(tmp_path, capsys, monkeypatch):
+    _write_video(tmp_path / "sbs.avi", _random_sbs(2), 10.0)
+    (tmp_path / "fake.mp4").write_text("not a video")
+    (tmp_path / "afile").write_text("x")
+    for i in range(2):
+        write_image(tmp_path / "l" / f"{i}.png", np.zeros((64, 96, 3), np.uint8))
+    write_image(tmp_path / "r" / "0.png", np.zeros((64, 96, 3), np.uint8))
+    from lightstereo.calib import StereoCalibration
+
+    StereoCalibration.from_rig(np.array([[100.0, 0, 60], [0, 100, 40], [0, 0, 1]]), np.zeros(5),
+                               np.array([[100.0, 0, 60], [0, 100, 40], [0, 0, 1]]), np.zeros(5), np.eye(3),
+                               [-0.1, 0, 0], (120, 80)).save(tmp_path / "stereo.yaml")
+    out = str(tmp_path / "out")
+    sbs = str(tmp_path / "sbs.avi")
+    assert "not found" in _refused(capsys, "video", str(tmp_path / "none.mp4"), "--sbs", "-o", out, *FAST)
+    assert "cannot open side-by-side video" in _refused(capsys, "video", str(tmp_path / "fake.mp4"), "--sbs", "-o", out, *FAST)
+    assert "right view is missing" in _refused(capsys, "video", sbs, "-o", out, *FAST)
+    assert "not both" in _refused(capsys, "video", sbs, sbs, "--sbs", "-o", out, *FAST)
+    assert "--max-frames" in _refused(capsys, "video", sbs, "--sbs", "--max-frames", "0", "-o", out, *FAST)
+    assert "--fps" in _refused(capsys, "video", sbs, "--sbs", "--fps", "-2", "-o", out, *FAST)
+    assert "not a folder" in _refused(capsys, "video", sbs, "--sbs", "-o", str(tmp_path / "afile"), *FAST)
+    assert "no right image" in _refused(capsys, "video", str(tmp_path / "l"), str(tmp_path / "r"), "-o", out, *FAST)
+    assert "calibration is for 120x80" in _refused(capsys, "video", sbs, "--sbs", "--calib", str(tmp_path / "stereo.yaml"),
+                                                   "-o", out, *FAST)
+    _FakeCamera.opened = False
+    monkeypatch.setattr(cv2, "VideoCapture", _FakeCamera)
+    try:
+        assert "cannot open camera:3" in _refused(capsys, "video", "camera:3", "--sbs", "-o", out, *FAST)
+    finally:
+        _FakeCamera.opened = True
+    assert not Path(out).exists() or not any(Path(out).iterdir())
+
+
+def test_damaged_file_gives_one_line_on_stderr(tmp_path):
+    """In a fresh process (FFmpeg's own logging is set up on first use), a file that is no video gives one
+    line on stderr: FFmpeg's complaint stays quiet."""
+    import subprocess
+    import sys
+
+    (tmp_path / "fake.mp4").write_bytes(b"\x00\x00\x00\x18ftypmp42" + b"\x00" * 64)  # an MP4 cut before its index
+    proc = subprocess.run([sys.executable, "-m", "lightstereo", "video", str(tmp_path / "fake.mp4"), "--sbs",
+                           "-o", str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2
+    assert proc.stderr.splitlines() == [proc.stderr.strip()] and proc.stderr.startswith("error: cannot open"), proc.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_unreadable_image_mid_sequence_ends_cleanly(tmp_path, capsys):
+    frames = _random_sbs(3, seed=3)
+    for i, f in enumerate(frames):
+        left, right = split_side_by_side(f)
+        write_image(tmp_path / "left" / f"{i}.png", left)
+        write_image(tmp_path / "right" / f"{i}.png", right)
+    data = (tmp_path / "left" / "2.png").read_bytes()
+    (tmp_path / "left" / "2.png").write_bytes(data[:len(data) // 3])  # truncated: its header still reads
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["video", str(tmp_path / "left"), str(tmp_path / "right"), "-o", str(tmp_path / "out"), *FAST])
+    captured = capsys.readouterr()
+    assert rc == 0 and "2 frames (96x64)" in captured.out
+    assert "warning: stopped at frame 2:" in captured.err and "2.png" in captured.err
+    assert len(_read_video(tmp_path / "out" / "disparity.mp4")[0]) == 2
