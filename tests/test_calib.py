@@ -198,6 +198,22 @@ def test_calibrate_cli_recovers_the_rig(calibrated):
     assert point[2] / point[3] == pytest.approx(calib.focal_px * calib.baseline / 10.0)
 
 
+def test_calibrate_side_by_side_views(board_views, calibrated, tmp_path, capsys):
+    """``--sbs`` on the views pasted side by side gives the same calibration as ``--left``/``--right``."""
+    kind, root = board_views
+    if kind != "pinhole":
+        pytest.skip("one rig is enough")
+    for left in sorted(root.glob("left_*.png")):
+        pair = np.concatenate([read_image(left), read_image(root / left.name.replace("left", "right"))], axis=1)
+        write_image(tmp_path / "sbs" / left.name.replace("left", "view"), pair)
+    assert main(["calibrate", "--sbs", str(tmp_path / "sbs" / "*.png"), "--board", "9x6", "--square", str(SQUARE),
+                 "-o", str(tmp_path / "sbs.yaml")]) == 0
+    assert "view_99 (right view)" in capsys.readouterr().out
+    a, b = StereoCalibration.load(calibrated[1]), StereoCalibration.load(tmp_path / "sbs.yaml")
+    for key in ("K1", "D1", "K2", "D2", "R", "T", "P1", "P2", "Q"):
+        np.testing.assert_array_equal(getattr(a, key), getattr(b, key))
+
+
 def test_rectification_removes_vertical_disparity(calibrated):
     """A plane seen by the rig (right view rotated about 1.4 degrees): vertical disparity of feature
     matches drops from pixels to under 0.5 px after rectifying with the calibration from the boards."""
@@ -268,6 +284,9 @@ def test_calibrate_refuses_bad_input(tmp_path, capsys):
     assert "--square must be positive" in refused(two, square="-1")
     assert "--alpha" in refused(two, "--alpha", "2")
     assert "matches no image" in refused(tmp_path / "nowhere")
+    assert "--sbs GLOB" in refused(two, "--sbs", str(two / "left_*.png"))
+    rc = main(["calibrate", "--left", str(two / "left_*.png"), "--board", "9x6", "--square", "0.03"])
+    assert rc == 2 and "--sbs GLOB" in capsys.readouterr().err
 
 
 def _small_rig(kind="distorted"):

@@ -16,8 +16,10 @@ from pathlib import Path
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = __doc__.split("\n\n", 1)[1]
-    parser.add_argument("--left", required=True, metavar="GLOB", help="left views: a folder, a glob (quote it) or a file")
-    parser.add_argument("--right", required=True, metavar="GLOB", help="right views, matched to --left by name")
+    parser.add_argument("--left", metavar="GLOB", help="left views: a folder, a glob (quote it) or a file")
+    parser.add_argument("--right", metavar="GLOB", help="right views, matched to --left by name")
+    parser.add_argument("--sbs", metavar="GLOB",
+                        help="side-by-side views instead of --left/--right (left half = left view)")
     parser.add_argument("--board", required=True, metavar="COLSxROWS",
                         help="inner corners per row and column, e.g. 9x6 for a board of 10x7 squares")
     parser.add_argument("--square", required=True, type=float, metavar="SIZE",
@@ -44,13 +46,25 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"output {out} must end in .yaml or .yml (an OpenCV FileStorage file)")
     if out.is_dir():
         raise CLIError(f"output {out} is a folder")
-    pairs = match_pairs(args.left, args.right)
-    lefts = [read_image(p.left) for p in pairs]
-    rights = [read_image(p.right) for p in pairs]
-    result = calibrate_stereo(lefts, rights, board, args.square, names=[p.stem for p in pairs], alpha=args.alpha)
+    with_pair = args.left is not None and args.right is not None
+    if (args.sbs is not None) == with_pair or (not with_pair and (args.left or args.right)):
+        raise CLIError("give --left GLOB and --right GLOB, or --sbs GLOB for side-by-side views")
+    if args.sbs is not None:
+        from ..video import split_side_by_side
+        from .predict import _expand
+
+        files = _expand(args.sbs, "side-by-side")[1]
+        halves = [split_side_by_side(read_image(f)) for f in files]
+        lefts, rights, names = [h[0] for h in halves], [h[1] for h in halves], [f.stem for f in files]
+    else:
+        pairs = match_pairs(args.left, args.right)
+        lefts = [read_image(p.left) for p in pairs]
+        rights = [read_image(p.right) for p in pairs]
+        names = [p.stem for p in pairs]
+    result = calibrate_stereo(lefts, rights, board, args.square, names=names, alpha=args.alpha)
     c = result.calibration
     print(f"checkerboard {board[0]}x{board[1]} inner corners, square {args.square:g}: {len(result.used)} of "
-          f"{len(pairs)} views used for the stereo geometry (intrinsics: left camera {result.views_left} views, "
+          f"{len(names)} views used for the stereo geometry (intrinsics: left camera {result.views_left} views, "
           f"right camera {result.views_right})")
     if result.skipped:
         print(f"skipped {len(result.skipped)} view(s), board not found in: "
