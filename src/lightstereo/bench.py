@@ -41,6 +41,8 @@ import numpy as np
 import torch
 from torch import nn
 
+from .models.layers import DepthwiseConv2d
+
 EAGER = "eager"  # the yardstick row: the network's own forward, fp32, no folding or layout change
 
 
@@ -123,6 +125,8 @@ def count_macs(model: nn.Module, height: int, width: int, batch: int = 1) -> dic
         elif isinstance(m, nn.Linear):
             own += out.numel() * m.in_features
         t = type(m)  # thop looks rules up by exact type
+        if t is DepthwiseConv2d:  # a plain nn.Conv2d in the authors' network (only its bf16 CPU path differs)
+            t = nn.Conv2d
         if t in (nn.Conv2d, nn.ConvTranspose2d):
             thop += out.numel() * (x.shape[1] // m.groups) * math.prod(m.kernel_size)
         elif t is nn.Linear:
