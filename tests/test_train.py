@@ -491,11 +491,15 @@ def test_shipped_recipes_merge():
             "lightstereo_h_sceneflow.yaml", "kitti_finetune.yaml", "generalization.yaml",
             "lightstereo_s_synthetic_cpu.yaml"} <= set(names)
     batches = {}
+    # The paper's recipes and their CPU-sized copy keep its 1 % warm-up; a warm-started stage may warm up longer.
+    paper = {n for n in names if n.endswith("_sceneflow.yaml")} | {"kitti_finetune.yaml", "generalization.yaml",
+                                                                   "lightstereo_s_synthetic_cpu.yaml"}
     for name in names:
         cfg = build_config(load_recipe(REPO / "recipes" / name))
         batches[name] = cfg["train"]["batch_size"]
         t = cfg["train"]
-        assert t["weight_decay"] == 1e-5 and t["pct_start"] == 0.01 and t["grad_clip"] == 0.1
+        assert t["weight_decay"] == 1e-5 and t["grad_clip"] == 0.1, name
+        assert t["pct_start"] == 0.01 if name in paper else 0 < t["pct_start"] <= 0.1, name
     assert [batches[f"lightstereo_{v}_sceneflow.yaml"] for v in "smlh"] == [24, 12, 8, 8]
     kitti = build_config(load_recipe(REPO / "recipes" / "kitti_finetune.yaml"))
     assert kitti["train"]["epochs"] == 500 and kitti["train"]["lr"] == 2e-4 and len(kitti["data"]["train"]) == 2
