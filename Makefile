@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(VENV)/bin/lightstereo demo -o demo_out
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadfile
+	$(PY) -m pytest -q -n 2 --dist worksteal
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache
