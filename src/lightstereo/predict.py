@@ -55,7 +55,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 # first pass at the input size, then upsamples so that the 99th percentile of that pass's disparity
 # lands at AUTO_SCALE_TARGET x max_disp, by at most AUTO_SCALE_MAX, and not at all below
 # AUTO_SCALE_MIN. The target and the cap were chosen among four settings by a rule declared before
-# their figures (docs/model_card.md, "Inference scale"), on the tuning sets, not on Cones.
+# their figures (docs/model_card_lineage.md, "Inference scale"), on the tuning sets, not on Cones.
 SCALE_RANGE = (0.125, 4.0)
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
