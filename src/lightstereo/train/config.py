@@ -20,10 +20,12 @@ DEFAULT_CONFIG: dict[str, Any] = {
         "pretrained_backbone": False,  # ImageNet trunk: False, True (timm download) or a local file
     },
     "data": {
-        # One dataset spec or a list of them (concatenated). A spec: name (a DATASET_NAMES entry, or
-        # "package.module:Class" for your own dataset), root, split, options (keyword arguments), repeat.
+        # One dataset spec or a list of them (concatenated; or, when every spec has a weight, drawn by
+        # weight: lightstereo.data.mixing). A spec: name (a DATASET_NAMES entry, or "package.module:Class"
+        # for your own dataset), root, split, options (keyword arguments), repeat, weight.
         "train": {"name": "synthetic", "root": None, "split": "train", "options": {}, "repeat": 1},
         "val": None,  # a spec, plus max_samples; None disables validation
+        "epoch_size": None,  # draws per epoch of a weighted data.train; None: the datasets' total size
         "num_workers": 1,
         "augment": {
             "crop": [320, 736],

@@ -5,13 +5,15 @@
 """
 from __future__ import annotations
 
+import functools
 import signal
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from dataclasses import dataclass
 
 import numpy as np
 import torch
 
+from ..data.mixing import WeightedMixture
 from .distributed import DistInfo
 
 def _dataset_specs(spec) -> list[dict]:
@@ -58,11 +60,31 @@ def build_dataset_from_spec(spec: Mapping, max_disp: int):
     return dataset
 
 
-def build_datasets(spec, max_disp: int):
-    parts = [build_dataset_from_spec(s, max_disp) for s in _dataset_specs(spec)]
+def build_datasets(spec, max_disp: int, epoch_size: int | None = None):
+    """One dataset from one spec or a list of specs: concatenated, or a
+    :class:`lightstereo.data.mixing.WeightedMixture` when every spec has a ``weight``."""
+    specs = _dataset_specs(spec)
+    weighted = [s for s in specs if s.get("weight") is not None]
+    if weighted and len(weighted) != len(specs):
+        raise ValueError("data.train: give every dataset a weight (a weighted mixture) or none (concatenated); "
+                         f"{len(weighted)} of {len(specs)} have one")
+    if epoch_size is not None and not weighted:
+        raise ValueError("data.epoch_size applies to a weighted data.train (every dataset with a weight)")
+    parts = [build_dataset_from_spec(s, max_disp) for s in specs]
     if not parts:
         return None
+    if weighted:
+        names = [str(s.get("label") or s["name"]) for s in specs]
+        return WeightedMixture(parts, [s["weight"] for s in specs], names, epoch_size)
     return parts[0] if len(parts) == 1 else torch.utils.data.ConcatDataset(parts)
+
+
+def _sampler_for(dataset, batch_size: int, seed: int, rank: int = 0, world_size: int = 1) -> ResumableBatchSampler:
+    """The sampler of a training dataset: a plain permutation, or a weighted mixture's draw."""
+    if isinstance(dataset, WeightedMixture):
+        return ResumableBatchSampler(dataset.epoch_size, batch_size, seed, rank, world_size,
+                                     order=functools.partial(dataset.epoch_order, seed))
+    return ResumableBatchSampler(len(dataset), batch_size, seed, rank, world_size)
 
 
 _BATCH_KEYS = ("left", "right", "disp", "valid")
@@ -98,13 +120,17 @@ class ResumableBatchSampler:
     multiple of ``batch_size x world_size`` only when it is shorter than one global batch, cut to whole
     global batches (drop-last) and dealt to the ranks in interleaved order, like
     :class:`torch.utils.data.DistributedSampler`. ``set_epoch(epoch, start_batch)`` lets a resumed run
-    skip the batches it already trained on.
+    skip the batches it already trained on. ``order(epoch, size)``, when given, replaces the permutation:
+    the ``size`` dataset indices of an epoch, a pure function of its arguments (a weighted mixture's draw,
+    :meth:`lightstereo.data.mixing.WeightedMixture.epoch_order`).
     """
 
-    def __init__(self, num_samples: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1) -> None:
+    def __init__(self, num_samples: int, batch_size: int, seed: int, rank: int = 0, world_size: int = 1,
+                 order: Callable[[int, int], np.ndarray] | None = None) -> None:
         self.num_samples, self.batch_size, self.seed = int(num_samples), int(batch_size), int(seed)
         self.rank, self.world_size = int(rank), int(world_size)
         self.epoch, self.start_batch = 0, 0
+        self.order = order
 
     @property
     def batches_per_epoch(self) -> int:
@@ -114,9 +140,11 @@ class ResumableBatchSampler:
         self.epoch, self.start_batch = int(epoch), int(start_batch)
 
     def epoch_order(self, epoch: int) -> np.ndarray:
+        need = self.batches_per_epoch * self.batch_size * self.world_size
+        if self.order is not None:
+            return np.asarray(self.order(int(epoch), need), dtype=np.int64)
         rng = np.random.default_rng([self.seed, int(epoch), 0x5A3])
         order = rng.permutation(self.num_samples)
-        need = self.batches_per_epoch * self.batch_size * self.world_size
         if order.size < need:
             order = np.resize(order, need)
         return order[:need]
@@ -166,6 +194,7 @@ class TrainingData:
         loader: the DataLoader that renders the sampler's batches.
         steps_per_epoch: optimiser steps per pass over the data (global batches).
         total_steps: the length of the schedule (``train.steps``, or epochs x steps per epoch).
+        mixture: ``train_dataset`` when it is a weighted mixture (the log counts its draws), else None.
     """
 
     train_dataset: torch.utils.data.Dataset
@@ -175,6 +204,7 @@ class TrainingData:
     loader: torch.utils.data.DataLoader
     steps_per_epoch: int
     total_steps: int
+    mixture: WeightedMixture | None = None
 
 
 def build_training_data(cfg: dict, dist: DistInfo, device: torch.device, train_dataset=None,
@@ -186,7 +216,8 @@ def build_training_data(cfg: dict, dist: DistInfo, device: torch.device, train_d
     """
     t_cfg = cfg["train"]
     max_disp = int(cfg["model"]["max_disp"])
-    train_ds = train_dataset if train_dataset is not None else build_datasets(cfg["data"]["train"], max_disp)
+    train_ds = train_dataset if train_dataset is not None else build_datasets(cfg["data"]["train"], max_disp,
+                                                                              cfg["data"].get("epoch_size"))
     if train_ds is None:
         raise ValueError("no training dataset: set data.train or pass --dataset/--root")
     val_spec = cfg["data"]["val"]
@@ -195,8 +226,7 @@ def build_training_data(cfg: dict, dist: DistInfo, device: torch.device, train_d
         val_ds = build_datasets({k: v for k, v in val_spec.items() if k != "max_samples"}, max_disp)
     val_max = (val_spec or {}).get("max_samples") if isinstance(val_spec, Mapping) else None
 
-    sampler = ResumableBatchSampler(len(train_ds), int(t_cfg["batch_size"]), int(t_cfg["seed"]), dist.rank,
-                                    dist.world_size)
+    sampler = _sampler_for(train_ds, int(t_cfg["batch_size"]), int(t_cfg["seed"]), dist.rank, dist.world_size)
     steps_per_epoch = sampler.batches_per_epoch
     total_steps = int(t_cfg["steps"]) if t_cfg["steps"] is not None else int(t_cfg["epochs"]) * steps_per_epoch
     workers = int(cfg["data"]["num_workers"])
@@ -204,7 +234,8 @@ def build_training_data(cfg: dict, dist: DistInfo, device: torch.device, train_d
         AugmentedDataset(train_ds, build_transform(cfg)), batch_sampler=sampler, num_workers=workers,
         persistent_workers=workers > 0, worker_init_fn=_worker_init if workers > 0 else None,
         pin_memory=device.type == "cuda", prefetch_factor=2 if workers > 0 else None)
-    return TrainingData(train_ds, val_ds, val_max, sampler, loader, steps_per_epoch, total_steps)
+    mixture = train_ds if isinstance(train_ds, WeightedMixture) else None
+    return TrainingData(train_ds, val_ds, val_max, sampler, loader, steps_per_epoch, total_steps, mixture)
 
 
 def shutdown_loader(loader: torch.utils.data.DataLoader) -> None:
@@ -221,10 +252,10 @@ def shutdown_loader(loader: torch.utils.data.DataLoader) -> None:
 
 def training_batches(cfg: dict, count: int, seed: int = 0):
     """``count`` augmented ``(left, right)`` batches of a run's training data, as its config gives it."""
-    ds = build_datasets(cfg["data"]["train"], int(cfg["model"]["max_disp"]))
+    ds = build_datasets(cfg["data"]["train"], int(cfg["model"]["max_disp"]), cfg["data"].get("epoch_size"))
     if ds is None:
         raise ValueError("the config has no training dataset (data.train)")
-    sampler = ResumableBatchSampler(len(ds), int(cfg["train"]["batch_size"]), seed)
+    sampler = _sampler_for(ds, int(cfg["train"]["batch_size"]), seed)
     workers = int(cfg["data"]["num_workers"])
     loader = torch.utils.data.DataLoader(AugmentedDataset(ds, build_transform(cfg)), batch_sampler=sampler,
                                          num_workers=workers, worker_init_fn=_worker_init if workers else None)

@@ -92,6 +92,11 @@ def log_step(run: Run, window: StepWindow, epoch: int, lr: float, run_started: f
               "loss": window.loss / window.n if window.n else None, "lr": lr,
               "samples_per_s": window.samples / max(now - window.started, 1e-9),
               "nonfinite_total": run.nonfinite_total, "elapsed_s": now - run_started}
+    mixture = run.data.mixture
+    if mixture is not None:  # from the sampler's own draw: exact across resumes, the same on every rank
+        record["samples_per_dataset"] = mixture.source_counts(
+            int(run.cfg["train"]["seed"]), run.step, run.data.steps_per_epoch,
+            int(run.cfg["train"]["batch_size"]) * run.dist.world_size)
     if run.dist.is_main:
         jsonl_append(run.log_path, record)
         if run.writer is not None and record["loss"] is not None:

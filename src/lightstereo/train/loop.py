@@ -118,6 +118,8 @@ def _announce(run: Run, resume_path: Path | None) -> None:
         f"{run.device}, batch {batch} x {world}, max lr {run.max_lr:.3g}, {data.total_steps} steps "
         f"({data.steps_per_epoch} per epoch), precision {run.precision}"
         f"{', channels-last' if run.memory_format == torch.channels_last else ''}")
+    if data.mixture is not None:
+        say(f"mixing {data.mixture.describe()}")
 
 
 def _run_steps(run: Run, stop: StopFlag, bar) -> str:
