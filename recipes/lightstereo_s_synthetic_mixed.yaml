@@ -58,7 +58,7 @@ data:
     vertical_jitter: false
 train:
   batch_size: 4
-  steps: 400
+  steps: 160  # what the shared 2-core box trains in about 70 minutes (about 30 s per step)
   lr: 4.0e-4  # warm start: the peak of the last stages
   weight_decay: 1.0e-5
   pct_start: 0.05

@@ -1,0 +1,94 @@
+#!/usr/bin/env python
+"""Score one weights file (or SGBM) on the validation sets of recipes/lightstereo_s_synthetic_mixed.yaml.
+
+Runs ``lightstereo eval`` once per set and prints each set's figure and the rule's score (their mean)::
+
+    python scripts/score_synthetic_families.py --weights runs/s_synth_mixed/c2.safetensors
+    python scripts/score_synthetic_families.py --method sgbm
+    python scripts/score_synthetic_families.py --weights FILE --synthetic-scale auto   # for reporting
+
+Sets (all pixels with ground truth, 256 x 448 renders with disparities up to 128 px, 8 pairs each):
+
+* ``default``: the default family, seed 1000003 (the usual validation set's first 8 pairs), bad-2 %;
+* ``driving``: the driving family, seed 2800001, D1-all % (KITTI's: error > 3 px and > 5 % of the
+  ground truth, pooled over pixels);
+* ``room``: the room family, seed 2800002, bad-2 %;
+* ``motorcycle``: the Middlebury 2014 Motorcycle pair that scikit-image ships (quarter size, written by
+  scripts/motorcycle_pair.py into ``--motorcycle-root`` when missing), bad-2 %.
+
+The Cones pair is deliberately absent: it is a test, never a criterion.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+SYNTHETIC = ["--data-option", "height=256", "--data-option", "width=448", "--data-option", "max_disp=128",
+             "--max-samples", "8"]
+SETS = {
+    # name: (dataset arguments, protocol arguments, metric)
+    "default": (["--dataset", "synthetic", "--data-option", "seed=1000003", *SYNTHETIC], [], "bad2"),
+    "driving": (["--dataset", "synthetic", "--data-option", "seed=2800001", "--data-option", "layout=driving",
+                 "--data-option", "num_samples=8", *SYNTHETIC], ["--protocol", "kitti2015"], "d1"),
+    "room": (["--dataset", "synthetic", "--data-option", "seed=2800002", "--data-option", "layout=room",
+              "--data-option", "num_samples=8", *SYNTHETIC], [], "bad2"),
+    "motorcycle": (["--dataset", "middlebury2014", "--data-option", "resolution=Q"], [], "bad2"),
+}
+
+
+def run_eval(args: list[str]) -> dict:
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "eval.json"
+        cmd = [sys.executable, "-m", "lightstereo", "eval", *args, "--json", str(out), "--no-progress"]
+        proc = subprocess.run(cmd, capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"eval failed ({' '.join(cmd)}): {proc.stderr.strip().splitlines()[-1:]}")
+        return json.loads(out.read_text())
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    who = parser.add_mutually_exclusive_group(required=True)
+    who.add_argument("--weights", help="weights file or tag")
+    who.add_argument("--method", help="another method, e.g. sgbm")
+    parser.add_argument("--sets", default=",".join(SETS), help="comma-separated subset of " + ", ".join(SETS))
+    parser.add_argument("--synthetic-scale", default="1", help="--scale of the synthetic sets (rule: 1)")
+    parser.add_argument("--motorcycle-scale", default="auto", help="--scale of Motorcycle (rule: auto)")
+    parser.add_argument("--motorcycle-root", default="data/motorcycle")
+    parser.add_argument("--json", help="write the figures to this file")
+    args = parser.parse_args(argv)
+    names = [s for s in args.sets.split(",") if s]
+    unknown = [s for s in names if s not in SETS]
+    if unknown:
+        parser.error(f"unknown set {unknown[0]!r} (known: {', '.join(SETS)})")
+    if "motorcycle" in names and not (Path(args.motorcycle_root) / "trainingQ" / "Motorcycle").is_dir():
+        subprocess.run([sys.executable, "scripts/motorcycle_pair.py", args.motorcycle_root], check=True,
+                       capture_output=True)
+    figures = {}
+    for name in names:
+        data, protocol, metric = SETS[name]
+        if name == "motorcycle":
+            data = [*data, "--root", args.motorcycle_root]
+        who_args = ["--weights", args.weights] if args.weights else ["--method", args.method]
+        if args.method == "sgbm":
+            who_args += ["--max-disp", "64" if name == "motorcycle" else "128"]
+        else:
+            who_args += ["--scale", args.motorcycle_scale if name == "motorcycle" else args.synthetic_scale]
+        result = run_eval([*data, *protocol, *who_args])
+        figures[name] = float(result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"][metric])
+        print(f"{name:11s} {metric:5s} {figures[name]:7.3f} %", flush=True)
+    score = sum(figures.values()) / len(figures)
+    print(f"score (mean of {len(figures)}) {score:.3f}")
+    if args.json:
+        Path(args.json).write_text(json.dumps({"who": args.weights or args.method, "figures": figures,
+                                               "score": score, "synthetic_scale": args.synthetic_scale,
+                                               "motorcycle_scale": args.motorcycle_scale}, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
