@@ -64,12 +64,13 @@ def _refused(capsys, *argv) -> str:
 
 def test_sbs_video_matches_predict_and_ground_truth(tmp_path, capsys):
     """Side-by-side synthetic scenes (lossless FFV1): each frame's disparity equals `predict` on the same
-    pair with the shipped weights, and is close to the ground truth."""
+    pair with the shipped weights and the same settings (scale auto, frame by frame), and is close to the
+    ground truth."""
     ds = SyntheticStereo(num_samples=3, height=96, width=160, max_disp=32, seed=5)
     samples = [ds[i] for i in range(3)]
     _write_video(tmp_path / "sbs.avi", [np.concatenate([s["left"], s["right"]], axis=1) for s in samples], 12.0)
     rc = main(["video", str(tmp_path / "sbs.avi"), "--sbs", "-o", str(tmp_path / "out"), "--save-frames",
-               "--device", "cpu", "--backend", "torch"])
+               "--device", "cpu", "--backend", "torch", "--scale", "auto"])
     text = capsys.readouterr().out
     assert rc == 0
     assert "3 frames (160x96)" in text and "frames/s" in text and "median latency" in text
@@ -83,7 +84,7 @@ def test_sbs_video_matches_predict_and_ground_truth(tmp_path, capsys):
         write_image(tmp_path / "left" / f"{i:06d}.png", left)
         write_image(tmp_path / "right" / f"{i:06d}.png", right)
     assert main(["predict", str(tmp_path / "left"), str(tmp_path / "right"), "-o", str(tmp_path / "pred"),
-                 "--device", "cpu", "--backend", "torch"]) == 0
+                 "--device", "cpu", "--backend", "torch", "--scale", "auto"]) == 0
     capsys.readouterr()
     for i, s in enumerate(samples):
         d_video, v_video = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")

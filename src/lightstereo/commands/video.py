@@ -8,7 +8,8 @@ RIGHT is the right view's video, folder or glob, or leave it out and give --sbs 
   frame rate (image sequences: --fps); the colour scale is the first frame's range unless --color-range;
 - with --save-frames, frames/{index:06d}_disp.png: uint16 round(256 * d), 0 = invalid (KITTI's encoding).
 
-Each frame's disparity is what `lightstereo predict` gives for the same pair and settings. Decoding,
+Each frame's disparity is what `lightstereo predict` gives for the same pair and settings (the default
+--scale is 1 here, auto in predict: give the same --scale to both). Decoding,
 inference and encoding overlap. A file that ends early (truncated), a camera that disconnects, or Ctrl-C
 end the run with what was written kept: the MP4 is finalised. A live camera drops frames while the
 network is busy, so the video shows the latest view; the frame numbers in frames/ then have gaps.
@@ -43,6 +44,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--color-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
                         help="disparity range of the colour scale, pixels (default: the first frame's)")
     add_model_arguments(parser)
+    # One factor for every frame keeps one input shape: compiled backends (OpenVINO, ONNX Runtime) build
+    # once, and the colours do not jump with a per-frame factor. auto still works, frame by frame as in predict.
+    parser.set_defaults(scale="1")
+    parser._option_string_actions["--scale"].help = (
+        "resize each pair by FACTOR for the network, as in predict (default: 1); auto decides per frame, as "
+        "predict does per pair, but each new factor is a new input shape, which a compiled backend "
+        "(OpenVINO, ONNX Runtime) builds anew: slow")
 
 
 def _check_size(left: np.ndarray, right: np.ndarray, expected_size) -> None:
@@ -122,7 +130,7 @@ def run(args: argparse.Namespace) -> int:
                    disable=total is not None and total < 2)
         try:
             stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size),
-                                 lambda pair: predictor(*pair), writer.write, live=stream.live,
+                                 lambda pair: predictor(*pair), writer.write, queue_size=2, live=stream.live,
                                  on_written=lambda i: bar.update(1))
         finally:
             bar.close()
@@ -138,8 +146,12 @@ def run(args: argparse.Namespace) -> int:
               f"file?); the outputs hold those {written}", file=sys.stderr)
     w, h = writer.size
     weights = predictor.weights if predictor.weights is not None else "none (UNTRAINED)"
+    backend = predictor.backend
+    resolved = getattr(getattr(predictor, "_backend", None), "name", None)  # what "auto" picked
+    if resolved and resolved != backend:
+        backend = f"{backend}: {resolved}"
     line = (f"{written} frames ({w}x{h}) with {predictor.config.name} (weights: {weights}, backend "
-            f"{predictor.backend}, device {predictor.device}) in {stats.wall_s:.2f} s: {stats.fps:.2f} frames/s, "
+            f"{backend}, device {predictor.device}, scale {args.scale}) in {stats.wall_s:.2f} s: {stats.fps:.2f} frames/s, "
             f"median latency {1000 * np.median(stats.latency_s):.0f} ms (inference {1000 * np.median(stats.infer_s):.0f} ms)")
     if stats.dropped:
         line += f", {stats.dropped} frames dropped while the network was busy"
