@@ -348,3 +348,43 @@ def test_middlebury_reader_takes_the_2021_scenes(tmp_path):
     np.testing.assert_array_equal(s["disp"], np.where(np.isfinite(written["chess2"]), written["chess2"], 0))
     assert not s["valid"][0, 0] and s["valid"].sum() == H * W - 1
     np.testing.assert_array_equal(s["disp_right"][1:], written["chess2"][1:] + 1)
+
+
+def test_ground_truth_readers_refuse_what_they_cannot_read(tmp_path):
+    np.save(tmp_path / "cube.npy", np.zeros((2, 3, 4), np.float32))
+    with pytest.raises(ValueError, match=r"cube.npy: a disparity .npy must be a 2-D real array, got shape \(2, 3, 4\)"):
+        io.read_disparity_map(tmp_path / "cube.npy")
+    (tmp_path / "d.txt").write_text("1 2 3")
+    with pytest.raises(ValueError, match=r"d.txt: unknown depth format '.txt' \(expected .pfm, .npy or 16-bit .png\)"):
+        io.read_depth_map(tmp_path / "d.txt")
+    with pytest.raises(FileNotFoundError, match="no such file"):
+        io.read_disparity_map(tmp_path / "absent.npy")
+    with pytest.raises(ValueError, match="png_scale must be > 0"):
+        io.read_disparity_map(tmp_path / "cube.npy", png_scale=0)
+    with pytest.raises(ValueError, match="png_scale must be > 0"):
+        io.read_depth_map(tmp_path / "cube.npy", png_scale=-1)
+    with pytest.raises(ValueError, match=r"focal \(0.0 px\) and baseline \(0.1 m\) must be > 0"):
+        io.disparity_from_depth(np.ones((2, 2)), np.ones((2, 2), bool), 0.0, 0.1)
+    # depth 2 m, f = 100 px, B = 0.1 m: 5 px; doffs 6 px pushes it below 0, so it is unknown
+    d, ok = io.disparity_from_depth(np.array([[2.0, 0.0]]), np.array([[True, False]]), 100.0, 0.1)
+    assert d.tolist() == [[5.0, 0.0]] and ok.tolist() == [[True, False]]
+    d, ok = io.disparity_from_depth(np.array([[2.0]]), np.array([[True]]), 100.0, 0.1, doffs=6.0)
+    assert d.tolist() == [[0.0]] and ok.tolist() == [[False]]
+
+
+def test_option_errors(tmp_path):
+    write_views(tmp_path, 1)
+    with pytest.raises(ValueError, match="cannot be split into train and val"):
+        ds.StereoFolder(tmp_path, "train", val_fraction=0.5)
+    with pytest.raises(ValueError, match="ground_truth must be auto, disp, depth or none"):
+        ds.StereoFolder(tmp_path, ground_truth="lidar")
+    with pytest.raises(ValueError, match="disp_scale must be > 0"):
+        ds.StereoFolder(tmp_path, disp_scale=0)
+    with pytest.raises(ValueError, match="focal .* and baseline .* must be > 0"):
+        ds.StereoFolder(tmp_path, ground_truth="depth", focal=-1, baseline=0.1)
+    with pytest.raises(FileNotFoundError, match="expected folder not found: .*depth"):
+        ds.StereoFolder(tmp_path, ground_truth="depth", focal=700, baseline=0.1)
+    (tmp_path / "right" / "0000.jpg").unlink()
+    (tmp_path / "left" / "0000.png").unlink()
+    with pytest.raises(FileNotFoundError, match="no images in"):
+        ds.StereoFolder(tmp_path)
