@@ -27,7 +27,9 @@ _SPECIFIC = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--dataset", required=True, choices=DATASET_NAMES, help="which benchmark layout")
     parser.add_argument("--root", help="the dataset's root folder (not needed for synthetic)")
-    parser.add_argument("--split", default="train", help="train or test (default: train)")
+    parser.add_argument("--split", default="train",
+                        help="train or test (default: train); folder: all, train or val; drivingstereo: also "
+                             "sunny, cloudy, foggy or rainy")
     parser.add_argument("--file-list", dest="file_list", help="a 'left right disp' list relative to --root, "
                         "instead of scanning the tree")
     parser.add_argument("--subsets", help="sceneflow: comma-separated subsets (flyingthings3d,driving,monkaa)")

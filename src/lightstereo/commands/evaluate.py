@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "pairs, see README) or synthetic")
     parser.add_argument("--root", default=None, help="the dataset's root folder (not needed for synthetic)")
     parser.add_argument("--split", default=None,
-                        help="train or test (default: the dataset protocol's, e.g. test for SceneFlow)")
+                        help="train or test (default: the dataset protocol's, e.g. test for SceneFlow); folder: "
+                             "all (default), train or val (with --data-option val_fraction=...)")
     parser.add_argument("--protocol", default=None,
                         help="scoring protocol: sceneflow, kitti2015, kitti2012, middlebury2014, eth3d, drivingstereo, "
                              "folder, synthetic "
