@@ -74,9 +74,25 @@ def main(argv: list[str] | None = None) -> int:
         print("error: interrupted", file=sys.stderr)
         return 130
     except _expected_errors() as exc:
-        msg = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        print(f"error: {msg}", file=sys.stderr)
+        print(f"error: {error_line(exc)}", file=sys.stderr)
         return 2
+
+
+def error_line(exc: BaseException) -> str:
+    """The one line a user sees for an expected failure.
+
+    A DataLoader worker re-raises its error in the main process as "Caught ValueError in DataLoader worker
+    process 0." followed by the worker's traceback; the line worth showing is the original message at its end.
+    """
+    text = str(exc).strip()
+    if not text:
+        return type(exc).__name__
+    lines = text.splitlines()
+    if lines[0].startswith("Caught ") and "Original Traceback" in text:
+        original = lines[-1].strip()
+        prefix = f"{type(exc).__name__}: "
+        return original[len(prefix):] if original.startswith(prefix) else original
+    return lines[0]
 
 
 if __name__ == "__main__":  # pragma: no cover
