@@ -332,3 +332,39 @@ def test_unreadable_image_mid_sequence_ends_cleanly(tmp_path, capsys):
     assert rc == 0 and "2 frames (96x64)" in captured.out
     assert "warning: stopped at frame 2:" in captured.err and "2.png" in captured.err
     assert len(_read_video(tmp_path / "out" / "disparity.mp4")[0]) == 2
+
+
+def test_video_with_calib_equals_predict_with_calib(tmp_path, capsys):
+    """Raw side-by-side frames and a stereo.yaml: each frame is rectified before the network, exactly as
+    `predict --calib` rectifies a raw pair."""
+    from lightstereo.calib import StereoCalibration
+
+    K = np.array([[110.0, 0, 47.5], [0, 110.0, 31.5], [0, 0, 1]])
+    rot = cv2.Rodrigues(np.array([0.02, -0.01, 0.01]))[0]
+    StereoCalibration.from_rig(K, np.array([-0.1, 0.02, 0, 0, 0]), K, np.array([-0.08, 0.01, 0, 0, 0]), rot,
+                               [-0.1, 0.002, 0.0], (96, 64)).save(tmp_path / "stereo.yaml")
+    frames = _random_sbs(2, seed=4)
+    _write_video(tmp_path / "raw.avi", frames, 10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["video", str(tmp_path / "raw.avi"), "--sbs", "--calib", str(tmp_path / "stereo.yaml"),
+                     "-o", str(tmp_path / "out"), "--save-frames", *FAST]) == 0
+        for i, f in enumerate(frames):
+            left, right = split_side_by_side(f)
+            write_image(tmp_path / "raw" / f"{i:06d}_left.png", left)
+            write_image(tmp_path / "raw" / f"{i:06d}_right.png", right)
+        assert main(["predict", str(tmp_path / "raw" / "*_left.png"), str(tmp_path / "raw" / "*_right.png"),
+                     "--calib", str(tmp_path / "stereo.yaml"), "-o", str(tmp_path / "pred"), *FAST]) == 0
+    capsys.readouterr()
+    for i in range(2):
+        d_video, _ = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
+        d_pred, _ = read_kitti_disparity(tmp_path / "pred" / f"{i:06d}_left_disp.png")
+        np.testing.assert_array_equal(d_video, d_pred)
+    # Without the calibration the network sees other pixels: the test can tell.
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["video", str(tmp_path / "raw.avi"), "--sbs", "-o", str(tmp_path / "plain"), "--save-frames",
+                     *FAST]) == 0
+    capsys.readouterr()
+    assert not np.array_equal(read_kitti_disparity(tmp_path / "plain" / "frames" / "000000_disp.png")[0],
+                              read_kitti_disparity(tmp_path / "out" / "frames" / "000000_disp.png")[0])
