@@ -239,6 +239,15 @@ def test_pipeline_live_drops_and_errors():
         run_pipeline(range(10), lambda x: x, bad_write)
     with pytest.raises(ValueError, match="at least 1"):
         run_pipeline(range(3), lambda x: x, lambda i, r: None, queue_size=0)
+
+    def interrupted(x):  # Ctrl-C arrives in the calling thread, here during frame 3's inference
+        if x == 3:
+            raise KeyboardInterrupt
+        return x
+
+    written.clear()
+    stats = run_pipeline(range(10), interrupted, lambda i, r: written.append(i))
+    assert stats.stopped == "Ctrl-C" and written == [0, 1, 2] and stats.frames == 3
     assert PipelineStats(frames=1, wall_s=0.5).fps == pytest.approx(2.0)
 
 
@@ -330,7 +339,7 @@ def test_unreadable_image_mid_sequence_ends_cleanly(tmp_path, capsys):
         rc = main(["video", str(tmp_path / "left"), str(tmp_path / "right"), "-o", str(tmp_path / "out"), *FAST])
     captured = capsys.readouterr()
     assert rc == 0 and "2 frames (96x64)" in captured.out
-    assert "warning: stopped at frame 2:" in captured.err and "2.png" in captured.err
+    assert "warning: stopped (frame 2:" in captured.err and "2.png" in captured.err
     assert len(_read_video(tmp_path / "out" / "disparity.mp4")[0]) == 2
 
 

@@ -394,7 +394,7 @@ def run_pipeline(frames: Iterable, infer: Callable, write: Callable[[int, object
             j, future, t_j = pending.popleft()
             hand_on(j, *future.result(), t_j)
     except KeyboardInterrupt:
-        stats.stopped = "interrupted (Ctrl-C)"
+        stats.stopped = "Ctrl-C"
     finally:
         stop.set()
         if pool is not None:
@@ -414,7 +414,8 @@ def run_pipeline(frames: Iterable, infer: Callable, write: Callable[[int, object
         exc = errors["reader"]
         if inferred == 0 and stats.stopped is None:
             raise exc
-        stats.stopped = stats.stopped or f"frame {inferred}: {str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__}"
+        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        stats.stopped = stats.stopped or f"frame {inferred}: {message}"
     stats.wall_s = time.perf_counter() - t_start
     return stats
 

@@ -140,7 +140,7 @@ def run(args: argparse.Namespace) -> int:
     if written == 0:
         raise CLIError(f"no frame could be read from {stream.description}")
     if stats.stopped:
-        print(f"warning: stopped at {stats.stopped}; the outputs hold the {written} frame(s) before", file=sys.stderr)
+        print(f"warning: stopped ({stats.stopped}); the outputs hold the {written} frame(s) before", file=sys.stderr)
     elif stream.count is not None and not stream.live and args.max_frames is None and written < stream.count:
         print(f"warning: the source ended after {written} of the {stream.count} frames it announced (a truncated "
               f"file?); the outputs hold those {written}", file=sys.stderr)
