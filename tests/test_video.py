@@ -303,6 +303,9 @@ def test_video_refuses_bad_input(tmp_path, capsys, monkeypatch):
     assert "no right image" in _refused(capsys, "video", str(tmp_path / "l"), str(tmp_path / "r"), "-o", out, *FAST)
     assert "calibration is for 120x80" in _refused(capsys, "video", sbs, "--sbs", "--calib", str(tmp_path / "stereo.yaml"),
                                                    "-o", out, *FAST)
+    (tmp_path / "calib.txt").write_text("cam0=[100 0 60; 0 100 40; 0 0 1]\nbaseline=100\nwidth=120\nheight=80\n")
+    assert "calibration is for 120x80" in _refused(capsys, "video", sbs, "--sbs", "--calib", str(tmp_path / "calib.txt"),
+                                                   "-o", out, *FAST)
     _FakeCamera.opened = False
     monkeypatch.setattr(cv2, "VideoCapture", _FakeCamera)
     try:
