@@ -178,10 +178,15 @@ def test_camera_that_disconnects_ends_cleanly(tmp_path, capsys, monkeypatch):
         warnings.simplefilter("ignore")
         rc = main(["video", "camera:0", "--sbs", "-o", str(tmp_path / "out"), *FAST])
     assert rc == 0
-    assert "3 frames (96x64)" in capsys.readouterr().out
+    out = capsys.readouterr().out
+    # A live source drops a waiting frame when the network is behind: what is written plus what was
+    # dropped is what the camera delivered, and the video holds exactly what was written.
+    n = int(out.split(" frames (96x64)")[0].split()[-1])
+    dropped = int(out.split(" frames dropped")[0].split()[-1]) if "frames dropped" in out else 0
+    assert n >= 1 and n + dropped == 3
     monkeypatch.undo()
     video, fps = _read_video(tmp_path / "out" / "disparity.mp4")
-    assert len(video) == 3 and fps == pytest.approx(15.0)
+    assert len(video) == n and fps == pytest.approx(15.0)
 
 
 def test_pipeline_overlaps_stages_and_keeps_order():
