@@ -198,11 +198,10 @@ def test_calibrate_cli_recovers_the_rig(calibrated):
     assert point[2] / point[3] == pytest.approx(calib.focal_px * calib.baseline / 10.0)
 
 
+@pytest.mark.parametrize("board_views", ["pinhole"], indirect=True)  # one rig is enough
 def test_calibrate_side_by_side_views(board_views, calibrated, tmp_path, capsys):
     """``--sbs`` on the views pasted side by side gives the same calibration as ``--left``/``--right``."""
     kind, root = board_views
-    if kind != "pinhole":
-        pytest.skip("one rig is enough")
     for left in sorted(root.glob("left_*.png")):
         pair = np.concatenate([read_image(left), read_image(root / left.name.replace("left", "right"))], axis=1)
         write_image(tmp_path / "sbs" / left.name.replace("left", "view"), pair)
