@@ -397,3 +397,48 @@ def test_rectify_and_predict_refuse_bad_calibration(tmp_path, capsys):
     assert "calibration is for 160x120" in refused("predict", l, r, "--calib", str(tmp_path / "stereo.yaml"),
                                                     "-o", str(tmp_path / "o"), "--device", "cpu")
     assert not (tmp_path / "o").exists()
+
+
+def test_library_errors(tmp_path, capsys):
+    calib = _small_rig()
+    img = np.zeros((120, 160), np.uint8)
+    with pytest.raises(ValueError, match="expected uint8 or uint16"):
+        find_corners(np.zeros((120, 160), np.float32), BOARD)
+    with pytest.raises(ValueError, match="distortion coefficients"):
+        StereoCalibration.from_rig(K1, np.zeros(3), K2, np.zeros(5), np.eye(3), T_TRUE, (W, H))
+    with pytest.raises(ValueError, match="2 left views but 1 right"):
+        calibrate_stereo([img, img], [img], BOARD, SQUARE)
+    with pytest.raises(ValueError, match="square size must be positive"):
+        calibrate_stereo([img], [img], BOARD, 0.0)
+    with pytest.raises(ValueError, match="no calibration views"):
+        calibrate_stereo([], [], BOARD, SQUARE)
+    with pytest.raises(ValueError, match="view b is 80x60 but the first view is 160x120"):
+        calibrate_stereo([img, img[:60, :80]], [img, img[:60, :80]], BOARD, SQUARE, names=["a", "b"])
+    (tmp_path / "junk.yaml").write_text("%YAML:1.0\nK1: !!opencv-matrix\n  rows: [")
+    with pytest.raises(ValueError, match="not an OpenCV FileStorage"):
+        StereoCalibration.load(tmp_path / "junk.yaml")
+    for name, change, message in (("zero.yaml", {"image_width": 0}, "is not positive"),
+                                  ("flat.yaml", {"P1": np.zeros((3, 4))}, "must be positive")):
+        fs = cv2.FileStorage(str(tmp_path / name), cv2.FILE_STORAGE_WRITE)
+        for key in ("K1", "D1", "K2", "D2", "R", "T", "R1", "R2", "P1", "P2", "Q"):
+            fs.write(key, change.get(key, getattr(calib, key)))
+        fs.write("image_width", change.get("image_width", 160))
+        fs.write("image_height", 120)
+        fs.release()
+        with pytest.raises(ValueError, match=message):
+            StereoCalibration.load(tmp_path / name)
+    # The CLI's own checks on where the outputs go.
+    (tmp_path / "dir.yaml").mkdir()
+    (tmp_path / "afile").write_text("x")
+    write_image(tmp_path / "l.png", np.zeros((120, 160, 3), np.uint8))
+    calib.save(tmp_path / "stereo.yaml")
+    for argv, message in (
+            (["calibrate", "--sbs", "x.png", "--board", "9x6", "--square", "0.02", "-o", str(tmp_path / "o.txt")],
+             ".yaml or .yml"),
+            (["calibrate", "--sbs", "x.png", "--board", "9x6", "--square", "0.02", "-o", str(tmp_path / "dir.yaml")],
+             "is a folder"),
+            (["rectify", str(tmp_path / "l.png"), str(tmp_path / "l.png"), "--calib", str(tmp_path / "stereo.yaml"),
+              "-o", str(tmp_path / "afile")], "not a folder")):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and message in err, err

@@ -311,6 +311,13 @@ def test_video_refuses_bad_input(tmp_path, capsys, monkeypatch):
     (tmp_path / "calib.txt").write_text("cam0=[100 0 60; 0 100 40; 0 0 1]\nbaseline=100\nwidth=120\nheight=80\n")
     assert "calibration is for 120x80" in _refused(capsys, "video", sbs, "--sbs", "--calib", str(tmp_path / "calib.txt"),
                                                    "-o", out, *FAST)
+    _write_video(tmp_path / "narrow.avi", [np.zeros((64, 40, 3), np.uint8)] * 2, 10.0)
+    assert "frames too small: 20x64" in _refused(capsys, "video", str(tmp_path / "narrow.avi"), "--sbs", "-o", out, *FAST)
+    _write_video(tmp_path / "small.avi", [np.zeros((64, 80, 3), np.uint8)] * 2, 10.0)
+    assert "differ in size: 192x64 and 80x64" in _refused(capsys, "video", sbs, str(tmp_path / "small.avi"), "-o", out, *FAST)
+    empty = cv2.VideoWriter(str(tmp_path / "empty.avi"), cv2.VideoWriter_fourcc(*"FFV1"), 10.0, (96, 64))
+    empty.release()
+    assert "no frame could be read" in _refused(capsys, "video", str(tmp_path / "empty.avi"), "--sbs", "-o", out, *FAST)
     _FakeCamera.opened = False
     monkeypatch.setattr(cv2, "VideoCapture", _FakeCamera)
     try:

@@ -257,8 +257,8 @@ class StereoCalibration:
             raise FileNotFoundError(f"calibration file not found: {path}")
         try:
             fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
-        except cv2.error:
-            raise ValueError(f"{path}: not an OpenCV FileStorage YAML file") from None
+        except (cv2.error, SystemError):  # a parse error surfaces as SystemError from the constructor
+            raise ValueError(f"{path}: not an OpenCV FileStorage YAML file (it does not parse)") from None
         try:
             if not fs.isOpened():
                 raise ValueError(f"{path}: not an OpenCV FileStorage YAML file")
