@@ -152,9 +152,15 @@ class _FakeCamera:
     frames = _random_sbs(3, seed=2)
     opened = True
 
+    asked: dict = {}
+
     def __init__(self, index) -> None:
         assert isinstance(index, int)
         self.i = 0
+
+    def set(self, prop, value) -> bool:
+        type(self).asked[prop] = value
+        return True
 
     def isOpened(self) -> bool:
         return type(self).opened
@@ -176,9 +182,12 @@ def test_camera_that_disconnects_ends_cleanly(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(cv2, "VideoCapture", _FakeCamera)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rc = main(["video", "camera:0", "--sbs", "-o", str(tmp_path / "out"), *FAST])
+        rc = main(["video", "camera:0", "--sbs", "-o", str(tmp_path / "out"), "--camera-size", "2560x720", *FAST])
     assert rc == 0
-    out = capsys.readouterr().out
+    assert _FakeCamera.asked == {cv2.CAP_PROP_FRAME_WIDTH: 2560, cv2.CAP_PROP_FRAME_HEIGHT: 720}
+    captured = capsys.readouterr()
+    assert "warning: the camera gives 192x64 frames, not the 2560x720 asked for" in captured.err
+    out = captured.out
     # A live source drops a waiting frame when the network is behind: what is written plus what was
     # dropped is what the camera delivered, and the video holds exactly what was written.
     n = int(out.split(" frames (96x64)")[0].split()[-1])
@@ -301,6 +310,7 @@ def test_video_refuses_bad_input(tmp_path, capsys, monkeypatch):
     assert "not found" in _refused(capsys, "video", str(tmp_path / "none.mp4"), "--sbs", "-o", out, *FAST)
     assert "cannot open side-by-side video" in _refused(capsys, "video", str(tmp_path / "fake.mp4"), "--sbs", "-o", out, *FAST)
     assert "right view is missing" in _refused(capsys, "video", sbs, "-o", out, *FAST)
+    assert "--camera-size must be" in _refused(capsys, "video", sbs, "--sbs", "--camera-size", "big", "-o", out, *FAST)
     assert "not both" in _refused(capsys, "video", sbs, sbs, "--sbs", "-o", out, *FAST)
     assert "--max-frames" in _refused(capsys, "video", sbs, "--sbs", "--max-frames", "0", "-o", out, *FAST)
     assert "--fps" in _refused(capsys, "video", sbs, "--sbs", "--fps", "-2", "-o", out, *FAST)

@@ -66,7 +66,7 @@ def _quiet_opencv() -> Iterator[None]:
 class _Capture:
     """Frames of a ``cv2.VideoCapture`` (a file or a device), RGB; None at the end."""
 
-    def __init__(self, spec: str, role: str) -> None:
+    def __init__(self, spec: str, role: str, camera_size: tuple[int, int] | None = None) -> None:
         # FFmpeg prints its own complaints about a damaged file ("moov atom not found") straight to stderr;
         # read once, when OpenCV first loads FFmpeg. A user's own setting wins.
         os.environ.setdefault("OPENCV_FFMPEG_LOGLEVEL", "-8")
@@ -79,6 +79,10 @@ class _Capture:
                 self.cap = cv2.VideoCapture(int(m.group(1)))
             if not self.cap.isOpened():
                 raise ValueError(f"cannot open {spec} (no capture device {m.group(1)}, or it is busy)")
+            if camera_size is not None:
+                # Many cameras start in a small mode (a side-by-side one in half its width): ask for the size.
+                self.cap.set(cv2.CAP_PROP_FRAME_WIDTH, camera_size[0])
+                self.cap.set(cv2.CAP_PROP_FRAME_HEIGHT, camera_size[1])
         else:
             path = Path(spec)
             if not path.is_file():
@@ -137,11 +141,11 @@ def _is_image_spec(spec: str) -> bool:
     return globlib.has_magic(spec) or path.is_dir() or path.suffix.lower() in IMAGE_SUFFIXES
 
 
-def _open_one(spec: str, role: str):
+def _open_one(spec: str, role: str, camera_size: tuple[int, int] | None = None):
     from .commands.predict import _expand
 
     if _CAMERA.match(spec) or not _is_image_spec(spec):
-        return _Capture(spec, role)
+        return _Capture(spec, role, camera_size)
     return _Images(_expand(spec, role)[1])
 
 
@@ -193,13 +197,16 @@ class StereoStream:
             self.right.close()
 
 
-def open_stream(source: str, right: str | None = None, sbs: bool = False) -> StereoStream:
+def open_stream(source: str, right: str | None = None, sbs: bool = False,
+                camera_size: tuple[int, int] | None = None) -> StereoStream:
     """Open a stereo source.
 
     Args:
         source: a video file, a folder or glob of images, or ``camera:N``.
         right: the right view's source (same kinds); None with ``sbs``.
         sbs: ``source`` holds side-by-side frames, left view in the left half.
+        camera_size: ``(width, height)`` in pixels to ask a ``camera:N`` device for (whole frames; the
+            device may give another size, which the frames then have).
 
     Raises:
         ValueError: both or neither of ``right`` and ``sbs``, a source OpenCV cannot open, or two image
@@ -218,9 +225,9 @@ def open_stream(source: str, right: str | None = None, sbs: bool = False) -> Ste
         pairs = match_pairs(source, right)
         return StereoStream(_Images([p.left for p in pairs]), _Images([p.right for p in pairs]), False,
                             f"{source} + {right}")
-    left_reader = _open_one(source, "left" if right is not None else "side-by-side")
+    left_reader = _open_one(source, "left" if right is not None else "side-by-side", camera_size)
     try:
-        right_reader = _open_one(right, "right") if right is not None else None
+        right_reader = _open_one(right, "right", camera_size) if right is not None else None
     except BaseException:
         left_reader.close()
         raise

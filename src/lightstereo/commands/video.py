@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import itertools
+import re
 import sys
 from pathlib import Path
 
@@ -37,6 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--calib", default=None, metavar="FILE",
                         help="stereo.yaml from lightstereo calibrate: undistort and rectify each frame first "
                              "(a Middlebury/KITTI file only checks the frame size)")
+    parser.add_argument("--camera-size", default=None, metavar="WxH",
+                        help="frame size to ask camera:N for, whole frames (a side-by-side camera often starts "
+                             "in a small mode: e.g. 2560x720)")
     parser.add_argument("--max-frames", type=int, default=None, metavar="N", help="stop after N frames")
     parser.add_argument("--save-frames", action="store_true", help="also write each frame's disparity as a 16-bit PNG")
     parser.add_argument("--fps", type=float, default=None,
@@ -109,7 +113,13 @@ def run(args: argparse.Namespace) -> int:
             c = read_calib(args.calib)
             if c.width is not None and c.height is not None:
                 expected_size = (c.width, c.height)
-    stream = open_stream(args.source, args.right, args.sbs)
+    camera_size = None
+    if args.camera_size is not None:
+        m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", args.camera_size)
+        if not m or min(int(m.group(1)), int(m.group(2))) < 1:
+            raise CLIError(f"--camera-size must be WIDTHxHEIGHT in pixels, e.g. 2560x720, got {args.camera_size!r}")
+        camera_size = (int(m.group(1)), int(m.group(2)))
+    stream = open_stream(args.source, args.right, args.sbs, camera_size)
     try:
         # The first frame is read here, so that a source with no frame or of the wrong size is refused
         # before anything is built or written.
@@ -117,6 +127,11 @@ def run(args: argparse.Namespace) -> int:
         first = next(rest, None)
         if first is None:
             raise CLIError(f"no frame could be read from {stream.description}")
+        if camera_size is not None and stream.live:
+            w_got = first[0].shape[1] * (2 if args.sbs else 1)
+            if (w_got, first[0].shape[0]) != camera_size:
+                print(f"warning: the camera gives {w_got}x{first[0].shape[0]} frames, not the {camera_size[0]}x"
+                      f"{camera_size[1]} asked for", file=sys.stderr)
         _check_size(*first, expected_size)
         fps = args.fps or stream.fps or DEFAULT_FPS
         predictor = build_predictor(args, lr_check=False)
