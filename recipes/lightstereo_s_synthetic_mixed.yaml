@@ -25,6 +25,14 @@
 #   score       the mean of the four figures; lowest wins. A candidate whose Motorcycle figure is above
 #               14.0 % is out unless all are. Seeds 1000003, 2800001, 2800002 are disjoint from training's 28.
 #   (scripts/score_synthetic_families.py runs the four commands for one file and prints the score.)
+#   Amended at 17:45, before any figure of new weights (the first run went faster than planned): a second
+#   run B continues from the first's last step,
+#     lightstereo train --config recipes/lightstereo_s_synthetic_mixed.yaml --out runs/s_synth_mixed_b
+#       --set model.weights=runs/s_synth_mixed/checkpoints/last.ckpt --set data.train.options.seed=29
+#       --set train.seed=29 --steps 200 --set train.max_minutes=38
+#   and the candidates are 1, 2 and 3 as above (2 and 3 from the first run), 4 = B's last step and
+#   5 = the mean of 1 and B's last step (both exported as 2 and 3). Only candidates scored on all four
+#   sets by 19:00 compete; the order of scoring is 2, 3, 4, 5.
 model:
   name: lightstereo_s
   max_disp: 192
