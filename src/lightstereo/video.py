@@ -307,124 +307,145 @@ def run_pipeline(frames: Iterable, infer: Callable, write: Callable[[int, object
     """
     if queue_size < 1 or requests < 1:
         raise ValueError(f"queue_size and requests must be at least 1, got {queue_size} and {requests}")
-    stats = PipelineStats()
-    q_in: queue.Queue = queue.Queue(maxsize=queue_size)
-    q_out: queue.Queue = queue.Queue(maxsize=queue_size)
-    stop = threading.Event()
-    errors: dict[str, BaseException] = {}
-    lock = threading.Lock()
-    t_start = time.perf_counter()
+    return _Pipeline(frames, infer, write, queue_size, requests, live, on_written).run()
 
-    def reader() -> None:
+
+class _Pipeline:
+    """The three stages of :func:`run_pipeline` and the state they share."""
+
+    def __init__(self, frames: Iterable, infer: Callable, write: Callable[[int, object], None], queue_size: int,
+                 requests: int, live: bool, on_written: Callable[[int], None] | None) -> None:
+        self.frames, self.infer, self.write = frames, infer, write
+        self.requests, self.live, self.on_written = requests, live, on_written
+        self.stats = PipelineStats()
+        self.q_in: queue.Queue = queue.Queue(maxsize=queue_size)
+        self.q_out: queue.Queue = queue.Queue(maxsize=queue_size)
+        self.stop = threading.Event()
+        self.errors: dict[str, BaseException] = {}
+        self.lock = threading.Lock()
+        self.inferred = 0
+
+    def run(self) -> PipelineStats:
+        t_start = time.perf_counter()
+        read_thread = threading.Thread(target=self._reader, name="lightstereo-decode", daemon=True)
+        write_thread = threading.Thread(target=self._writer, name="lightstereo-encode", daemon=True)
+        read_thread.start()
+        write_thread.start()
+        pool = ThreadPoolExecutor(self.requests, thread_name_prefix="lightstereo-infer") if self.requests > 1 else None
         try:
-            for i, item in enumerate(frames):
+            self._infer_all(pool)
+        except KeyboardInterrupt:
+            self.stats.stopped = "Ctrl-C"
+        finally:
+            self.stop.set()
+            if pool is not None:
+                pool.shutdown(wait=True, cancel_futures=True)
+            # The writer finishes what it was handed, then ends: the caller's file stays whole.
+            while write_thread.is_alive():
+                try:
+                    self.q_out.put(_END, timeout=0.05)
+                    break
+                except queue.Full:
+                    continue
+            write_thread.join()
+            read_thread.join(timeout=2.0)
+        self._raise_or_note_errors()
+        self.stats.wall_s = time.perf_counter() - t_start
+        return self.stats
+
+    def _reader(self) -> None:
+        try:
+            for i, item in enumerate(self.frames):
                 entry = (i, item, time.perf_counter())
-                if live:
-                    while True:
-                        try:
-                            q_in.put_nowait(entry)
-                            break
-                        except queue.Full:
-                            try:
-                                q_in.get_nowait()
-                                with lock:
-                                    stats.dropped += 1
-                            except queue.Empty:
-                                pass
-                elif not _put(q_in, entry, stop):
+                if self.live:
+                    self._put_dropping_oldest(entry)
+                elif not _put(self.q_in, entry, self.stop):
                     return
-                if stop.is_set():
+                if self.stop.is_set():
                     return
         except BaseException as exc:  # noqa: BLE001 - handed to the calling thread, which decides
-            errors["reader"] = exc
+            self.errors["reader"] = exc
         finally:
-            _put(q_in, _END, stop)
+            _put(self.q_in, _END, self.stop)
 
-    def writer() -> None:
+    def _put_dropping_oldest(self, entry) -> None:
+        while True:
+            try:
+                self.q_in.put_nowait(entry)
+                return
+            except queue.Full:
+                try:
+                    self.q_in.get_nowait()
+                    with self.lock:
+                        self.stats.dropped += 1
+                except queue.Empty:
+                    pass
+
+    def _writer(self) -> None:
+        stats = self.stats
         try:
             while True:
-                item = q_out.get()
+                item = self.q_out.get()
                 if item is _END:
                     return
                 i, result, t_decoded = item
-                write(i, result)
+                self.write(i, result)
                 now = time.perf_counter()
                 stats.latency_s.append(now - t_decoded)
                 stats.done_at.append(now)
                 stats.frames += 1
-                if on_written is not None:
-                    on_written(i)
+                if self.on_written is not None:
+                    self.on_written(i)
         except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
-            errors["writer"] = exc
-            stop.set()
+            self.errors["writer"] = exc
+            self.stop.set()
 
-    def timed(item):
+    def _writer_failed(self) -> bool:
+        return "writer" in self.errors
+
+    def _timed(self, item):
         t0 = time.perf_counter()
-        result = infer(item)
+        result = self.infer(item)
         return result, time.perf_counter() - t0
 
-    read_thread = threading.Thread(target=reader, name="lightstereo-decode", daemon=True)
-    write_thread = threading.Thread(target=writer, name="lightstereo-encode", daemon=True)
-    read_thread.start()
-    write_thread.start()
-    pool = ThreadPoolExecutor(requests, thread_name_prefix="lightstereo-infer") if requests > 1 else None
-    pending: deque = deque()
-    writer_failed = lambda: "writer" in errors  # noqa: E731
+    def _hand_on(self, i, result, seconds, t_decoded) -> None:
+        self.stats.infer_s.append(seconds)
+        if not _put(self.q_out, (i, result, t_decoded), threading.Event(), self._writer_failed):
+            raise self.errors["writer"]
 
-    def hand_on(i, result, seconds, t_decoded) -> None:
-        stats.infer_s.append(seconds)
-        if not _put(q_out, (i, result, t_decoded), threading.Event(), writer_failed):
-            raise errors["writer"]
-
-    inferred = 0
-    try:
+    def _infer_all(self, pool: ThreadPoolExecutor | None) -> None:
+        pending: deque = deque()
         while True:
             try:
-                item = q_in.get(timeout=0.05)
+                item = self.q_in.get(timeout=0.05)
             except queue.Empty:
-                if writer_failed():
-                    raise errors["writer"]
+                if self._writer_failed():
+                    raise self.errors["writer"]
                 continue
             if item is _END:
                 break
             i, frame, t_decoded = item
             if pool is None:
-                result, seconds = timed(frame)
-                hand_on(i, result, seconds, t_decoded)
+                self._hand_on(i, *self._timed(frame), t_decoded)
             else:
-                pending.append((i, pool.submit(timed, frame), t_decoded))
-                while len(pending) >= requests:
+                pending.append((i, pool.submit(self._timed, frame), t_decoded))
+                while len(pending) >= self.requests:
                     j, future, t_j = pending.popleft()
-                    hand_on(j, *future.result(), t_j)
-            inferred += 1
+                    self._hand_on(j, *future.result(), t_j)
+            self.inferred += 1
         while pending:
             j, future, t_j = pending.popleft()
-            hand_on(j, *future.result(), t_j)
-    except KeyboardInterrupt:
-        stats.stopped = "Ctrl-C"
-    finally:
-        stop.set()
-        if pool is not None:
-            pool.shutdown(wait=True, cancel_futures=True)
-        # The writer finishes what it was handed, then ends: the caller's file stays whole.
-        while write_thread.is_alive():
-            try:
-                q_out.put(_END, timeout=0.05)
-                break
-            except queue.Full:
-                continue
-        write_thread.join()
-        read_thread.join(timeout=2.0)
-    if "writer" in errors:
-        raise errors["writer"]
-    if "reader" in errors:
-        exc = errors["reader"]
-        if inferred == 0 and stats.stopped is None:
-            raise exc
-        message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        stats.stopped = stats.stopped or f"frame {inferred}: {message}"
-    stats.wall_s = time.perf_counter() - t_start
-    return stats
+            self._hand_on(j, *future.result(), t_j)
+
+    def _raise_or_note_errors(self) -> None:
+        if "writer" in self.errors:
+            raise self.errors["writer"]
+        if "reader" in self.errors:
+            exc = self.errors["reader"]
+            if self.inferred == 0 and self.stats.stopped is None:
+                raise exc
+            message = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            self.stats.stopped = self.stats.stopped or f"frame {self.inferred}: {message}"
 
 
 # ------------------------------------------------------------------------------------------ writer
