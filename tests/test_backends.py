@@ -220,3 +220,106 @@ def test_optimize_for_inference_channels_last(model):
     assert conv.weight.is_contiguous(memory_format=torch.channels_last)
     assert not any(p.requires_grad for p in fast.parameters())
     assert any(p.requires_grad for p in model.parameters())
+
+
+# ------------------------------------------------- bf16 where oneDNN's depthwise kernel would hang
+
+AMX = {"avx512_bf16", "amx_bf16", "amx_tile"}
+
+
+@pytest.mark.parametrize("max_disp, narrow", [(32, [8, 16]), (48, [12]), (64, [16]), (92, [23]), (96, []), (192, [])])
+def test_narrow_depthwise_channels_by_max_disp(max_disp, narrow):
+    # MSCA's strip convolutions have D, 2D and 4D channels (D = max_disp / 4) at 1/4, 1/8 and 1/16; every
+    # other depthwise layer (backbone, inverted residuals at expansion 4) has 32 or more.
+    m, _, _ = build_model("lightstereo_s", "random", max_disp=max_disp)
+    assert B.narrow_depthwise_channels(m) == narrow
+
+
+@pytest.mark.parametrize("flags, refused", [({"avx2", "fma"}, False), ({"avx512_bf16"}, True), (AMX, True)])
+def test_openvino_bf16_refused_only_where_it_would_hang(monkeypatch, flags, refused):
+    monkeypatch.setattr(B, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(B, "is_installed", lambda mod: True)
+    narrow, _, _ = build_model("lightstereo_s", "random", max_disp=64)
+    wide, _, _ = build_model("lightstereo_s", "random", max_disp=96)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", B.PerformanceWarning)
+        # No size: a SizeAdaptiveBackend, which builds (and computes) nothing until called.
+        assert create_backend("openvino", wide, "cpu", precision="bf16").precision == "bf16"
+        if refused:
+            with pytest.raises(ValueError, match="at max_disp 64 would hang on this CPU.*has 16\\).*fp32 or int8"):
+                create_backend("openvino", narrow, "cpu", precision="bf16")
+        else:
+            assert create_backend("openvino", narrow, "cpu", precision="bf16").precision == "bf16"
+
+
+@pytest.mark.parametrize("flags", [AMX, {"avx512_bf16"}])
+def test_auto_and_default_fall_back_to_fp32_where_bf16_would_hang(monkeypatch, flags):
+    monkeypatch.setattr(B, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(B, "is_installed", lambda mod: True)
+    narrow, _, _ = build_model("lightstereo_s", "random", max_disp=48)
+    wide, _, _ = build_model("lightstereo_s", "random", max_disp=96)
+    assert B.resolve_auto("cpu", narrow) == ("openvino", "fp32")
+    assert B.resolve_auto("cpu", wide) == ("openvino", "bf16")
+    assert B.default_precision("openvino", "cpu", narrow) == "fp32"
+    assert create_backend("auto", narrow, "cpu").precision == "fp32"  # not built: no size given
+    assert create_backend("openvino", narrow, "cpu").precision == "fp32"
+    assert create_backend("auto", wide, "cpu").precision == "bf16"
+
+
+# ------------------------------------------------------------------- throughput mode and int8
+
+@pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")
+def test_openvino_throughput_mode_takes_concurrent_calls(model, pair, reference, tmp_path):
+    from concurrent.futures import ThreadPoolExecutor
+
+    be = create_backend("openvino", model, "cpu", H, W, "fp32", tmp_path, threads=2, mode="throughput")
+    assert be.mode == "throughput" and be.requests >= 1 and be.streams >= 1
+    pairs = [real_pair(H, W), real_pair(H + 32, W)]  # two different inputs, so a mixed-up buffer shows
+    second = (pairs[1].left[..., :H, :], pairs[1].right[..., :H, :])
+    want = [reference, [model.infer(*second)[0]]]
+    with ThreadPoolExecutor(4) as pool:
+        futures = [pool.submit(be, *((pair.left, pair.right) if i % 2 == 0 else second)) for i in range(8)]
+        outs = [f.result() for f in futures]
+    for i, (disp, conf) in enumerate(outs):
+        assert (disp - want[i % 2][0]).abs().max() < 1e-3
+    assert create_backend("openvino", model, "cpu", H, W, "fp32", tmp_path, threads=1).requests == 1
+
+
+def test_throughput_mode_is_openvino_only(model):
+    with pytest.raises(ValueError, match="runs one call at a time"):
+        create_backend("torch", model, "cpu", H, W, mode="throughput")
+    with pytest.raises(ValueError, match="unknown mode"):
+        create_backend("torch", model, "cpu", H, W, mode="fast")
+
+
+@pytest.mark.skipif(not (HAS_OV and importlib.util.find_spec("nncf")), reason="openvino and nncf are needed")
+def test_openvino_int8_backend_within_tolerance_and_cached(pair, tmp_path):
+    from lightstereo.export import calibration_pairs
+
+    trained, _, is_trained = build_model("lightstereo_s", None, max_disp=192)
+    if not is_trained:
+        pytest.skip("no shipped weights in this installation")
+    with torch.no_grad():
+        want = trained(pair.left, pair.right)
+    own = create_backend("openvino", trained, "cpu", H, W, "int8", tmp_path, threads=1, with_confidence=False)
+    disp, _ = own(pair.left, pair.right)
+    assert 0 < (disp - want).abs().mean() < 1.0  # int8's guard (export.TOLERANCE_PX) at this small size
+    again = create_backend("openvino", trained, "cpu", H, W, "int8", tmp_path, threads=1, with_confidence=False)
+    assert again.cache_hit and torch.equal(again(pair.left, pair.right)[0], disp)
+    # A caller's calibration set: used (other ranges, other output) once, never cached.
+    entries = sorted(p.name for p in tmp_path.iterdir())
+    custom = B.OpenVINOBackend(trained, torch.device("cpu"), H, W, "int8", False, tmp_path, 1,
+                               calibration=calibration_pairs(H, W, count=2, seed=5))
+    assert custom.cache_dir is None and not custom.cache_hit
+    assert not torch.equal(custom(pair.left, pair.right)[0], disp)
+    assert sorted(p.name for p in tmp_path.iterdir()) == entries
+
+
+def test_predictor_takes_a_precision(model):
+    from lightstereo.predict import StereoPredictor
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", B.PerformanceWarning)
+        p = StereoPredictor(model, device="cpu", backend="torch", precision="bf16", scale=1)
+    assert p._backend is not None and p._backend.precision == "bf16"
+    assert StereoPredictor(model, device="cpu", backend="torch", scale=1)._backend is None

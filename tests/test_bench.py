@@ -1,6 +1,7 @@
 """``lightstereo bench``: JSON fields, MAC counting by hand and against the paper, timing helpers."""
 from __future__ import annotations
 
+import importlib.util
 import json
 
 import pytest
@@ -109,6 +110,7 @@ def test_plan_rows_filters_precisions():
     (["--height", "100"], "multiples of 32"),
     (["--threads", "0"], "--threads must be >= 1"),
     (["--repeat", "0"], "repeat must be >= 1"),
+    (["--mode", "fast"], "unknown mode(s) fast"),
 ])
 def test_bench_bad_arguments_exit_2(tmp_path, capsys, argv, message):
     out = tmp_path / "b.json"
@@ -117,3 +119,24 @@ def test_bench_bad_arguments_exit_2(tmp_path, capsys, argv, message):
     err = capsys.readouterr().err
     assert rc == 2 and message in err and "Traceback" not in err
     assert not out.exists()
+
+
+@pytest.mark.skipif(importlib.util.find_spec("openvino") is None, reason="openvino is not installed")
+def test_bench_throughput_rows_and_openvino_profile(tmp_path, capsys):
+    out = tmp_path / "b.json"
+    rc = main(["bench", "--weights", "random", "--max-disp", "96", "--height", "64", "--width", "128", "--repeat", "2",
+               "--warmup", "0", "--threads", "2", "--backends", "openvino", "--precision", "fp32",
+               "--mode", "latency,throughput", "--profile", "--json", str(out), "--cache-dir", str(tmp_path / "c")])
+    text = capsys.readouterr().out
+    assert rc == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["backend"], r["mode"]) for r in rows] == [("eager", "latency"), ("openvino", "latency"),
+                                                         ("openvino", "throughput")]
+    lat, thr = rows[1], rows[2]
+    assert lat["requests"] == 1 and thr["requests"] >= 1 and thr["streams"] >= 1
+    for r in (lat, thr):
+        assert r["pairs_per_s"] == pytest.approx(1e3 / r["median_ms"])
+        assert r["mean_abs_diff_px"] < 1e-3  # fp32 either way
+        kinds = {p["layer_type"] for p in r["profile"]}
+        assert {"Convolution", "GroupConvolution", "Softmax"} <= kinds and all(p["ms"] >= 0 for p in r["profile"])
+    assert "throughput" in text and "per-layer counters" in text

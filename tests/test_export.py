@@ -177,3 +177,132 @@ def test_cli_export_errors_exit_2_without_output(tmp_path, capsys, argv, message
 def test_openvino_needs_xml_suffix(model, tmp_path):
     with pytest.raises(ValueError, match=r"\.xml"):
         export_model(model, "openvino", tmp_path / "m.onnx", H, W)
+
+
+# ------------------------------------------------------------------------------------------- int8
+
+HAS_NNCF = importlib.util.find_spec("nncf") is not None
+
+
+@pytest.fixture(scope="module")
+def trained():
+    # The shipped weights: int8's error on the Cones pair is only meaningful for a trained network.
+    m, _, is_trained = build_model("lightstereo_s", None, max_disp=192)
+    if not is_trained:
+        pytest.skip("no shipped weights in this installation")
+    return m
+
+
+def _ov_graph(model, tmp_path, h=H, w=W):
+    import openvino as ov
+
+    path = export_onnx(model, tmp_path / "g.onnx", h, w)
+    return ov.convert_model(str(path))
+
+
+@pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")
+def test_int8_exact_scope_is_the_functional_code_between_modules(model, tmp_path):
+    from lightstereo.export import int8_exact_scope
+
+    graph = _ov_graph(model, tmp_path)
+    scope = set(int8_exact_scope(graph))
+    types = {op.get_friendly_name(): op.get_type_name() for op in graph.get_ops()}
+    kinds = {types[n] for n in scope}
+    # The correlation (one MatMul in the whole network), the softmax, the soft-argmax and the upsampling.
+    assert {"MatMul", "Softmax", "ReduceSum", "Interpolate", "Multiply"} <= kinds
+    assert [n for n, t in types.items() if t == "MatMul"] == ["/MatMul"] and "/MatMul" in scope
+    # No convolution of the backbone, the aggregation or the upsampling-weight branch is kept out.
+    assert not kinds & {"Convolution", "GroupConvolution", "ConvolutionBackpropData"}
+    assert all(n.startswith("/") and n.count("/") == 1 for n in scope)
+
+
+@pytest.mark.skipif(not (HAS_OV and HAS_NNCF), reason="openvino and nncf are needed")
+def test_int8_quantises_convolutions_and_never_the_exact_scope(trained, tmp_path):
+    from lightstereo.export import calibration_pairs, int8_exact_scope, int8_float_scope, quantize_openvino_int8
+
+    graph = _ov_graph(trained, tmp_path)
+    exact, kept = set(int8_exact_scope(graph)), set(int8_float_scope(graph))
+    assert exact < kept and any(n.startswith("/backbone/conv_stem/") for n in kept)
+    quantised = quantize_openvino_int8(graph, calibration_pairs(H, W, count=3))
+    fq = [op for op in quantised.get_ops() if op.get_type_name() == "FakeQuantize"]
+    consumers = {t.get_node().get_friendly_name() for op in fq for t in op.output(0).get_target_inputs()}
+    assert len(fq) > 50 and not consumers & kept  # most convolutions' inputs (S has 120), none of the float scope
+    assert any(n.startswith("/cost_agg/att0/") for n in consumers)
+
+
+@pytest.mark.skipif(not (HAS_OV and HAS_NNCF), reason="openvino and nncf are needed")
+def test_openvino_int8_export_stays_within_tolerance_of_fp32(trained, tmp_path):
+    out = tmp_path / "q.xml"
+    report = export_model(trained, "openvino", out, H, W, precision="int8")
+    # Checked against eager fp32 on the Cones pair at 64x128 (disparities up to 19 px): within int8's
+    # 1 px guard, and really quantised (not bit-equal).
+    diff = report["checks"][0]["mean_abs_diff_px"]
+    assert 0 < diff < 1.0 and report["tolerance_px"] == 1.0
+    pair = real_pair(H, W)
+    got = run_exported(out, "openvino", pair.left, pair.right, threads=1)
+    ref = reference_disparity(trained, pair.left, pair.right)
+    assert np.abs(pair.crop(got[0, 0]) - pair.crop(ref[0, 0])).mean() == pytest.approx(diff, abs=1e-4)
+    import openvino as ov
+
+    from lightstereo.export import openvino_file_precision
+
+    assert openvino_file_precision(ov.Core().read_model(str(out))) == "int8"
+
+
+def test_int8_is_openvino_only(model, tmp_path):
+    for fmt in ("onnx", "torchscript"):
+        with pytest.raises(ValueError, match="supports precision"):
+            export_model(model, fmt, tmp_path / "m.x", H, W, precision="int8")
+    assert list(tmp_path.iterdir()) == []
+
+
+# ------------------------------------------------------------ bf16 where oneDNN's kernel would hang
+
+@pytest.fixture()
+def native_bf16(monkeypatch):
+    """Pretend to be an AMX CPU; any real compile in bf16 after this would be a test bug, so forbid it."""
+    from lightstereo import backends as B
+    from lightstereo import export as E
+
+    monkeypatch.setattr(B, "cpu_flags", lambda: {"avx512_bf16", "amx_bf16", "amx_tile"})
+
+    def no_export(*args, **kwargs):
+        raise AssertionError("the refusal must come before any export or compile")
+    monkeypatch.setattr(E, "export_onnx", no_export)
+    monkeypatch.setattr(E, "export_openvino", no_export)
+
+
+@pytest.mark.parametrize("max_disp, narrow", [(48, "12"), (64, "16"), (32, "8, 16")])
+def test_openvino_bf16_export_refused_at_once_where_it_would_hang(native_bf16, tmp_path, max_disp, narrow):
+    m, _, _ = build_model("lightstereo_s", "random", max_disp=max_disp)
+    out = tmp_path / "b.xml"
+    with pytest.raises(ValueError, match=f"at max_disp {max_disp} would hang.*has {narrow}\\).*fp32 or int8"):
+        export_model(m, "openvino", out, H, W, precision="bf16")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_cli_bf16_export_refusal_is_one_line(native_bf16, tmp_path, capsys):
+    rc = main(["export", "--model", "lightstereo_s", "--weights", "random", "--max-disp", "64", "--format",
+               "openvino", "--precision", "bf16", "--out", str(tmp_path / "b.xml"), "--height", "64", "--width", "128"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "would hang" in err and "--precision fp32" in err and "Traceback" not in err
+    assert len(err.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")
+def test_bf16_ir_with_narrow_depthwise_refused_before_compile(monkeypatch, tmp_path):
+    from lightstereo import backends as B
+    from lightstereo.export import check_openvino_bf16_graph, export_openvino, openvino_narrow_depthwise
+
+    m, _, _ = build_model("lightstereo_s", "random", max_disp=64)
+    out = export_openvino(m, tmp_path / "b.xml", H, W, precision="bf16")  # writes; compiles nothing
+    import openvino as ov
+
+    graph = ov.Core().read_model(str(out))
+    assert openvino_narrow_depthwise(graph) == [16]  # MSCA at 1/4: max_disp / 4 channels
+    monkeypatch.setattr(B, "cpu_flags", lambda: {"avx2"})
+    check_openvino_bf16_graph(graph)  # runs as fp32 there: nothing to refuse
+    monkeypatch.setattr(B, "cpu_flags", lambda: {"avx512_bf16"})
+    pair = real_pair(H, W)
+    with pytest.raises(ValueError, match="would hang on this CPU"):
+        run_exported(out, "openvino", pair.left, pair.right)

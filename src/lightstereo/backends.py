@@ -10,8 +10,9 @@ model name, max_disp, the weights, the size, the precision, the backend and the 
 second run skips export and compilation.
 
 ``auto`` picks, for the device: CUDA -> eager PyTorch (fp32, folded, channels-last); CPU -> OpenVINO
-(bf16 when the CPU computes bf16 natively, as OpenVINO itself defaults to: AMX or AVX512_BF16; else
-fp32), else ONNX Runtime, else PyTorch.
+(bf16 when the CPU computes bf16 natively, as OpenVINO itself defaults to: AMX or AVX512_BF16, unless
+the network has depthwise layers that oneDNN's bf16 kernel hangs on there, :func:`openvino_bf16_hazard`;
+else fp32), else ONNX Runtime, else PyTorch.
 """
 from __future__ import annotations
 
@@ -20,7 +21,9 @@ import importlib.util
 import json
 import os
 import platform
+import queue
 import shutil
+import threading
 import tempfile
 import warnings
 from pathlib import Path
@@ -107,21 +110,62 @@ def available_backends(device: str | torch.device = "cpu") -> list[str]:
     return out
 
 
-def default_precision(name: str, device: str | torch.device = "cpu") -> str:
-    """The precision a backend runs at when none is asked for (what the predictor uses)."""
+def narrow_depthwise_channels(model: nn.Module | None) -> list[int]:
+    """Channel counts of the model's depthwise convolutions narrower than oneDNN's bf16 kernel allows.
+
+    Narrower than :data:`lightstereo.models.layers.BF16_DEPTHWISE_MIN_CHANNELS`: MSCA's strip convolutions
+    have max_disp / 4 channels, so max_disp 32-92 meets it. Sorted, without repeats; empty for ``None``.
+    """
+    from .models.layers import BF16_DEPTHWISE_MIN_CHANNELS
+
+    if model is None:
+        return []
+    return sorted({m.in_channels for m in model.modules()
+                   if isinstance(m, nn.Conv2d) and m.groups == m.in_channels == m.out_channels > 1
+                   and m.in_channels < BF16_DEPTHWISE_MIN_CHANNELS})
+
+
+def openvino_bf16_hazard(model: nn.Module | None) -> str | None:
+    """Why OpenVINO bf16 would hang for this model on this CPU (one line), or None where it is safe.
+
+    oneDNN, inside OpenVINO's CPU plugin as inside PyTorch, JIT-generates its bf16 depthwise kernel
+    ("brdgmm") forever for fewer than 24 channels on CPUs that run bf16 natively (AVX512_BF16, AMX): seen
+    with OpenVINO 2026.4 at max_disp 48 and 64 on an AMD AVX512_BF16 EPYC, and at 32 and 64 on an Intel
+    AMX Xeon. PyTorch's layers run those few convolutions in fp32
+    (:class:`lightstereo.models.layers.DepthwiseConv2d`); an OpenVINO graph is refused in bf16 there
+    instead, since a per-layer fix could not be checked on the AVX2 machine this was built on. Elsewhere
+    OpenVINO runs bf16 as fp32 and nothing hangs. Decided from the CPU flags (:func:`cpu_flags`) and the
+    model's layers, without running anything.
+    """
+    narrow = narrow_depthwise_channels(model)
+    if not narrow or not has_native_bf16():
+        return None
+    config = getattr(model, "config", None)
+    at = f" at max_disp {config.max_disp}" if config is not None else ""
+    return (f"OpenVINO bf16{at} would hang on this CPU: oneDNN's bf16 depthwise kernel never returns for "
+            f"depthwise convolutions with fewer than 24 channels (this network has "
+            f"{', '.join(map(str, narrow))}); use --precision fp32 or int8, or a max_disp of at least 96")
+
+
+def default_precision(name: str, device: str | torch.device = "cpu", model: nn.Module | None = None) -> str:
+    """The precision a backend runs at when none is asked for (what the predictor uses).
+
+    OpenVINO: bf16 where the CPU computes it natively, unless :func:`openvino_bf16_hazard` says that it
+    would hang there for ``model``; fp32 otherwise.
+    """
     if name == "openvino":
-        return "bf16" if has_native_bf16() else "fp32"
+        return "bf16" if has_native_bf16() and openvino_bf16_hazard(model) is None else "fp32"
     return "fp32"
 
 
-def resolve_auto(device: str | torch.device = "cpu") -> tuple[str, str]:
-    """``(backend, precision)`` that ``auto`` stands for on this machine."""
+def resolve_auto(device: str | torch.device = "cpu", model: nn.Module | None = None) -> tuple[str, str]:
+    """``(backend, precision)`` that ``auto`` stands for on this machine (for ``model``, when given)."""
     dev = torch.device(device)
     avail = available_backends(dev)
     if dev.type == "cpu":
         for name in ("openvino", "onnxruntime"):
             if name in avail:
-                return name, default_precision(name, dev)
+                return name, default_precision(name, dev, model)
     return "torch", "fp32"
 
 
@@ -374,16 +418,31 @@ def _as_numpy(x: torch.Tensor) -> np.ndarray:
 
 
 class OpenVINOBackend(Backend):
-    """OpenVINO CPU plugin, compiled for one size; ``bf16`` uses the CPU's bf16 units, ``int8`` NNCF weights.
+    """OpenVINO CPU plugin, compiled for one size.
 
-    The IR is converted from the cached ONNX graph and saved in the cache; OpenVINO's own model cache
-    (``CACHE_DIR``) keeps the compiled blob, so the second start skips compilation too.
+    ``bf16`` uses the CPU's bf16 units; ``int8`` is the graph quantised by
+    :func:`lightstereo.export.quantize_openvino_int8` (calibrated on synthetic pairs at this size). The IR is
+    converted from the cached ONNX graph and saved in the cache; OpenVINO's own model cache (``CACHE_DIR``)
+    keeps the compiled blob, so the second start skips compilation too.
+
+    ``mode="latency"`` (the default) runs one stream: each call uses every thread. ``mode="throughput"``
+    compiles with OpenVINO's THROUGHPUT hint (several streams, each on a share of the threads) and keeps
+    :attr:`requests` infer requests: the backend may then be called from that many threads at once (as
+    ``lightstereo.video.run_pipeline(..., requests=backend.requests)`` does), each call blocking only its
+    own thread, so that frames in flight overlap.
+
+    Attributes:
+        mode: ``latency`` or ``throughput``.
+        requests: how many calls can usefully run at once (1 in latency mode; OpenVINO's
+            ``OPTIMAL_NUMBER_OF_INFER_REQUESTS`` in throughput mode).
+        streams: the compiled model's ``NUM_STREAMS``.
     """
 
     name = "openvino"
 
     def __init__(self, model, device, height, width, precision="fp32", with_confidence=True,
-                 cache_dir=None, threads: int | None = None, calibration=None, batch: int = 1) -> None:
+                 cache_dir=None, threads: int | None = None, calibration=None, batch: int = 1,
+                 mode: str = "latency") -> None:
         if device.type != "cpu":
             raise ValueError(f"the openvino backend runs on the CPU, not {device} (use --device cpu)")
         super().__init__(device, height, width, precision, with_confidence)
@@ -392,111 +451,122 @@ class OpenVINOBackend(Backend):
 
         from .export import openvino_config
 
+        config = openvino_config(precision, threads or torch.get_num_threads(), mode)  # checks mode first
         root = cache_root(cache_dir)
-        key = cache_key(model, self.name, height, width, precision, {"confidence": with_confidence, "batch": batch})
-        final = root / key
-        xml = final / "model.xml"
-        self.cache_hit = xml.is_file()
-        if not self.cache_hit:
-            onnx_key = cache_key(model, "onnx", height, width, "fp32", {"confidence": with_confidence, "batch": batch})
-            onnx_path, _ = _cached_onnx(model, root, onnx_key, height, width, with_confidence, batch)
-            tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{key}."))
-            try:
-                ov_model = ov.convert_model(str(onnx_path))
-                if precision == "int8":
-                    ov_model = quantize_int8(ov_model, height, width, calibration, batch)
-                ov.save_model(ov_model, str(tmp / "model.xml"), compress_to_fp16=False)
-                _publish_dir(tmp, final)
-            finally:
-                shutil.rmtree(tmp, ignore_errors=True)
-        self.cache_dir = final
+        extra = {"confidence": with_confidence, "batch": batch}
+        if precision == "int8":
+            extra["nncf"] = _nncf_version()
+        key = cache_key(model, self.name, height, width, precision, extra)
         core = ov.Core()
-        config = openvino_config("bf16" if precision == "bf16" else "fp32", threads or torch.get_num_threads())
-        config["CACHE_DIR"] = str(final / "blobs")
-        self.compiled = core.compile_model(str(xml), "CPU", config)
-        self.request = self.compiled.create_infer_request()
+        if calibration is not None:
+            # A caller's own calibration set is not part of the cache key: build, compile, keep nothing.
+            with tempfile.TemporaryDirectory() as tmp:
+                xml = self._build_ir(model, root, Path(tmp), calibration)
+                self.compiled = core.compile_model(str(xml), "CPU", config)
+        else:
+            final = root / key
+            xml = final / "model.xml"
+            self.cache_hit = xml.is_file()
+            if not self.cache_hit:
+                root.mkdir(parents=True, exist_ok=True)
+                tmp = Path(tempfile.mkdtemp(dir=root, prefix=f".{key}."))
+                try:
+                    self._build_ir(model, root, tmp, None)
+                    _publish_dir(tmp, final)
+                finally:
+                    shutil.rmtree(tmp, ignore_errors=True)
+            self.cache_dir = final
+            config["CACHE_DIR"] = str(final / "blobs")
+            self.compiled = core.compile_model(str(xml), "CPU", config)
+        self.mode = mode
+        self.streams = int(self.compiled.get_property("NUM_STREAMS"))
+        self.requests = 1 if mode == "latency" else max(1, int(self.compiled.get_property(
+            "OPTIMAL_NUMBER_OF_INFER_REQUESTS")))
+        # A pool of infer requests: each call takes a free one, so concurrent calls never share buffers.
+        self._pool: queue.SimpleQueue = queue.SimpleQueue()
+        for _ in range(self.requests):
+            self._pool.put(self.compiled.create_infer_request())
         self._out_disp = self.compiled.output("disparity")
         self._out_conf = self.compiled.output("confidence") if with_confidence else None
 
+    def _build_ir(self, model: nn.Module, root: Path, folder: Path, calibration) -> Path:
+        """Write ``folder/model.xml`` from the cached fp32 ONNX graph (quantised for int8)."""
+        import openvino as ov
+
+        extra = {"confidence": self.with_confidence, "batch": self.batch}
+        onnx_key = cache_key(model, "onnx", self.height, self.width, "fp32", extra)
+        onnx_path, _ = _cached_onnx(model, root, onnx_key, self.height, self.width, self.with_confidence, self.batch)
+        ov_model = ov.convert_model(str(onnx_path))
+        if self.precision == "int8":
+            from .export import calibration_pairs, quantize_openvino_int8
+
+            if calibration is None:
+                cfg = getattr(model, "config", None)
+                calibration = calibration_pairs(self.height, self.width, max_disp=getattr(cfg, "max_disp", 192))
+            ov_model = quantize_openvino_int8(ov_model, calibration, self.batch)
+        xml = folder / "model.xml"
+        ov.save_model(ov_model, str(xml), compress_to_fp16=False)
+        return xml
+
     def __call__(self, left, right):
         self._check(left, right)
-        res = self.request.infer({"left": _as_numpy(left), "right": _as_numpy(right)})
-        # Copies: the request's output buffers are reused by the next call.
-        disp = torch.from_numpy(np.array(res[self._out_disp]))
-        conf = torch.from_numpy(np.array(res[self._out_conf])) if self._out_conf is not None else None
+        feeds = {"left": _as_numpy(left), "right": _as_numpy(right)}
+        request = self._pool.get()
+        try:
+            res = request.infer(feeds)  # releases the GIL: other threads' requests run meanwhile
+            # Copies: the request's output buffers are reused by its next call.
+            disp = torch.from_numpy(np.array(res[self._out_disp]))
+            conf = torch.from_numpy(np.array(res[self._out_conf])) if self._out_conf is not None else None
+        finally:
+            self._pool.put(request)
         return disp, conf
 
 
-def calibration_pairs(height: int, width: int, count: int = 8, seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
-    """Normalised ``[1, 3, H, W]`` float32 pairs for int8 calibration: the project's synthetic scenes."""
-    from .export import normalize_image
-
+def _nncf_version() -> str:
     try:
-        from .data.synthetic import SyntheticStereo
-    except ImportError:  # the synthetic generator is optional: random textures with a random shift
-        SyntheticStereo = None
-    pairs = []
-    if SyntheticStereo is not None:
-        ds = SyntheticStereo(num_samples=count, height=height, width=width, max_disp=min(192, width // 4), seed=seed)
-        for i in range(count):
-            s = ds[i]
-            pairs.append((normalize_image(s["left"]).numpy(), normalize_image(s["right"]).numpy()))
-        return pairs
-    rng = np.random.default_rng(seed)
-    for _ in range(count):
-        img = rng.integers(0, 256, (height, width + 64, 3), dtype=np.uint8)
-        shift = int(rng.integers(0, 64))
-        pairs.append((normalize_image(img[:, 64:]).numpy(), normalize_image(img[:, 64 - shift:width + 64 - shift]).numpy()))
-    return pairs
-
-
-def quantize_int8(ov_model, height: int, width: int, calibration=None, batch: int = 1):
-    """Post-training int8 (NNCF, OpenVINO backend) calibrated on synthetic pairs.
-
-    Raises:
-        ValueError: NNCF is not installed (``pip install nncf``).
-    """
-    try:
-        import nncf
-    except ImportError as exc:
-        raise ValueError("int8 needs NNCF: pip install nncf") from exc
-    pairs = calibration if calibration is not None else calibration_pairs(height, width)
-    dataset = nncf.Dataset([{"left": np.repeat(left, batch, 0), "right": np.repeat(right, batch, 0)}
-                            for left, right in pairs])
-    return nncf.quantize(ov_model, dataset, subset_size=len(pairs), preset=nncf.QuantizationPreset.MIXED)
+        return importlib.import_module("nncf").__version__
+    except ImportError:
+        return "missing"
 
 
 class SizeAdaptiveBackend(Backend):
     """One backend per input shape, built on first use (the predictor sees many image sizes).
 
     Keeps the ``max_sizes`` most recently used shapes in memory; each shape's compiled artefacts are
-    also in the on-disk cache, so coming back to an evicted size is quick.
+    also in the on-disk cache, so coming back to an evicted size is quick. Safe to call from several
+    threads (a shape is built once); :attr:`requests` is that of the shapes' backends.
     """
 
     def __init__(self, name: str, model: nn.Module, device: torch.device, precision: str,
-                 cache_dir=None, with_confidence: bool = True, threads: int | None = None, max_sizes: int = 4) -> None:
+                 cache_dir=None, with_confidence: bool = True, threads: int | None = None, max_sizes: int = 4,
+                 mode: str = "latency") -> None:
         super().__init__(device, 0, 0, precision, with_confidence)
         self.name = name
         self.model = model
         self._cache_root = cache_dir
         self.threads = threads
         self.max_sizes = max_sizes
+        self.mode = mode
+        self.requests = 1 if mode == "latency" else 2  # until the first shape is built and says
         self._by_shape: dict[tuple[int, int, int], Backend] = {}
+        self._lock = threading.Lock()
 
     def backend_for(self, batch: int, height: int, width: int) -> Backend:
         key = (batch, height, width)
-        if key in self._by_shape:
-            self._by_shape[key] = self._by_shape.pop(key)  # most recently used last
-        else:
+        with self._lock:
+            if key in self._by_shape:
+                self._by_shape[key] = self._by_shape.pop(key)  # most recently used last
+                return self._by_shape[key]
             if len(self._by_shape) >= self.max_sizes:
                 self._by_shape.pop(next(iter(self._by_shape)))
             with warnings.catch_warnings():  # said once, when this size-adaptive backend was created
                 warnings.simplefilter("ignore", PerformanceWarning)
-                self._by_shape[key] = create_backend(self.name, self.model, self.device, height, width,
-                                                     self.precision, self._cache_root,
-                                                     with_confidence=self.with_confidence, threads=self.threads,
-                                                     batch=batch)
-        return self._by_shape[key]
+                built = create_backend(self.name, self.model, self.device, height, width, self.precision,
+                                       self._cache_root, with_confidence=self.with_confidence,
+                                       threads=self.threads, batch=batch, mode=self.mode)
+            self._by_shape[key] = built
+            self.requests = getattr(built, "requests", 1)
+            return built
 
     def __call__(self, left, right):
         if left.shape != right.shape or left.dim() != 4:
@@ -511,7 +581,8 @@ class SizeAdaptiveBackend(Backend):
 
 def create_backend(name: str, model: nn.Module, device: str | torch.device = "cpu", height: int | None = None,
                    width: int | None = None, precision: str | None = None, cache_dir: str | os.PathLike | None = None,
-                   *, with_confidence: bool = True, threads: int | None = None, batch: int = 1) -> Backend:
+                   *, with_confidence: bool = True, threads: int | None = None, batch: int = 1,
+                   mode: str = "latency") -> Backend:
     """Build an inference backend.
 
     Args:
@@ -526,41 +597,52 @@ def create_backend(name: str, model: nn.Module, device: str | torch.device = "cp
         with_confidence: also compute the confidence map.
         threads: CPU threads for ONNX Runtime / OpenVINO (default: ``torch.get_num_threads()``).
         batch: batch size of the static ONNX Runtime / OpenVINO graphs (the torch backends take any).
+        mode: ``latency`` or ``throughput``: OpenVINO's performance hint (see :class:`OpenVINOBackend`);
+            every other backend runs one call at a time and takes ``latency`` only.
 
     Returns:
-        A :class:`Backend`; ``backend.name`` and ``backend.precision`` say what was picked.
+        A :class:`Backend`; ``backend.name`` and ``backend.precision`` say what was picked, and
+        ``getattr(backend, "requests", 1)`` how many calls may run at once from different threads.
 
     Raises:
-        ValueError: unknown name, unsupported precision or device, or the package is not installed.
+        ValueError: unknown name, unsupported precision, mode or device, the package is not installed, or
+            OpenVINO bf16 asked for where it would hang (:func:`openvino_bf16_hazard`).
     """
-    from .export import check_size
+    from .export import OPENVINO_MODES, check_size
 
     device = torch.device(device)
     if name == "auto":
-        name, auto_precision = resolve_auto(device)
-        config = getattr(model, "config", None)
-        if name == "openvino" and auto_precision == "bf16" and config is not None and config.max_disp < 96:
-            # OpenVINO 2026.4's CPU plugin never returns in bf16 for 12 or 16 cost-volume channels.
-            auto_precision = "fp32"
+        name, auto_precision = resolve_auto(device, model)
         precision = precision or auto_precision
     if name not in BACKENDS:
         raise ValueError(f"unknown backend {name!r}; choose from auto, {', '.join(BACKENDS)}")
-    precision = precision or default_precision(name, device)
+    precision = precision or default_precision(name, device, model)
     if precision not in BACKEND_PRECISIONS[name]:
         raise ValueError(f"backend {name} supports precision {', '.join(BACKEND_PRECISIONS[name])}, not {precision!r}")
+    if mode not in OPENVINO_MODES:
+        raise ValueError(f"unknown mode {mode!r}; choose from {', '.join(OPENVINO_MODES)}")
+    if mode != "latency" and name != "openvino":
+        raise ValueError(f"the {mode} mode is OpenVINO's (several requests in flight); backend {name} runs "
+                         f"one call at a time: use mode latency")
     needs = {"onnxruntime": ("onnxruntime", "onnx"), "openvino": ("openvino", "onnx")}.get(name, ())
+    if name == "openvino" and precision == "int8":
+        needs = (*needs, "nncf")
     missing = [m for m in needs if not is_installed(m)]
     if missing:
-        raise ValueError(f"backend {name} needs {', '.join(missing)}: pip install {' '.join(missing)}")
+        raise ValueError(f"backend {name} {precision} needs {', '.join(missing)}: pip install {' '.join(missing)}")
     if device.type == "cuda" and not torch.cuda.is_available():
         raise ValueError(f"device {device} requested but CUDA is not available on this machine")
     if name == "cuda-graphs" and device.type != "cuda":
         raise ValueError("the cuda-graphs backend needs a CUDA device (use --device cuda on a machine with a GPU)")
     if name == "openvino" and device.type != "cpu":
         raise ValueError(f"the openvino backend runs on the CPU, not {device} (use --device cpu)")
+    if name == "openvino" and precision == "bf16":
+        hazard = openvino_bf16_hazard(model)
+        if hazard:
+            raise ValueError(hazard)
     _warn_emulated_bf16(name, precision, device)
     if height is None and width is None:
-        return SizeAdaptiveBackend(name, model, device, precision, cache_dir, with_confidence, threads)
+        return SizeAdaptiveBackend(name, model, device, precision, cache_dir, with_confidence, threads, mode=mode)
     if height is None or width is None:
         raise ValueError("give both height and width, or neither (any size)")
     check_size(height, width)
@@ -572,4 +654,5 @@ def create_backend(name: str, model: nn.Module, device: str | torch.device = "cp
         return CudaGraphsBackend(model, device, height, width, precision, with_confidence)
     if name == "onnxruntime":
         return OnnxRuntimeBackend(model, device, height, width, precision, with_confidence, cache_dir, threads, batch)
-    return OpenVINOBackend(model, device, height, width, precision, with_confidence, cache_dir, threads, batch=batch)
+    return OpenVINOBackend(model, device, height, width, precision, with_confidence, cache_dir, threads, batch=batch,
+                           mode=mode)

@@ -301,28 +301,80 @@ def _backend_fn(backend):
     return run
 
 
-def plan_rows(backends: list[str], precisions: list[str] | None, device: torch.device) -> list[tuple[str, str, bool]]:
-    """``(backend, precision, is_auto)`` rows: the eager yardstick first, then each backend x precision."""
+def plan_rows(backends: list[str], precisions: list[str] | None, device: torch.device,
+              model: nn.Module | None = None) -> list[tuple[str, str, bool]]:
+    """``(backend, precision, is_auto)`` rows: the eager yardstick first, then each backend x precision.
+
+    ``model`` lets ``auto`` and the default precisions avoid what would hang for it
+    (:func:`lightstereo.backends.openvino_bf16_hazard`).
+    """
     from .backends import BACKEND_PRECISIONS, default_precision, resolve_auto
 
     rows: list[tuple[str, str, bool]] = [(EAGER, "fp32", False)]
     for name in backends:
         if name == "auto":
-            picked, prec = resolve_auto(device)
+            picked, prec = resolve_auto(device, model)
             rows.append((picked, prec, True))
             continue
         if name not in BACKEND_PRECISIONS:
             raise ValueError(f"unknown backend {name!r}; choose from auto, {', '.join(BACKEND_PRECISIONS)}")
-        for prec in precisions or [default_precision(name, device)]:
+        for prec in precisions or [default_precision(name, device, model)]:
             if prec in BACKEND_PRECISIONS[name]:
                 rows.append((name, prec, False))
     return rows
 
 
+def _throughput_fn(backend):
+    """One call = ``backend.requests`` calls in flight at once from as many threads; returns when all end."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    pool = ThreadPoolExecutor(backend.requests, thread_name_prefix="lightstereo-bench")
+
+    def run(left, right):
+        futures = [pool.submit(backend, left, right) for _ in range(backend.requests)]
+        return [f.result() for f in futures][0]
+    run.pool = pool
+    return run
+
+
+def profile_openvino(backend, left: torch.Tensor, right: torch.Tensor, calls: int = 3) -> list[dict]:
+    """OpenVINO's per-layer performance counters (``PERF_COUNT``) for a built :class:`OpenVINOBackend`.
+
+    Compiles the backend's cached IR again with the counters on (same precision, threads and mode), runs one
+    untimed and ``calls`` counted calls, and sums each executed node's time by layer type and kernel.
+
+    Returns:
+        ``[{"layer_type", "exec_type", "ms" (mean per call), "nodes"}]``, slowest first.
+    """
+    import openvino as ov
+
+    from .export import openvino_config
+
+    if backend.cache_dir is None:
+        raise ValueError("profiling needs the backend's cached IR (built without a custom calibration set)")
+    config = openvino_config(backend.precision, backend.compiled.get_property("INFERENCE_NUM_THREADS"), backend.mode)
+    config["PERF_COUNT"] = True
+    compiled = ov.Core().compile_model(str(backend.cache_dir / "model.xml"), "CPU", config)
+    request = compiled.create_infer_request()
+    feeds = {"left": left.numpy(), "right": right.numpy()}
+    request.infer(feeds)
+    totals: dict[tuple[str, str], list[float]] = {}
+    for _ in range(calls):
+        request.infer(feeds)
+        for p in request.profiling_info:
+            if p.status == p.Status.EXECUTED:
+                entry = totals.setdefault((p.node_type, p.exec_type), [0.0, 0])
+                entry[0] += p.real_time.total_seconds() * 1e3 / calls
+                entry[1] += 1
+    rows = [{"layer_type": t, "exec_type": e, "ms": ms, "nodes": n // calls} for (t, e), (ms, n) in totals.items()]
+    return sorted(rows, key=lambda r: -r["ms"])
+
+
 def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 544, width: int = 960,
               batch: int = 1, backends: list[str] = ("torch",), precisions: list[str] | None = None,
               threads: int | None = None, repeat: int = 10, warmup: int = 2, device: str | torch.device = "cpu",
-              stages: bool = False, cache_dir=None, log=print) -> dict:
+              stages: bool = False, cache_dir=None, modes: tuple[str, ...] = ("latency",),
+              profile: bool = False, log=print) -> dict:
     """Benchmark the rows of :func:`plan_rows`; returns the JSON-able report (``machine``, ``model``, ``rows``).
 
     Args:
@@ -337,6 +389,11 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         device: ``cpu`` or ``cuda``.
         stages: add eager fp32 per-stage timing (``stages`` key).
         cache_dir: backends' cache root.
+        modes: ``latency`` and/or ``throughput``: OpenVINO rows run once per mode; a throughput row
+            keeps ``requests`` calls in flight from as many threads (OpenVINO's THROUGHPUT hint, its
+            optimal number of requests) and reports milliseconds per pair (wall time of a round / pairs)
+            and ``pairs_per_s``; latency rows run one call at a time.
+        profile: add OpenVINO's per-layer counters of each OpenVINO row (``profile`` key of the row).
         log: progress printer (None for silence).
     """
     from .backends import PerformanceWarning, create_backend
@@ -372,9 +429,19 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
     lt, rt = left.to(device), right.to(device)
     # Phase 1, one row at a time: build, first call (kept for the accuracy columns), warm-up; the
     # memory column covers this phase.
-    for name, prec, is_auto in plan_rows(list(backends), precisions, device):
-        log(f"  building {name} {prec}" + (" (auto)" if is_auto else "") + " ...", flush=True)
-        row = {"backend": name, "precision": prec, "auto": is_auto}
+    from .export import OPENVINO_MODES
+
+    bad_modes = [m for m in modes if m not in OPENVINO_MODES]
+    if bad_modes or not modes:
+        raise ValueError(f"unknown mode(s) {', '.join(bad_modes) or '(none)'}; choose from {', '.join(OPENVINO_MODES)}")
+    planned = []
+    for name, prec, is_auto in plan_rows(list(backends), precisions, device, model):
+        for mode in (modes if name == "openvino" else ("latency",)):
+            planned.append((name, prec, is_auto, mode))
+    for name, prec, is_auto, mode in planned:
+        log(f"  building {name} {prec}" + (" (auto)" if is_auto else "") + (f" {mode}" if mode != "latency" else "")
+            + " ...", flush=True)
+        row = {"backend": name, "precision": prec, "auto": is_auto, "mode": mode}
         rows.append(row)
         runners.append(None)
         backend = None
@@ -387,8 +454,11 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
                     with warnings.catch_warnings():  # the report's machine line says whether bf16 is native
                         warnings.simplefilter("ignore", PerformanceWarning)
                         backend = create_backend(name, model_dev, device, height, width, prec, cache_dir,
-                                                 with_confidence=False, threads=threads, batch=batch)
-                    fn = _backend_fn(backend)
+                                                 with_confidence=False, threads=threads, batch=batch, mode=mode)
+                    fn = _backend_fn(backend) if mode == "latency" else _throughput_fn(backend)
+                    row["requests"] = getattr(backend, "requests", 1)
+                    if name == "openvino":
+                        row["streams"] = backend.streams
                 row["build_s"] = round(time.perf_counter() - t0, 2)
                 out = fn(lt, rt)
                 out = out[0] if isinstance(out, tuple) else out
@@ -404,6 +474,8 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
                 bad2 = _bad2(pred[0, 0], pair)
                 row["bad2"] = bad2
                 row["bad2_delta_pts"] = None if bad2 is None or ref_bad2 is None else bad2 - ref_bad2
+            if profile and name == "openvino":
+                row["profile"] = profile_openvino(backend, lt, rt)
             runners[-1] = fn
         except Exception as exc:  # one failing backend must not hide the others' numbers
             row["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
@@ -418,7 +490,12 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         for i in order:
             times[i] += time_calls(runners[i], lt, rt, 1, 0, device)
     for i in live:
-        rows[i].update(summarize(times[i]))
+        per_pair = [t / rows[i].get("requests", 1) for t in times[i]] if rows[i]["mode"] == "throughput" else times[i]
+        rows[i].update(summarize(per_pair))
+        rows[i]["pairs_per_s"] = 1e3 * batch / rows[i]["median_ms"]
+        pool = getattr(runners[i], "pool", None)
+        if pool is not None:
+            pool.shutdown()
     runners.clear()
     _release_memory()
     base = next((r for r in rows if r["backend"] == EAGER and "median_ms" in r), None)
@@ -452,6 +529,8 @@ def format_report(report: dict) -> str:
     ]
     for r in report["rows"]:
         name = r["backend"] + (" (auto)" if r.get("auto") else "")
+        if r.get("mode") == "throughput":
+            name += f", throughput: {r.get('requests', 1)} requests, {r.get('streams', '?')} streams (ms per pair)"
         if "error" in r:
             lines.append(f"| {name} | {r['precision']} | failed: {r['error']} |")
             continue
@@ -462,6 +541,12 @@ def format_report(report: dict) -> str:
             d = r.get("bad2_delta_pts")
             line += f" {'n/a' if d is None else f'{d:+.2f}'} |"
         lines.append(line)
+    for r in report["rows"]:
+        if r.get("profile"):
+            total = sum(p["ms"] for p in r["profile"])
+            top = ", ".join(f"{p['layer_type']} ({p['exec_type']}, {p['nodes']}) {p['ms']:.1f}" for p in r["profile"][:12])
+            lines += ["", f"OpenVINO per-layer counters, {r['backend']} {r['precision']} {r['mode']} (ms per call, "
+                          f"sum {total:.1f}): {top}"]
     if "stages" in report:
         lines += ["", "eager fp32 per stage (median ms): " + ", ".join(
             f"{k} {v['median_ms']:.1f}" for k, v in report["stages"].items())]

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import shutil
 import tempfile
 import warnings
@@ -28,12 +29,15 @@ from .models.heads import context_upsample, peak_confidence
 from .models.lightstereo import IMAGENET_MEAN, IMAGENET_STD, SIZE_MULTIPLE
 
 FORMATS = ("onnx", "openvino", "torchscript")
-PRECISIONS = ("fp32", "fp16", "bf16")
-# Which precisions each format can hold (ONNX bf16 has no CPU runtime to verify it with).
-FORMAT_PRECISIONS = {"onnx": ("fp32", "fp16"), "openvino": ("fp32", "fp16", "bf16"),
+PRECISIONS = ("fp32", "fp16", "bf16", "int8")
+# Which precisions each format can hold (ONNX bf16 has no CPU runtime to verify it with; int8 is
+# OpenVINO's post-training quantisation, see :func:`quantize_openvino_int8`).
+FORMAT_PRECISIONS = {"onnx": ("fp32", "fp16"), "openvino": ("fp32", "fp16", "bf16", "int8"),
                      "torchscript": ("fp32", "fp16", "bf16")}
-# Mean absolute disparity difference allowed against eager fp32 PyTorch (pixels).
-TOLERANCE_PX = {"fp32": 0.01, "fp16": 0.1, "bf16": 0.1, "int8": 0.5}
+# Mean absolute disparity difference allowed against eager fp32 PyTorch (pixels). int8's is a guard against
+# a broken quantisation (the first int8 path was 2.3 px off at 544x960), not its accuracy: that is measured
+# by `lightstereo bench` (docs/benchmarks.md); on small inputs (64x128) int8 is about 0.5 px off.
+TOLERANCE_PX = {"fp32": 0.01, "fp16": 0.1, "bf16": 0.1, "int8": 1.0}
 OPSET = 17
 ASSETS = Path(__file__).resolve().parent / "assets" / "cones"
 _DTYPES = {"fp32": torch.float32, "fp16": torch.float16, "bf16": torch.bfloat16}
@@ -177,11 +181,14 @@ def export_onnx(model: nn.Module, path: str | os.PathLike, height: int, width: i
 
 
 def export_openvino(model: nn.Module, path: str | os.PathLike, height: int, width: int, *, dynamic: bool = False,
-                    precision: str = "fp32", with_confidence: bool = False) -> Path:
+                    precision: str = "fp32", with_confidence: bool = False,
+                    calibration: list[tuple[np.ndarray, np.ndarray]] | None = None) -> Path:
     """Write OpenVINO IR (``path`` = ``.xml``, weights beside it in ``.bin``), converted from ONNX.
 
-    ``fp16`` stores the weights in fp16. The runtime precision is not a property of the IR: OpenVINO's CPU
-    plugin picks bf16 by itself on CPUs with native bf16 (AMX or AVX512_BF16) unless told
+    ``fp16`` stores the weights in fp16; ``int8`` is the fp32 graph quantised by
+    :func:`quantize_openvino_int8` (calibrated on ``calibration``, default :func:`calibration_pairs` at
+    ``height x width``). The runtime precision is not a property of the IR: OpenVINO's CPU plugin picks
+    bf16 by itself on CPUs with native bf16 (AMX or AVX512_BF16) unless told
     ``INFERENCE_PRECISION_HINT=f32``. The precision the file was exported and checked with is recorded in
     its rt_info (``lightstereo/precision``); :func:`run_exported` and the backends compile with it.
     """
@@ -193,20 +200,168 @@ def export_openvino(model: nn.Module, path: str | os.PathLike, height: int, widt
         # The ONNX graph stays fp32: OpenVINO applies the reduced precision at compile time.
         export_onnx(model, onnx_path, height, width, dynamic=dynamic, with_confidence=with_confidence)
         ov_model = ov.convert_model(str(onnx_path))
+    if precision == "int8":
+        if calibration is None:
+            config = getattr(model, "config", None)
+            calibration = calibration_pairs(height, width, max_disp=getattr(config, "max_disp", 192))
+        ov_model = quantize_openvino_int8(ov_model, calibration)
     ov_model.set_rt_info(precision, ["lightstereo", "precision"])
     ov.save_model(ov_model, str(path), compress_to_fp16=precision == "fp16")
     return path
 
 
-def openvino_config(precision: str, threads: int | None = None) -> dict:
-    """CPU ``compile_model`` properties for a precision (f32 must be asked for: see :func:`export_openvino`)."""
+OPENVINO_MODES = ("latency", "throughput")
+
+
+def openvino_config(precision: str, threads: int | None = None, mode: str = "latency") -> dict:
+    """CPU ``compile_model`` properties for a precision (f32 must be asked for: see :func:`export_openvino`).
+
+    Args:
+        precision: ``fp32``, ``fp16``, ``bf16`` or ``int8``.
+        threads: ``INFERENCE_NUM_THREADS`` (None: OpenVINO's default, every core).
+        mode: ``latency`` (one stream: each call uses every thread) or ``throughput`` (OpenVINO's
+            THROUGHPUT hint: several streams, each call on a share of the threads, for requests in flight
+            at once).
+    """
+    if mode not in OPENVINO_MODES:
+        raise ValueError(f"unknown OpenVINO mode {mode!r}; choose from {', '.join(OPENVINO_MODES)}")
     # fp16 IR holds fp16 weights; CPUs without AMX-FP16 run it in f32, so ask for that rather than
-    # let the plugin fall to bf16.
-    config: dict = {"PERFORMANCE_HINT": "LATENCY",
+    # let the plugin fall to bf16. int8: the quantised convolutions run in int8 whatever the hint;
+    # the rest (the exact scope of quantize_openvino_int8) must stay f32, not fall to bf16.
+    config: dict = {"PERFORMANCE_HINT": mode.upper(),
                     "INFERENCE_PRECISION_HINT": "bf16" if precision == "bf16" else "f32"}
     if threads:
         config["INFERENCE_NUM_THREADS"] = int(threads)
     return config
+
+
+# ------------------------------------------------------------------------------------------- int8
+
+# The legacy ONNX exporter names every node after the module scope it ran in ("/cost_agg/att0/Mul",
+# "/backbone/conv_stem/Conv"); nodes of the functional code between the modules (staged_forward, the
+# cost volume, the heads) get a one-level name ("/MatMul", "/Softmax", "/Mul_4"). Those are exactly the
+# parts that must stay exact under int8: the correlation (its MatMul and pad/reshape skew), both softmaxes,
+# the soft-argmax and the context upsampling. Quantising them is what made the first int8 path 2.3 px off
+# eager fp32 (+46 points of bad-2 on the Cones pair at 544x960): the 9-neighbour upsampling then mixes
+# disparities rounded to 1/255 of their range (0.75 px steps at max_disp 192), the soft-argmax weights
+# rounded probabilities, and the correlation rounded features.
+EXACT_SCOPE_NAME = re.compile(r"/[A-Za-z]+(_\d+)?")
+# Modules also kept in float: the ones whose rounding moved the disparity most when quantised alone (on
+# the Cones pair at 544x960 with the shipped S weights, one group at a time): the aggregation's last level
+# at 1/4 resolution, whose sum is the softmax's logits (0.57 -> 0.48 px), and the backbone's first
+# stages, whose features feed the correlation (0.57 -> 0.50 px). Together they are a quarter of the
+# convolutions' MACs; see docs/benchmarks.md for the accuracy and speed this gives.
+FLOAT_MODULES = ("backbone/conv_stem", "backbone/bn1", "backbone/block0", "backbone/block1", "backbone/block2",
+                 "cost_agg/conv0", "cost_agg/redir1", "cost_agg/conv6", "cost_agg/Add_1", "cost_agg/Relu_1")
+_STRUCTURAL_OPS = {"Constant", "Parameter", "Result"}
+# Scene families of the calibration pairs (lightstereo.data.synthetic.LAYOUTS), taken in turn.
+CALIBRATION_LAYOUTS = ("default", "driving", "room")
+
+
+def int8_exact_scope(ov_model) -> list[str]:
+    """Friendly names of the functional nodes that must stay exact under int8 (see ``EXACT_SCOPE_NAME``)."""
+    return sorted(op.get_friendly_name() for op in ov_model.get_ops()
+                  if op.get_type_name() not in _STRUCTURAL_OPS and EXACT_SCOPE_NAME.fullmatch(op.get_friendly_name()))
+
+
+def int8_float_scope(ov_model) -> list[str]:
+    """Every node :func:`quantize_openvino_int8` keeps in float: the exact scope and :data:`FLOAT_MODULES`."""
+    prefixes = tuple(f"/{m}/" for m in FLOAT_MODULES)
+    whole = {f"/{m}" for m in FLOAT_MODULES}
+    modules = [op.get_friendly_name() for op in ov_model.get_ops() if op.get_type_name() not in _STRUCTURAL_OPS
+               and (op.get_friendly_name().startswith(prefixes) or op.get_friendly_name() in whole)]
+    return sorted(set(int8_exact_scope(ov_model)) | set(modules))
+
+
+def calibration_pairs(height: int, width: int, count: int = 9, max_disp: int = 192,
+                      seed: int = 0) -> list[tuple[np.ndarray, np.ndarray]]:
+    """ImageNet-normalised float32 ``[1, 3, H, W]`` pairs for int8 calibration: synthetic scenes.
+
+    The families of :data:`CALIBRATION_LAYOUTS` (layered objects, driving, rooms) in turn, disparities over
+    the network's whole range (``max_disp`` pixels). No real image is used, so the built-in Cones pair that
+    checks an export stays unseen.
+    """
+    from .data.synthetic import SyntheticStereo
+
+    pairs = []
+    for i in range(count):
+        ds = SyntheticStereo(num_samples=count, height=height, width=width, max_disp=min(max_disp, width // 2),
+                             seed=seed, layout=CALIBRATION_LAYOUTS[i % len(CALIBRATION_LAYOUTS)])
+        s = ds[i]
+        pairs.append((normalize_image(s["left"]).numpy(), normalize_image(s["right"]).numpy()))
+    return pairs
+
+
+def quantize_openvino_int8(ov_model, calibration: list[tuple[np.ndarray, np.ndarray]], batch: int = 1):
+    """Post-training int8 quantisation (NNCF) of an fp32 ``ov.Model`` of the network.
+
+    The convolutions of the backbone, the aggregation and the upsampling-weight branch are quantised
+    (weights symmetric per output channel, activations asymmetric per tensor: NNCF's ``MIXED`` preset, with
+    activation ranges from the mean of the per-pair quantiles rather than of the extremes); the nodes of
+    :func:`int8_float_scope` stay float: the correlation, softmaxes, soft-argmax and context upsampling,
+    and the few modules of :data:`FLOAT_MODULES`.
+
+    Args:
+        ov_model: the converted fp32 graph (inputs ``left`` and ``right``).
+        calibration: ``(left, right)`` float32 ``[1, 3, H, W]`` arrays at the graph's size.
+        batch: the graph's batch size (each calibration pair is repeated to it).
+
+    Raises:
+        ValueError: NNCF is not installed, or no calibration pair is given.
+    """
+    try:
+        import nncf
+    except ImportError as exc:
+        raise ValueError("int8 needs NNCF: pip install 'lightstereo[int8]' (or pip install nncf)") from exc
+    if not calibration:
+        raise ValueError("int8 quantisation needs at least one calibration pair")
+    dataset = nncf.Dataset([{"left": np.repeat(left, batch, 0), "right": np.repeat(right, batch, 0)}
+                            for left, right in calibration])
+    from nncf.quantization.advanced_parameters import AdvancedQuantizationParameters
+    from nncf.quantization.range_estimator import RangeEstimatorParametersSet
+
+    # Quantiles: one bright specular patch in one pair must not set a whole layer's step.
+    advanced = AdvancedQuantizationParameters(
+        activations_range_estimator_params=RangeEstimatorParametersSet.MEAN_QUANTILE)
+    return nncf.quantize(ov_model, dataset, subset_size=len(calibration), preset=nncf.QuantizationPreset.MIXED,
+                         ignored_scope=nncf.IgnoredScope(names=int8_float_scope(ov_model)),
+                         advanced_parameters=advanced)
+
+
+def openvino_narrow_depthwise(ov_model) -> list[int]:
+    """Channel counts of an OpenVINO graph's depthwise convolutions narrower than oneDNN's bf16 kernel allows.
+
+    A depthwise ``GroupConvolution`` has weights ``[G, 1, 1, kh, kw]``, G = channels; see
+    :func:`lightstereo.backends.openvino_bf16_hazard` for the kernel it must not meet.
+    """
+    from .models.layers import BF16_DEPTHWISE_MIN_CHANNELS
+
+    out = set()
+    for op in ov_model.get_ops():
+        if op.get_type_name() != "GroupConvolution":
+            continue
+        shape = op.input(1).get_partial_shape()
+        if shape.rank.is_static and shape.rank.get_length() == 5 and shape.is_static:
+            g, cout, cin = (int(d) for d in shape.to_shape()[:3])
+            if cout == cin == 1 and g < BF16_DEPTHWISE_MIN_CHANNELS:
+                out.add(g)
+    return sorted(out)
+
+
+def check_openvino_bf16_graph(ov_model) -> None:
+    """Refuse to compile an OpenVINO graph in bf16 where oneDNN's narrow depthwise kernel would hang.
+
+    Raises:
+        ValueError: the CPU runs bf16 natively and the graph has depthwise convolutions of fewer than 24
+            channels (one line: why, and what to use instead).
+    """
+    from .backends import has_native_bf16
+
+    narrow = openvino_narrow_depthwise(ov_model)
+    if narrow and has_native_bf16():
+        raise ValueError(f"OpenVINO bf16 would hang on this CPU: oneDNN's bf16 depthwise kernel never returns "
+                         f"for depthwise convolutions with fewer than 24 channels (this graph has "
+                         f"{', '.join(map(str, narrow))}); export it in fp32 or int8, or with a max_disp of at least 96")
 
 
 def openvino_file_precision(model) -> str:
@@ -248,7 +403,10 @@ def run_exported(path: str | os.PathLike, fmt: str, left: torch.Tensor, right: t
 
         core = ov.Core()
         ov_model = core.read_model(str(path))
-        compiled = core.compile_model(ov_model, "CPU", openvino_config(openvino_file_precision(ov_model), threads))
+        file_precision = openvino_file_precision(ov_model)
+        if file_precision == "bf16":
+            check_openvino_bf16_graph(ov_model)
+        compiled = core.compile_model(ov_model, "CPU", openvino_config(file_precision, threads))
         return np.asarray(compiled({"left": lt, "right": rt})[compiled.output("disparity")])
     if fmt == "torchscript":
         module = torch.jit.load(str(path), map_location="cpu")
@@ -324,6 +482,17 @@ def export_model(model: nn.Module, fmt: str, out: str | os.PathLike, height: int
         raise IsADirectoryError(f"output path is a directory: {out}")
     if fmt == "openvino" and out.suffix != ".xml":
         raise ValueError(f"OpenVINO output must end in .xml (weights go in the .bin beside it), got {out}")
+    if fmt == "openvino" and precision == "bf16":
+        from .backends import openvino_bf16_hazard
+
+        hazard = openvino_bf16_hazard(model)
+        if hazard:  # refused before any work, not after a compile that never returns
+            raise ValueError(hazard)
+    if fmt == "openvino" and precision == "int8":
+        from .backends import is_installed
+
+        if not is_installed("nncf"):
+            raise ValueError("int8 needs NNCF: pip install 'lightstereo[int8]' (or pip install nncf)")
     tol = TOLERANCE_PX[precision] if tolerance is None else float(tolerance)
     model = model.eval()
     import copy

@@ -377,6 +377,8 @@ class StereoPredictor:
             ``AUTO_SCALE_*``; pairs already using the range run once, unscaled); 1.0 runs the network
             on the pair as given, as the benchmarks' protocols do. Upsampling costs about
             ``scale ** 2`` times the time and memory, plus the first pass.
+        precision: ``fp32``, ``bf16``, ``fp16`` or ``int8``, as the backend supports
+            (:data:`lightstereo.backends.BACKEND_PRECISIONS`); None: the backend's default.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -388,7 +390,7 @@ class StereoPredictor:
     def __init__(self, model: str | LightStereo = "lightstereo_s", weights: str | os.PathLike | None = None,
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
-                 scale: float | str = "auto") -> None:
+                 scale: float | str = "auto", precision: str | None = None) -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -398,8 +400,8 @@ class StereoPredictor:
         self.scale = parse_scale(scale)
         backend = str(backend).lower()
         backends_module = None
-        if backend not in BACKENDS:
-            # Other backends (ONNX Runtime, OpenVINO ...) live in lightstereo.backends when installed.
+        if backend not in BACKENDS or precision not in (None, "fp32"):
+            # Other backends (ONNX Runtime, OpenVINO ...) and reduced precision live in lightstereo.backends.
             try:
                 backends_module = importlib.import_module(f"{__package__}.backends")
             except ModuleNotFoundError as exc:
@@ -434,7 +436,7 @@ class StereoPredictor:
         self.check_memory_enabled = bool(check_memory)
         self._backend = None
         if backends_module is not None:
-            self._backend = backends_module.create_backend(backend, self.model, self.device)
+            self._backend = backends_module.create_backend(backend, self.model, self.device, precision=precision)
         mean = torch.tensor(IMAGENET_MEAN, dtype=torch.float32).view(1, 3, 1, 1)
         std = torch.tensor(IMAGENET_STD, dtype=torch.float32).view(1, 3, 1, 1)
         self._mean, self._std = mean, std

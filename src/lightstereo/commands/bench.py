@@ -27,6 +27,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--repeat", type=int, default=10, help="timed calls per row")
     parser.add_argument("--warmup", type=int, default=2, help="untimed calls per row before timing")
     parser.add_argument("--stages", action="store_true", help="also time each stage of eager fp32 PyTorch")
+    parser.add_argument("--mode", default="latency",
+                        help="comma-separated latency,throughput: OpenVINO rows per mode (throughput: OpenVINO's "
+                             "THROUGHPUT hint with several requests in flight, reported as ms per pair)")
+    parser.add_argument("--profile", action="store_true",
+                        help="also print OpenVINO's per-layer performance counters (PERF_COUNT) of each OpenVINO row")
     parser.add_argument("--json", default=None, help="write the report as JSON here")
     parser.add_argument("--cache-dir", default=None, help="backends' cache (default $LIGHTSTEREO_CACHE or "
                                                          "~/.cache/lightstereo)")
@@ -52,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
     bad = [p for p in precisions or [] if p not in ("fp32", "bf16", "fp16", "int8")]
     if bad:
         raise ValueError(f"unknown precision(s) {', '.join(bad)}; choose from fp32, bf16, fp16, int8")
+    modes = _csv(args.mode)
+    bad_modes = [m for m in modes if m not in ("latency", "throughput")]
+    if bad_modes or not modes:
+        raise ValueError(f"unknown mode(s) {', '.join(bad_modes) or '(none)'}; choose from latency, throughput")
     if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
     device = resolve_device(args.device)
@@ -61,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     report = run_bench(model, weights=weights, trained=trained, height=args.height, width=args.width,
                        batch=args.batch, backends=backends, precisions=precisions, threads=args.threads,
                        repeat=args.repeat, warmup=args.warmup, device=device, stages=args.stages,
-                       cache_dir=args.cache_dir)
+                       cache_dir=args.cache_dir, modes=tuple(modes), profile=args.profile)
     print(format_report(report))
     if args.json:
         with atomic_path(args.json) as tmp:

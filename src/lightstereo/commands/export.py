@@ -14,10 +14,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--height", type=int, default=544, help="export height in pixels (multiple of 32)")
     parser.add_argument("--width", type=int, default=960, help="export width in pixels (multiple of 32)")
     parser.add_argument("--dynamic", action="store_true", help="symbolic batch, height and width (multiples of 32)")
-    parser.add_argument("--precision", default="fp32", choices=("fp32", "fp16", "bf16"))
+    parser.add_argument("--precision", default="fp32", choices=("fp32", "fp16", "bf16", "int8"),
+                        help="fp32 (default), fp16, bf16, or int8 (OpenVINO only: NNCF post-training quantisation "
+                             "calibrated on synthetic pairs; needs pip install 'lightstereo[int8]')")
     parser.add_argument("--max-disp", type=int, default=192, help="disparity range in pixels (multiple of 4)")
     parser.add_argument("--tolerance", type=float, default=None,
-                        help="max mean abs disparity difference vs PyTorch in pixels (default 0.01 fp32, 0.1 fp16/bf16)")
+                        help="max mean abs disparity difference vs PyTorch in pixels (default 0.01 fp32, 0.1 fp16/bf16, "
+                             "1 int8)")
 
 
 def run(args: argparse.Namespace) -> int:

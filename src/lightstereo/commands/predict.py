@@ -54,6 +54,10 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--backend", default="auto",
                         help="auto (the fastest installed for the device), torch, torch-compile, onnxruntime, "
                              "openvino (default: %(default)s)")
+    parser.add_argument("--precision", default=None, choices=("fp32", "bf16", "fp16", "int8"),
+                        help="the backend's arithmetic: fp32, bf16, fp16 or int8 (OpenVINO, quantised on synthetic "
+                             "pairs at first use); default: the backend's own (auto: OpenVINO bf16 on CPUs with "
+                             "native bf16, else fp32)")
     parser.add_argument("--scale", default="auto", metavar="FACTOR|auto",
                         help="resize each pair by FACTOR for the network (disparities come back at the input "
                              "size, in input pixels); auto upsamples pairs whose disparities are small for the "
@@ -357,7 +361,8 @@ def build_predictor(args: argparse.Namespace, lr_check: bool):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         predictor = StereoPredictor(args.model, weights=args.weights, device=args.device, max_disp=args.max_disp,
-                                    backend=args.backend, lr_check=lr_check, scale=args.scale)
+                                    backend=args.backend, lr_check=lr_check, scale=args.scale,
+                                    precision=getattr(args, "precision", None))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return predictor
