@@ -11,6 +11,7 @@ fp32 PyTorch; over the tolerance, the file is removed and :class:`ExportCheckErr
 from __future__ import annotations
 
 import contextlib
+import logging
 import os
 import re
 import shutil
@@ -323,9 +324,18 @@ def quantize_openvino_int8(ov_model, calibration: list[tuple[np.ndarray, np.ndar
     # Quantiles: one bright specular patch in one pair must not set a whole layer's step.
     advanced = AdvancedQuantizationParameters(
         activations_range_estimator_params=RangeEstimatorParametersSet.MEAN_QUANTILE)
-    return nncf.quantize(ov_model, dataset, subset_size=len(calibration), preset=nncf.QuantizationPreset.MIXED,
-                         ignored_scope=nncf.IgnoredScope(names=int8_float_scope(ov_model)),
-                         advanced_parameters=advanced)
+    logger = nncf.nncf_logger
+    levels = (logger.level, [h.level for h in logger.handlers])
+    # NNCF logs a line per node it leaves unquantised (hundreds here); its progress bars stay.
+    nncf.set_log_level(logging.WARNING)
+    try:
+        return nncf.quantize(ov_model, dataset, subset_size=len(calibration), preset=nncf.QuantizationPreset.MIXED,
+                             ignored_scope=nncf.IgnoredScope(names=int8_float_scope(ov_model)),
+                             advanced_parameters=advanced)
+    finally:
+        logger.setLevel(levels[0])
+        for handler, level in zip(logger.handlers, levels[1]):
+            handler.setLevel(level)
 
 
 def openvino_narrow_depthwise(ov_model) -> list[int]:
