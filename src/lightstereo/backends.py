@@ -534,7 +534,8 @@ class SizeAdaptiveBackend(Backend):
 
     Keeps the ``max_sizes`` most recently used shapes in memory; each shape's compiled artefacts are
     also in the on-disk cache, so coming back to an evicted size is quick. Safe to call from several
-    threads (a shape is built once); :attr:`requests` is that of the shapes' backends.
+    threads (a shape is built once). :attr:`requests` is that of the last shape built; in throughput mode
+    it is 2 before the first call (OpenVINO's choice on two cores), 1 in latency mode.
     """
 
     def __init__(self, name: str, model: nn.Module, device: torch.device, precision: str,
