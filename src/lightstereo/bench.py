@@ -35,6 +35,7 @@ import resource
 import subprocess
 import time
 import warnings
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -370,6 +371,95 @@ def profile_openvino(backend, left: torch.Tensor, right: torch.Tensor, calls: in
     return sorted(rows, key=lambda r: -r["ms"])
 
 
+@dataclass
+class _RowContext:
+    """What every row of one :func:`run_bench` shares: the network, the size, the inputs and the reference."""
+
+    model: nn.Module
+    device: torch.device
+    height: int
+    width: int
+    threads: int
+    batch: int
+    cache_dir: object
+    left: torch.Tensor
+    right: torch.Tensor
+    pair: object
+    ref: np.ndarray
+    ref_bad2: float | None
+    warmup: int
+    trained: bool
+    profile: bool
+    params: int
+    macs: int
+
+
+def _build_row(row: dict, ctx: _RowContext, method: dict):
+    """Phase 1 for one row: build, first call (kept for the accuracy columns), warm-up; the memory column
+    covers this phase. Fills ``row`` and returns its timed callable, or None (``row["error"]`` says why)."""
+    from .backends import PerformanceWarning, create_backend
+
+    name, prec, mode = row["backend"], row["precision"], row["mode"]
+    backend = None
+    try:
+        with PeakMemory(ctx.device) as mem:
+            t0 = time.perf_counter()
+            if name == EAGER:
+                fn = _eager_fn(ctx.model, ctx.device)
+            else:
+                with warnings.catch_warnings():  # the report's machine line says whether bf16 is native
+                    warnings.simplefilter("ignore", PerformanceWarning)
+                    backend = create_backend(name, ctx.model, ctx.device, ctx.height, ctx.width, prec, ctx.cache_dir,
+                                             with_confidence=False, threads=ctx.threads, batch=ctx.batch, mode=mode)
+                fn = _backend_fn(backend) if mode == "latency" else _throughput_fn(backend)
+                row["requests"] = getattr(backend, "requests", 1)
+                if name == "openvino":
+                    row["streams"] = backend.streams
+            row["build_s"] = round(time.perf_counter() - t0, 2)
+            out = fn(ctx.left, ctx.right)
+            out = out[0] if isinstance(out, tuple) else out
+            time_calls(fn, ctx.left, ctx.right, 0, ctx.warmup, ctx.device)
+        method["memory"] = mem.method
+        pred = out.float().cpu().numpy()
+        diff = np.abs(ctx.pair.crop(pred[0, 0]) - ctx.pair.crop(ctx.ref[0, 0]))
+        row.update({"peak_mem_mb": round(mem.mb, 1) if mem.mb is not None else None, "params": ctx.params,
+                    "macs": ctx.macs, "mean_abs_diff_px": float(diff.mean()),
+                    "max_abs_diff_px": float(diff.max()),
+                    "cache_hit": name != EAGER and bool(getattr(backend, "cache_hit", False))})
+        if ctx.trained:
+            bad2 = _bad2(pred[0, 0], ctx.pair)
+            row["bad2"] = bad2
+            row["bad2_delta_pts"] = None if bad2 is None or ctx.ref_bad2 is None else bad2 - ctx.ref_bad2
+        if ctx.profile and name == "openvino":
+            row["profile"] = profile_openvino(backend, ctx.left, ctx.right)
+        return fn
+    except Exception as exc:  # one failing backend must not hide the others' numbers
+        row["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
+        _release_memory()
+        return None
+
+
+def _time_rows(rows: list[dict], runners: list, left, right, repeat: int, batch: int, device, log) -> None:
+    """Phase 2, interleaved: each round times one call of every row, starting at a different row each
+    round, so that the load of a shared machine falls on all rows alike and their ratios stay fair."""
+    live = [i for i, fn in enumerate(runners) if fn is not None]
+    times: dict[int, list[float]] = {i: [] for i in live}
+    log(f"  timing {len(live)} rows x {repeat} interleaved rounds ...", flush=True)
+    for r in range(repeat):
+        order = live[r % len(live):] + live[:r % len(live)] if live else []
+        for i in order:
+            times[i] += time_calls(runners[i], left, right, 1, 0, device)
+    for i in live:
+        per_pair = [t / rows[i].get("requests", 1) for t in times[i]] if rows[i]["mode"] == "throughput" else times[i]
+        rows[i].update(summarize(per_pair))
+        rows[i]["pairs_per_s"] = 1e3 * batch / rows[i]["median_ms"]
+        pool = getattr(runners[i], "pool", None)
+        if pool is not None:
+            pool.shutdown()
+    runners.clear()
+    _release_memory()
+
+
 def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 544, width: int = 960,
               batch: int = 1, backends: list[str] = ("torch",), precisions: list[str] | None = None,
               threads: int | None = None, repeat: int = 10, warmup: int = 2, device: str | torch.device = "cpu",
@@ -396,7 +486,6 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         profile: add OpenVINO's per-layer counters of each OpenVINO row (``profile`` key of the row).
         log: progress printer (None for silence).
     """
-    from .backends import PerformanceWarning, create_backend
     from .export import check_size, real_pair
 
     check_size(height, width)
@@ -427,8 +516,6 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
     ref_bad2 = _bad2(ref[0, 0], pair) if trained else None
     rows, runners = [], []
     lt, rt = left.to(device), right.to(device)
-    # Phase 1, one row at a time: build, first call (kept for the accuracy columns), warm-up; the
-    # memory column covers this phase.
     from .export import OPENVINO_MODES
 
     bad_modes = [m for m in modes if m not in OPENVINO_MODES]
@@ -443,61 +530,10 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
             + " ...", flush=True)
         row = {"backend": name, "precision": prec, "auto": is_auto, "mode": mode}
         rows.append(row)
-        runners.append(None)
-        backend = None
-        try:
-            with PeakMemory(device) as mem:
-                t0 = time.perf_counter()
-                if name == EAGER:
-                    fn = _eager_fn(model_dev, device)
-                else:
-                    with warnings.catch_warnings():  # the report's machine line says whether bf16 is native
-                        warnings.simplefilter("ignore", PerformanceWarning)
-                        backend = create_backend(name, model_dev, device, height, width, prec, cache_dir,
-                                                 with_confidence=False, threads=threads, batch=batch, mode=mode)
-                    fn = _backend_fn(backend) if mode == "latency" else _throughput_fn(backend)
-                    row["requests"] = getattr(backend, "requests", 1)
-                    if name == "openvino":
-                        row["streams"] = backend.streams
-                row["build_s"] = round(time.perf_counter() - t0, 2)
-                out = fn(lt, rt)
-                out = out[0] if isinstance(out, tuple) else out
-                time_calls(fn, lt, rt, 0, warmup, device)
-            report["method"]["memory"] = mem.method
-            pred = out.float().cpu().numpy()
-            diff = np.abs(pair.crop(pred[0, 0]) - pair.crop(ref[0, 0]))
-            row.update({"peak_mem_mb": round(mem.mb, 1) if mem.mb is not None else None, "params": params,
-                        "macs": macs["macs"], "mean_abs_diff_px": float(diff.mean()),
-                        "max_abs_diff_px": float(diff.max()),
-                        "cache_hit": name != EAGER and bool(getattr(backend, "cache_hit", False))})
-            if trained:
-                bad2 = _bad2(pred[0, 0], pair)
-                row["bad2"] = bad2
-                row["bad2_delta_pts"] = None if bad2 is None or ref_bad2 is None else bad2 - ref_bad2
-            if profile and name == "openvino":
-                row["profile"] = profile_openvino(backend, lt, rt)
-            runners[-1] = fn
-        except Exception as exc:  # one failing backend must not hide the others' numbers
-            row["error"] = f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"[:300]
-            _release_memory()
-    # Phase 2, interleaved: each round times one call of every row, starting at a different row each
-    # round, so that the load of a shared machine falls on all rows alike and their ratios stay fair.
-    live = [i for i, fn in enumerate(runners) if fn is not None]
-    times: dict[int, list[float]] = {i: [] for i in live}
-    log(f"  timing {len(live)} rows x {repeat} interleaved rounds ...", flush=True)
-    for r in range(repeat):
-        order = live[r % len(live):] + live[:r % len(live)] if live else []
-        for i in order:
-            times[i] += time_calls(runners[i], lt, rt, 1, 0, device)
-    for i in live:
-        per_pair = [t / rows[i].get("requests", 1) for t in times[i]] if rows[i]["mode"] == "throughput" else times[i]
-        rows[i].update(summarize(per_pair))
-        rows[i]["pairs_per_s"] = 1e3 * batch / rows[i]["median_ms"]
-        pool = getattr(runners[i], "pool", None)
-        if pool is not None:
-            pool.shutdown()
-    runners.clear()
-    _release_memory()
+        ctx = _RowContext(model_dev, device, height, width, threads, batch, cache_dir, lt, rt, pair, ref, ref_bad2,
+                          warmup, trained, profile, params, macs["macs"])
+        runners.append(_build_row(row, ctx, report["method"]))
+    _time_rows(rows, runners, lt, rt, repeat, batch, device, log)
     base = next((r for r in rows if r["backend"] == EAGER and "median_ms" in r), None)
     for r in rows:
         if base and "median_ms" in r:
