@@ -260,8 +260,8 @@ class StereoDataset:
         """The files behind sample ``index``."""
         return self.pairs[index]
 
-    def load(self, index: int) -> dict:
-        """Read sample ``index`` from disk, without the transform."""
+    def _load_views(self, index: int):
+        """The files, both views, and a check that a ground-truth array has the views' size."""
         if not -len(self) <= index < len(self):
             raise IndexError(f"index {index} out of range for {len(self)} samples")
         f = self.pairs[index]
@@ -270,7 +270,6 @@ class StereoDataset:
         if right.shape[:2] != shape:
             raise ValueError(f"{self.label} {f.name}: left image is {_hw(left)} but right image is {_hw(right)} "
                              f"({f.left}, {f.right})")
-        sample: dict = {"left": left, "right": right, "name": f.name}
 
         def checked(arr: np.ndarray, path: Path) -> np.ndarray:
             if arr.shape[:2] != shape:
@@ -278,6 +277,13 @@ class StereoDataset:
                                  f"{shape[0]}x{shape[1]} ({path})")
             return arr
 
+        return f, left, right, checked
+
+    def load(self, index: int) -> dict:
+        """Read sample ``index`` from disk, without the transform."""
+        f, left, right, checked = self._load_views(index)
+        shape = left.shape[:2]
+        sample: dict = {"left": left, "right": right, "name": f.name}
         nonocc = None
         if f.disp is None:
             disp, valid = np.zeros(shape, np.float32), np.zeros(shape, bool)
@@ -896,21 +902,8 @@ class StereoFolder(StereoDataset):
 
     def load(self, index: int) -> dict:
         """Read sample ``index`` from disk, without the transform (see the module docstring for the keys)."""
-        if not -len(self) <= index < len(self):
-            raise IndexError(f"index {index} out of range for {len(self)} samples")
-        f = self.pairs[index]
-        left, right = load_rgb(f.left), load_rgb(f.right)
+        f, left, right, checked = self._load_views(index)
         shape = left.shape[:2]
-        if right.shape[:2] != shape:
-            raise ValueError(f"{self.label} {f.name}: left image is {_hw(left)} but right image is {_hw(right)} "
-                             f"({f.left}, {f.right})")
-
-        def checked(arr: np.ndarray, path: Path) -> np.ndarray:
-            if arr.shape[:2] != shape:
-                raise ValueError(f"{self.label} {f.name}: {path} is {_hw(arr)} but the images are "
-                                 f"{shape[0]}x{shape[1]}")
-            return arr
-
         if f.disp is None:
             disp, valid = np.zeros(shape, np.float32), np.zeros(shape, bool)
         elif self.gt_kind == "depth":
