@@ -2,6 +2,7 @@
 early, the stages overlap, and bad input is refused with one line."""
 from __future__ import annotations
 
+import importlib.util
 import threading
 import time
 import warnings
@@ -402,3 +403,147 @@ def test_video_with_calib_equals_predict_with_calib(tmp_path, capsys):
     capsys.readouterr()
     assert not np.array_equal(read_kitti_disparity(tmp_path / "plain" / "frames" / "000000_disp.png")[0],
                               read_kitti_disparity(tmp_path / "out" / "frames" / "000000_disp.png")[0])
+
+
+# ------------------------------------------------------------------------ throughput mode, frames/
+
+HAS_OV = importlib.util.find_spec("openvino") is not None and importlib.util.find_spec("onnx") is not None
+OPENVINO = ["--device", "cpu", "--backend", "openvino", "--precision", "fp32", "--max-disp", "48", "--scale", "1"]
+
+
+@pytest.fixture
+def two_threads():
+    """Two inference threads (the tests run with OMP_NUM_THREADS=1): OpenVINO's throughput hint then
+    makes two streams and two requests, so that frames really are in flight at once."""
+    import torch
+
+    before = torch.get_num_threads()
+    torch.set_num_threads(2)
+    yield
+    torch.set_num_threads(before)
+
+
+@pytest.fixture(scope="module")
+def ov_cache(tmp_path_factory):
+    """One backend cache for this module's OpenVINO tests: each size is exported to ONNX once."""
+    return tmp_path_factory.mktemp("cache")
+
+
+def _predictor(mode: str, backend: str = "openvino"):
+    import argparse
+
+    from lightstereo.commands.predict import build_predictor
+
+    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend=backend,
+                              scale="1", precision="fp32")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_predictor(args, lr_check=False, mode=mode)  # seeded: the same untrained network
+
+
+@pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")
+def test_throughput_video_frames_equal_latency_frames(tmp_path, capsys, monkeypatch, two_threads, ov_cache):
+    """A video file on OpenVINO runs in throughput mode by default, several frames in flight, and gives
+    the frames latency mode gives (fp32: within 1e-3 px, one step of the PNGs' 1/256 px rounding)."""
+    monkeypatch.setenv("LIGHTSTEREO_CACHE", str(ov_cache))
+    frames = _random_sbs(5, seed=7)
+    _write_video(tmp_path / "sbs.avi", frames, 10.0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["video", str(tmp_path / "sbs.avi"), "--sbs", "-o", str(tmp_path / "thr"), "--save-frames",
+                     *OPENVINO]) == 0
+        out_thr = capsys.readouterr().out
+        assert main(["video", str(tmp_path / "sbs.avi"), "--sbs", "-o", str(tmp_path / "lat"), "--save-frames",
+                     "--mode", "latency", *OPENVINO]) == 0
+        out_lat = capsys.readouterr().out
+    latency, throughput = _predictor("latency"), _predictor("throughput")
+    requests = throughput.prepare(64, 96)
+    assert requests >= 2 and latency.prepare(64, 96) == 1
+    assert f"openvino, throughput x{requests} requests" in out_thr and "5 frames (96x64)" in out_thr
+    assert "openvino, latency" in out_lat and "5 frames (96x64)" in out_lat
+    for i, f in enumerate(frames):
+        d_thr, v_thr = read_kitti_disparity(tmp_path / "thr" / "frames" / f"{i:06d}_disp.png")
+        d_lat, v_lat = read_kitti_disparity(tmp_path / "lat" / "frames" / f"{i:06d}_disp.png")
+        assert np.abs(d_thr - d_lat).max() <= 1 / 256 and v_thr.all() and v_lat.all()
+        pair = split_side_by_side(cv2.cvtColor(cv2.cvtColor(f, cv2.COLOR_RGB2BGR), cv2.COLOR_BGR2RGB))
+        a, b = latency(*pair).disparity, throughput(*pair).disparity
+        assert np.abs(a - b).max() < 1e-3
+        # Each video frame is the predictor's answer on that frame (FFV1 is lossless), up to the PNG's rounding.
+        assert np.abs(d_thr - np.clip(np.rint(b * 256), 1, 65535) / 256).max() <= 1 / 256
+
+
+@pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")
+def test_concurrent_predictor_calls_equal_sequential_ones(monkeypatch, two_threads, ov_cache):
+    """Eight calls from four threads on a fresh throughput predictor, two image sizes racing to be built:
+    each size is built once and every call gives what the same call gives alone."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    import lightstereo.backends as backends
+
+    monkeypatch.setenv("LIGHTSTEREO_CACHE", str(ov_cache))
+    built = []
+    real_create = backends.create_backend
+
+    def counting_create(*args, **kwargs):
+        built.append((kwargs.get("batch"), args[3], args[4]))
+        return real_create(*args, **kwargs)
+
+    rng = np.random.default_rng(3)
+    pairs = [split_side_by_side(_random_sbs(1, h, w, seed=s)[0]) for s, (h, w) in enumerate([(64, 96), (64, 128)] * 2)]
+    predictor = _predictor("throughput")
+    monkeypatch.setattr(backends, "create_backend", counting_create)
+    order = rng.permutation(8) % 4
+    with ThreadPoolExecutor(4) as pool:
+        concurrent = [f.result().disparity for f in [pool.submit(predictor, *pairs[k]) for k in order]]
+    assert sorted(built) == [(1, 64, 96), (1, 64, 128)]
+    sequential = [predictor(*pair).disparity for pair in pairs]
+    for k, disp in zip(order, concurrent):
+        np.testing.assert_array_equal(disp, sequential[k])
+    # And the torch backend, one call at a time by design, is as safe to call from threads.
+    eager = _predictor("latency", backend="torch")
+    with ThreadPoolExecutor(4) as pool:
+        outs = [f.result().disparity for f in [pool.submit(eager, *pairs[k]) for k in order]]
+    for k, disp in zip(order, outs):
+        np.testing.assert_array_equal(disp, eager(*pairs[k]).disparity)
+
+
+def test_mode_defaults_and_refusals(tmp_path, capsys):
+    from lightstereo.backends import resolve_auto
+    from lightstereo.commands.video import default_mode
+    from lightstereo.predict import StereoPredictor
+
+    assert default_mode("openvino", "cpu", live=False) == "throughput"
+    assert default_mode("OpenVINO", "cpu", live=True) == "latency"
+    assert default_mode("torch", "cpu", live=False) == "latency"
+    want = "throughput" if resolve_auto("cpu")[0] == "openvino" else "latency"
+    assert default_mode("auto", "cpu", live=False) == want
+    _write_video(tmp_path / "sbs.avi", _random_sbs(2), 10.0)
+    out = str(tmp_path / "out")
+    sbs = str(tmp_path / "sbs.avi")
+    assert "--mode must be latency or throughput, got 'fast'" in _refused(capsys, "video", sbs, "--sbs", "--mode",
+                                                                          "fast", "-o", out, *FAST)
+    assert "backend torch runs one call at a time" in _refused(capsys, "video", sbs, "--sbs", "--mode",
+                                                               "throughput", "-o", out, *FAST)
+    assert not Path(out).exists() or not any(Path(out).iterdir())
+    with pytest.raises(ValueError, match="unknown mode 'fast'"):
+        StereoPredictor("lightstereo_s", device="cpu", backend="torch", max_disp=48, mode="fast")
+
+
+def test_save_frames_removes_an_earlier_runs_extra_frames(tmp_path, capsys):
+    """A shorter second run into the same folder: frames/ holds its frames only, and files that are not
+    ours stay."""
+    _write_video(tmp_path / "sbs.avi", _random_sbs(3), 10.0)
+    out = tmp_path / "out"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["video", str(tmp_path / "sbs.avi"), "--sbs", "-o", str(out), "--save-frames", *FAST]) == 0
+        names = sorted(p.name for p in (out / "frames").iterdir())
+        assert names == ["000000_disp.png", "000001_disp.png", "000002_disp.png"]
+        for other in ("notes.txt", "000009_disp.png.bak", "12_disp.png"):
+            (out / "frames" / other).write_text("keep")
+        (out / "frames" / "000007_disp.png").write_bytes((out / "frames" / "000000_disp.png").read_bytes())
+        assert main(["video", str(tmp_path / "sbs.avi"), "--sbs", "-o", str(out), "--save-frames", "--max-frames",
+                     "2", *FAST]) == 0
+    capsys.readouterr()
+    assert sorted(p.name for p in (out / "frames").iterdir()) == sorted(
+        ["000000_disp.png", "000001_disp.png", "000009_disp.png.bak", "12_disp.png", "notes.txt"])

@@ -35,6 +35,7 @@ __all__ = ["StereoPredictor", "StereoResult", "MIN_SIDE", "to_rgb_float", "estim
 
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
 BACKENDS = ("torch",)
+PREDICTOR_MODES = ("latency", "throughput")
 
 # Peak memory of one forward pass, calibrated on lightstereo_s (CPU, float32, batch 1, 2025 build) by
 # measuring the peak RSS increase of a subprocess at 12 sizes from 256x256 to 128x4096 and 512x1024 at
@@ -379,18 +380,27 @@ class StereoPredictor:
             ``scale ** 2`` times the time and memory, plus the first pass.
         precision: ``fp32``, ``bf16``, ``fp16`` or ``int8``, as the backend supports
             (:data:`lightstereo.backends.BACKEND_PRECISIONS`); None: the backend's default.
+        mode: ``latency`` (one call at a time, each on every thread) or ``throughput`` (OpenVINO's
+            THROUGHPUT hint and a pool of infer requests: the predictor may then be called from
+            :attr:`requests` threads at once, each call blocking only its own thread). ``throughput``
+            needs the ``openvino`` backend, or ``auto`` where that picks OpenVINO.
 
     Attributes:
         model: the network (eval mode, on ``device``).
         device: the resolved ``torch.device``.
         weights: the weights given or chosen (None when untrained).
         untrained: True when the network runs on random weights.
+        mode: ``latency`` or ``throughput``.
+
+    Calling one predictor from several threads at once is safe: the size-adaptive backend builds each
+    input shape once, under a lock, and OpenVINO hands each call its own infer request; how many calls
+    actually run in parallel is :attr:`requests`.
     """
 
     def __init__(self, model: str | LightStereo = "lightstereo_s", weights: str | os.PathLike | None = None,
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
-                 scale: float | str = "auto", precision: str | None = None) -> None:
+                 scale: float | str = "auto", precision: str | None = None, mode: str = "latency") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -399,8 +409,11 @@ class StereoPredictor:
         self.device = resolve_device(str(device)) if not isinstance(device, torch.device) else device
         self.scale = parse_scale(scale)
         backend = str(backend).lower()
+        if mode not in PREDICTOR_MODES:
+            raise ValueError(f"unknown mode {mode!r}; choose from {', '.join(PREDICTOR_MODES)}")
+        self.mode = mode
         backends_module = None
-        if backend not in BACKENDS or precision not in (None, "fp32"):
+        if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
             # Other backends (ONNX Runtime, OpenVINO ...) and reduced precision live in lightstereo.backends.
             try:
                 backends_module = importlib.import_module(f"{__package__}.backends")
@@ -436,10 +449,35 @@ class StereoPredictor:
         self.check_memory_enabled = bool(check_memory)
         self._backend = None
         if backends_module is not None:
-            self._backend = backends_module.create_backend(backend, self.model, self.device, precision=precision)
+            # Raises for a throughput mode on a backend that runs one call at a time (auto included,
+            # where it picks another backend), before anything is built.
+            self._backend = backends_module.create_backend(backend, self.model, self.device, precision=precision,
+                                                           mode=mode)
         mean = torch.tensor(IMAGENET_MEAN, dtype=torch.float32).view(1, 3, 1, 1)
         std = torch.tensor(IMAGENET_STD, dtype=torch.float32).view(1, 3, 1, 1)
         self._mean, self._std = mean, std
+
+    @property
+    def requests(self) -> int:
+        """How many calls may usefully run at once from different threads (1 but in throughput mode)."""
+        return int(getattr(self._backend, "requests", 1)) if self.mode == "throughput" else 1
+
+    def prepare(self, height: int, width: int) -> int:
+        """Build the backend for pairs of ``height x width`` pixels now rather than at the first call.
+
+        The network's input is the pair resized by a fixed ``scale`` (``auto``: its first pass, at scale 1)
+        and padded to a multiple of 32. A compiled backend (OpenVINO, ONNX Runtime) says only once built
+        how many requests it runs at once.
+
+        Returns:
+            :attr:`requests` for that size.
+        """
+        build = getattr(self._backend, "backend_for", None)
+        if build is not None:
+            scale = self.scale if isinstance(self.scale, float) else 1.0
+            sh, sw = scaled_size(height, width, scale)
+            build(1, _padded(sh), _padded(sw))
+        return self.requests
 
     # -- memory ------------------------------------------------------------------------------------
     def estimate_memory(self, height: int, width: int) -> int:

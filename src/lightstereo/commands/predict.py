@@ -351,8 +351,9 @@ def write_outputs(result, out_dir: Path, stem: str, camera: Camera | None, ply: 
 
 # -------------------------------------------------------------------------------------------- run
 
-def build_predictor(args: argparse.Namespace, lr_check: bool):
-    """The predictor, with the untrained-weights warning turned into one stderr line."""
+def build_predictor(args: argparse.Namespace, lr_check: bool, mode: str = "latency"):
+    """The predictor (``mode``: see :class:`~lightstereo.predict.StereoPredictor`), with the
+    untrained-weights warning turned into one stderr line."""
     from ..predict import StereoPredictor
     from ..utils import seed_everything
 
@@ -362,7 +363,7 @@ def build_predictor(args: argparse.Namespace, lr_check: bool):
         warnings.simplefilter("always")
         predictor = StereoPredictor(args.model, weights=args.weights, device=args.device, max_disp=args.max_disp,
                                     backend=args.backend, lr_check=lr_check, scale=args.scale,
-                                    precision=getattr(args, "precision", None))
+                                    precision=getattr(args, "precision", None), mode=mode)
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return predictor

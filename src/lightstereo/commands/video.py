@@ -13,6 +13,14 @@ Each frame's disparity is what `lightstereo predict` gives for the same pair and
 inference and encoding overlap. A file that ends early (truncated), a camera that disconnects, or Ctrl-C
 end the run with what was written kept: the MP4 is finalised. A live camera drops frames while the
 network is busy, so the video shows the latest view; the frame numbers in frames/ then have gaps.
+frames/ keeps only this run's frames: an earlier run's {index:06d}_disp.png files that this run did not
+write are removed (other files there are left alone).
+
+--mode throughput keeps several frames in flight at once (OpenVINO's THROUGHPUT hint, one infer request
+per frame in flight): more frames per second on several cores, each frame a little later. It is the
+default for video files and image sequences on the openvino backend (auto picks it on the CPU); live
+cameras default to latency, where each frame should be shown as soon as possible; other backends run
+one frame at a time (latency only). Both modes give the same disparities.
 """
 from __future__ import annotations
 
@@ -47,6 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="frame rate of the output (default: the source's; 30 for image sequences)")
     parser.add_argument("--color-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
                         help="disparity range of the colour scale, pixels (default: the first frame's)")
+    # Checked in run(), not by argparse choices, so that a wrong value is one line on stderr.
+    parser.add_argument("--mode", default=None, metavar="latency|throughput",
+                        help="throughput: several frames in flight (OpenVINO only), latency: one at a time "
+                             "(default: throughput for files and image sequences on the openvino backend, "
+                             "auto included where it picks OpenVINO; latency for camera:N and other backends)")
     add_model_arguments(parser)
     # One factor for every frame keeps one input shape: compiled backends (OpenVINO, ONNX Runtime) build
     # once, and the colours do not jump with a per-frame factor. auto still works, frame by frame as in predict.
@@ -82,6 +95,38 @@ def _frames(first, rest, rectifier, max_frames, expected_size):
         yield left, right
 
 
+MODES = ("latency", "throughput")
+_FRAME_NAME = re.compile(r"^(\d{6})_disp\.png$")
+
+
+def default_mode(backend: str, device: str, live: bool) -> str:
+    """``throughput`` for a file or image sequence on OpenVINO (``auto`` where it picks OpenVINO), else
+    ``latency`` (a live camera, where a frame's latency matters, or a backend that runs one call at a time)."""
+    if live:
+        return "latency"
+    name = str(backend).lower()
+    if name == "auto":
+        from ..backends import resolve_auto
+        from ..utils import resolve_device
+
+        name = resolve_auto(resolve_device(str(device)))[0]
+    return "throughput" if name == "openvino" else "latency"
+
+
+def remove_stale_frames(frames_dir: Path, written: set[int]) -> list[Path]:
+    """Delete the ``{index:06d}_disp.png`` files in ``frames_dir`` whose index is not in ``written``
+    (an earlier, longer run's); any other file stays. Returns what was deleted."""
+    removed = []
+    if not frames_dir.is_dir():
+        return removed
+    for path in sorted(frames_dir.iterdir()):
+        m = _FRAME_NAME.match(path.name)
+        if m and int(m.group(1)) not in written and path.is_file():
+            path.unlink()
+            removed.append(path)
+    return removed
+
+
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
@@ -95,6 +140,8 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError(f"--fps must be positive, got {args.fps}")
     if args.color_range is not None and not args.color_range[1] > args.color_range[0]:
         raise CLIError(f"--color-range MIN MAX needs MAX > MIN, got {args.color_range[0]} {args.color_range[1]}")
+    if args.mode is not None and args.mode not in MODES:
+        raise CLIError(f"--mode must be latency or throughput, got {args.mode!r}")
     out_dir = Path(args.output)
     if out_dir.exists() and not out_dir.is_dir():
         raise CLIError(f"output {out_dir} exists and is not a folder")
@@ -134,7 +181,10 @@ def run(args: argparse.Namespace) -> int:
                       f"{camera_size[1]} asked for", file=sys.stderr)
         _check_size(*first, expected_size)
         fps = args.fps or stream.fps or DEFAULT_FPS
-        predictor = build_predictor(args, lr_check=False)
+        mode = args.mode or default_mode(args.backend, args.device, stream.live)
+        predictor = build_predictor(args, lr_check=False, mode=mode)
+        # Built now (OpenVINO compiles here), so that the number of requests in flight is known.
+        requests = predictor.prepare(*(rectifier(*first)[0] if rectifier is not None else first[0]).shape[:2])
         writer = DisparityVideoWriter(out_dir / "disparity.mp4", fps,
                                       tuple(args.color_range) if args.color_range else None,
                                       out_dir / "frames" if args.save_frames else None)
@@ -143,13 +193,21 @@ def run(args: argparse.Namespace) -> int:
             total = min(total, args.max_frames) if total is not None else args.max_frames
         bar = tqdm(total=None if stream.live else total, desc="video", unit="frame", file=sys.stderr,
                    disable=total is not None and total < 2)
+        written_indices: set[int] = set()
+
+        def on_written(index: int) -> None:
+            written_indices.add(index)
+            bar.update(1)
+
         try:
             stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size),
-                                 lambda pair: predictor(*pair), writer.write, queue_size=2, live=stream.live,
-                                 on_written=lambda i: bar.update(1))
+                                 lambda pair: predictor(*pair), writer.write, queue_size=max(2, requests),
+                                 requests=requests, live=stream.live, on_written=on_written)
         finally:
             bar.close()
             written = writer.close()
+            if args.save_frames:
+                remove_stale_frames(out_dir / "frames", written_indices)
     finally:
         stream.close()
     if written == 0:
@@ -165,6 +223,7 @@ def run(args: argparse.Namespace) -> int:
     resolved = getattr(getattr(predictor, "_backend", None), "name", None)  # what "auto" picked
     if resolved and resolved != backend:
         backend = f"{backend}: {resolved}"
+    backend += f", {mode}" + (f" x{requests} requests" if mode == "throughput" else "")
     line = (f"{written} frames ({w}x{h}) with {predictor.config.name} (weights: {weights}, backend "
             f"{backend}, device {predictor.device}, scale {args.scale}) in {stats.wall_s:.2f} s: {stats.fps:.2f} frames/s, "
             f"median latency {1000 * np.median(stats.latency_s):.0f} ms (inference {1000 * np.median(stats.infer_s):.0f} ms)")
