@@ -8,6 +8,7 @@ import pytest
 import torch
 from torch import nn
 
+from lightstereo import hardware
 from lightstereo.cli import main
 from lightstereo.export import (ExportableStereo, ExportCheckError, build_model, export_model, export_onnx,
                                 real_pair, reference_disparity, run_exported)
@@ -261,10 +262,9 @@ def test_int8_is_openvino_only(model, tmp_path):
 @pytest.fixture()
 def native_bf16(monkeypatch):
     """Pretend to be an AMX CPU; any real compile in bf16 after this would be a test bug, so forbid it."""
-    from lightstereo import backends as B
     from lightstereo import export as E
 
-    monkeypatch.setattr(B, "cpu_flags", lambda: {"avx512_bf16", "amx_bf16", "amx_tile"})
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"avx512_bf16", "amx_bf16", "amx_tile"})
 
     def no_export(*args, **kwargs):
         raise AssertionError("the refusal must come before any export or compile")
@@ -291,7 +291,6 @@ def test_cli_bf16_export_refusal_is_one_line(native_bf16, tmp_path, capsys):
 
 @pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")
 def test_bf16_ir_with_narrow_depthwise_refused_before_compile(monkeypatch, tmp_path):
-    from lightstereo import backends as B
     from lightstereo.export import check_openvino_bf16_graph, export_openvino, openvino_narrow_depthwise
 
     m, _, _ = build_model("lightstereo_s", "random", max_disp=64)
@@ -300,9 +299,9 @@ def test_bf16_ir_with_narrow_depthwise_refused_before_compile(monkeypatch, tmp_p
 
     graph = ov.Core().read_model(str(out))
     assert openvino_narrow_depthwise(graph) == [16]  # MSCA at 1/4: max_disp / 4 channels
-    monkeypatch.setattr(B, "cpu_flags", lambda: {"avx2"})
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"avx2"})
     check_openvino_bf16_graph(graph)  # runs as fp32 there: nothing to refuse
-    monkeypatch.setattr(B, "cpu_flags", lambda: {"avx512_bf16"})
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: {"avx512_bf16"})
     pair = real_pair(H, W)
     with pytest.raises(ValueError, match="would hang on this CPU"):
         run_exported(out, "openvino", pair.left, pair.right)

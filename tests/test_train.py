@@ -322,7 +322,7 @@ def test_config_errors_are_one_line(tmp_path, capsys):
 
 
 def test_auto_precision_follows_native_bf16(tmp_path, monkeypatch, capsys):
-    from lightstereo import backends
+    from lightstereo import hardware
     from lightstereo.train.precision import emulated_bf16_note, resolve_precision
 
     # Stubbed CPU flags only reach the decisions, never a computation: what runs below runs on the real CPU
@@ -330,14 +330,14 @@ def test_auto_precision_follows_native_bf16(tmp_path, monkeypatch, capsys):
     cpu = torch.device("cpu")
     for flags, expected in [({"avx2", "fma"}, "fp32"), ({"avx512f", "avx512_bf16"}, "bf16"),
                             ({"amx_tile", "amx_bf16"}, "bf16")]:
-        monkeypatch.setattr(backends, "cpu_flags", lambda flags=flags: flags)
+        monkeypatch.setattr(hardware, "cpu_flags", lambda flags=flags: flags)
         assert resolve_precision("auto", cpu) == expected, flags
         assert resolve_precision("fp32", cpu) == "fp32" and resolve_precision("bf16", cpu) == "bf16"
         note = emulated_bf16_note("bf16", cpu)
         assert (note is not None and "no native bf16" in note) == (expected == "fp32"), flags
         assert emulated_bf16_note("auto", cpu) is None and emulated_bf16_note("fp32", cpu) is None
     monkeypatch.undo()
-    native = backends.has_native_bf16()
+    native = hardware.has_native_bf16()
     recipe = tiny_recipe(tmp_path)
     for precision, expected, noted in [("auto", f"precision {'bf16' if native else 'fp32'}", False),
                                        ("bf16", "precision bf16", not native)]:

@@ -11,16 +11,15 @@ second run skips export and compilation.
 
 ``auto`` picks, for the device: CUDA -> eager PyTorch (fp32, folded, channels-last); CPU -> OpenVINO
 (bf16 when the CPU computes bf16 natively, as OpenVINO itself defaults to: AMX or AVX512_BF16, unless
-the network has depthwise layers that oneDNN's bf16 kernel hangs on there, :func:`openvino_bf16_hazard`;
-else fp32), else ONNX Runtime, else PyTorch.
+the network has depthwise layers that oneDNN's bf16 kernel hangs on there,
+:func:`lightstereo.hardware.openvino_bf16_hazard`; else fp32), else ONNX Runtime, else PyTorch.
 """
 from __future__ import annotations
 
 import hashlib
-import importlib.util
+import importlib
 import json
 import os
-import platform
 import queue
 import shutil
 import threading
@@ -31,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import torch
 from torch import nn
+
+from . import hardware
 
 BACKENDS = ("torch", "torch-compile", "cuda-graphs", "onnxruntime", "openvino")
 BACKEND_PRECISIONS: dict[str, tuple[str, ...]] = {
@@ -43,46 +44,12 @@ BACKEND_PRECISIONS: dict[str, tuple[str, ...]] = {
 CACHE_VERSION = "1"
 
 
-# ------------------------------------------------------------------------------------ machine facts
-
-def cpu_flags() -> set[str]:
-    """The CPU feature flags of ``/proc/cpuinfo`` (empty where it does not exist)."""
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("flags"):
-                    return set(line.split(":", 1)[1].split())
-    except OSError:
-        pass
-    return set()
-
-
-def cpu_model() -> str:
-    try:
-        with open("/proc/cpuinfo") as fh:
-            for line in fh:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def has_amx() -> bool:
-    return bool({"amx_bf16", "amx_tile"} & cpu_flags())
-
-
-def has_native_bf16() -> bool:
-    """bf16 dot products in hardware (AMX or AVX512_BF16): where bf16 inference is faster than fp32."""
-    return has_amx() or "avx512_bf16" in cpu_flags()
-
-
 class PerformanceWarning(UserWarning):
     """A requested setting works but is slow or not what it says on this machine."""
 
 
 def _warn_emulated_bf16(name: str, precision: str, device: torch.device) -> None:
-    if precision != "bf16" or device.type != "cpu" or has_native_bf16():
+    if precision != "bf16" or device.type != "cpu" or hardware.has_native_bf16():
         return
     if name == "openvino":
         message = ("OpenVINO runs bf16 as fp32 on this CPU (it has no AMX / AVX512_BF16): same speed and "
@@ -93,68 +60,27 @@ def _warn_emulated_bf16(name: str, precision: str, device: torch.device) -> None
     warnings.warn(message, PerformanceWarning, stacklevel=3)
 
 
-def is_installed(module: str) -> bool:
-    return importlib.util.find_spec(module) is not None
-
-
 def available_backends(device: str | torch.device = "cpu") -> list[str]:
     """Backends usable here for ``device`` (installed packages, CUDA for cuda-graphs)."""
     dev = torch.device(device)
     out = ["torch", "torch-compile"]
     if dev.type == "cuda":
         out.append("cuda-graphs")
-    if is_installed("onnxruntime") and is_installed("onnx"):
+    if hardware.is_installed("onnxruntime") and hardware.is_installed("onnx"):
         out.append("onnxruntime")
-    if is_installed("openvino") and dev.type == "cpu" and is_installed("onnx"):
+    if hardware.is_installed("openvino") and dev.type == "cpu" and hardware.is_installed("onnx"):
         out.append("openvino")
     return out
-
-
-def narrow_depthwise_channels(model: nn.Module | None) -> list[int]:
-    """Channel counts of the model's depthwise convolutions narrower than oneDNN's bf16 kernel allows.
-
-    Narrower than :data:`lightstereo.models.layers.BF16_DEPTHWISE_MIN_CHANNELS`: MSCA's strip convolutions
-    have max_disp / 4 channels, so max_disp 32-92 meets it. Sorted, without repeats; empty for ``None``.
-    """
-    from .models.layers import BF16_DEPTHWISE_MIN_CHANNELS
-
-    if model is None:
-        return []
-    return sorted({m.in_channels for m in model.modules()
-                   if isinstance(m, nn.Conv2d) and m.groups == m.in_channels == m.out_channels > 1
-                   and m.in_channels < BF16_DEPTHWISE_MIN_CHANNELS})
-
-
-def openvino_bf16_hazard(model: nn.Module | None) -> str | None:
-    """Why OpenVINO bf16 would hang for this model on this CPU (one line), or None where it is safe.
-
-    oneDNN, inside OpenVINO's CPU plugin as inside PyTorch, JIT-generates its bf16 depthwise kernel
-    ("brdgmm") forever for fewer than 24 channels on CPUs that run bf16 natively (AVX512_BF16, AMX): seen
-    with OpenVINO 2026.4 at max_disp 48 and 64 on an AMD AVX512_BF16 EPYC, and at 32 and 64 on an Intel
-    AMX Xeon. PyTorch's layers run those few convolutions in fp32
-    (:class:`lightstereo.models.layers.DepthwiseConv2d`); an OpenVINO graph is refused in bf16 there
-    instead, since a per-layer fix could not be checked on the AVX2 machine this was built on. Elsewhere
-    OpenVINO runs bf16 as fp32 and nothing hangs. Decided from the CPU flags (:func:`cpu_flags`) and the
-    model's layers, without running anything.
-    """
-    narrow = narrow_depthwise_channels(model)
-    if not narrow or not has_native_bf16():
-        return None
-    config = getattr(model, "config", None)
-    at = f" at max_disp {config.max_disp}" if config is not None else ""
-    return (f"OpenVINO bf16{at} would hang on this CPU: oneDNN's bf16 depthwise kernel never returns for "
-            f"depthwise convolutions with fewer than 24 channels (this network has "
-            f"{', '.join(map(str, narrow))}); use --precision fp32 or int8, or a max_disp of at least 96")
 
 
 def default_precision(name: str, device: str | torch.device = "cpu", model: nn.Module | None = None) -> str:
     """The precision a backend runs at when none is asked for (what the predictor uses).
 
-    OpenVINO: bf16 where the CPU computes it natively, unless :func:`openvino_bf16_hazard` says that it
-    would hang there for ``model``; fp32 otherwise.
+    OpenVINO: bf16 where the CPU computes it natively, unless
+    :func:`lightstereo.hardware.openvino_bf16_hazard` says that it would hang there for ``model``; fp32 otherwise.
     """
     if name == "openvino":
-        return "bf16" if has_native_bf16() and openvino_bf16_hazard(model) is None else "fp32"
+        return "bf16" if hardware.has_native_bf16() and hardware.openvino_bf16_hazard(model) is None else "fp32"
     return "fp32"
 
 
@@ -192,7 +118,7 @@ def weights_hash(model: nn.Module) -> str:
 def _library_versions() -> dict[str, str]:
     out = {"torch": torch.__version__}
     for mod in ("onnx", "onnxruntime", "openvino"):
-        if is_installed(mod):
+        if hardware.is_installed(mod):
             try:
                 out[mod] = importlib.import_module(mod).__version__
             except Exception:  # a broken install should not stop the key from being computed
@@ -607,7 +533,7 @@ def create_backend(name: str, model: nn.Module, device: str | torch.device = "cp
 
     Raises:
         ValueError: unknown name, unsupported precision, mode or device, the package is not installed, or
-            OpenVINO bf16 asked for where it would hang (:func:`openvino_bf16_hazard`).
+            OpenVINO bf16 asked for where it would hang (:func:`lightstereo.hardware.openvino_bf16_hazard`).
     """
     from .export import OPENVINO_MODES, check_size
 
@@ -628,7 +554,7 @@ def create_backend(name: str, model: nn.Module, device: str | torch.device = "cp
     needs = {"onnxruntime": ("onnxruntime", "onnx"), "openvino": ("openvino", "onnx")}.get(name, ())
     if name == "openvino" and precision == "int8":
         needs = (*needs, "nncf")
-    missing = [m for m in needs if not is_installed(m)]
+    missing = [m for m in needs if not hardware.is_installed(m)]
     if missing:
         raise ValueError(f"backend {name} {precision} needs {', '.join(missing)}: pip install {' '.join(missing)}")
     if device.type == "cuda" and not torch.cuda.is_available():
@@ -638,7 +564,7 @@ def create_backend(name: str, model: nn.Module, device: str | torch.device = "cp
     if name == "openvino" and device.type != "cpu":
         raise ValueError(f"the openvino backend runs on the CPU, not {device} (use --device cpu)")
     if name == "openvino" and precision == "bf16":
-        hazard = openvino_bf16_hazard(model)
+        hazard = hardware.openvino_bf16_hazard(model)
         if hazard:
             raise ValueError(hazard)
     _warn_emulated_bf16(name, precision, device)

@@ -66,7 +66,8 @@ def git_commit() -> str | None:
 def machine_info(device: torch.device, threads: int) -> dict:
     """CPU model, cores, AMX/AVX512_BF16, GPU, library versions and git commit."""
     from . import __version__
-    from .backends import _library_versions, cpu_flags, cpu_model, has_amx
+    from .backends import _library_versions
+    from .hardware import cpu_flags, cpu_model, has_amx
 
     flags = cpu_flags()
     info = {"cpu": cpu_model(), "cores": os.cpu_count(), "threads": threads, "amx": has_amx(),
@@ -307,7 +308,7 @@ def plan_rows(backends: list[str], precisions: list[str] | None, device: torch.d
     """``(backend, precision, is_auto)`` rows: the eager yardstick first, then each backend x precision.
 
     ``model`` lets ``auto`` and the default precisions avoid what would hang for it
-    (:func:`lightstereo.backends.openvino_bf16_hazard`).
+    (:func:`lightstereo.hardware.openvino_bf16_hazard`).
     """
     from .backends import BACKEND_PRECISIONS, default_precision, resolve_auto
 

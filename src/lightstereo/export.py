@@ -342,7 +342,7 @@ def openvino_narrow_depthwise(ov_model) -> list[int]:
     """Channel counts of an OpenVINO graph's depthwise convolutions narrower than oneDNN's bf16 kernel allows.
 
     A depthwise ``GroupConvolution`` has weights ``[G, 1, 1, kh, kw]``, G = channels; see
-    :func:`lightstereo.backends.openvino_bf16_hazard` for the kernel it must not meet.
+    :func:`lightstereo.hardware.openvino_bf16_hazard` for the kernel it must not meet.
     """
     from .models.layers import BF16_DEPTHWISE_MIN_CHANNELS
 
@@ -365,7 +365,7 @@ def check_openvino_bf16_graph(ov_model) -> None:
         ValueError: the CPU runs bf16 natively and the graph has depthwise convolutions of fewer than 24
             channels (one line: why, and what to use instead).
     """
-    from .backends import has_native_bf16
+    from .hardware import has_native_bf16
 
     narrow = openvino_narrow_depthwise(ov_model)
     if narrow and has_native_bf16():
@@ -493,13 +493,13 @@ def export_model(model: nn.Module, fmt: str, out: str | os.PathLike, height: int
     if fmt == "openvino" and out.suffix != ".xml":
         raise ValueError(f"OpenVINO output must end in .xml (weights go in the .bin beside it), got {out}")
     if fmt == "openvino" and precision == "bf16":
-        from .backends import openvino_bf16_hazard
+        from .hardware import openvino_bf16_hazard
 
         hazard = openvino_bf16_hazard(model)
         if hazard:  # refused before any work, not after a compile that never returns
             raise ValueError(hazard)
     if fmt == "openvino" and precision == "int8":
-        from .backends import is_installed
+        from .hardware import is_installed
 
         if not is_installed("nncf"):
             raise ValueError("int8 needs NNCF: pip install 'lightstereo[int8]' (or pip install nncf)")

@@ -13,7 +13,7 @@ def resolve_precision(precision: str, device: torch.device) -> str:
     if device.type == "cuda":
         return "bf16" if torch.cuda.is_bf16_supported() else "fp32"
     if device.type == "cpu":
-        from ..backends import has_native_bf16
+        from ..hardware import has_native_bf16
 
         return "bf16" if has_native_bf16() else "fp32"
     return "fp32"
@@ -41,7 +41,7 @@ def emulated_bf16_note(requested: str, device: torch.device) -> str | None:
     """A warning line when bf16 was asked for explicitly on a CPU that only emulates it, else None."""
     if requested != "bf16" or device.type != "cpu":  # auto never picks emulated bf16
         return None
-    from ..backends import has_native_bf16
+    from ..hardware import has_native_bf16
 
     if has_native_bf16():
         return None
