@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 from lightstereo import backends as B
+from lightstereo import hardware
 from lightstereo.backends import cache_key, create_backend, weights_hash
 from lightstereo.export import build_model, real_pair
 from lightstereo.models.fuse import count_batchnorms, fold_batchnorm, optimize_for_inference, staged_forward
@@ -167,18 +168,18 @@ def test_cache_root_env(monkeypatch, tmp_path):
 
 @pytest.mark.parametrize("flags, want", [({"avx2"}, "fp32"), ({"avx512_bf16"}, "bf16"), ({"amx_bf16", "amx_tile"}, "bf16")])
 def test_auto_picks_openvino_precision_by_cpu(monkeypatch, flags, want):
-    monkeypatch.setattr(B, "cpu_flags", lambda: flags)
-    monkeypatch.setattr(B, "is_installed", lambda mod: True)
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(hardware, "is_installed", lambda mod: True)
     assert B.resolve_auto("cpu") == ("openvino", want)
-    monkeypatch.setattr(B, "is_installed", lambda mod: mod != "openvino")
+    monkeypatch.setattr(hardware, "is_installed", lambda mod: mod != "openvino")
     assert B.resolve_auto("cpu") == ("onnxruntime", "fp32")
-    monkeypatch.setattr(B, "is_installed", lambda mod: False)
+    monkeypatch.setattr(hardware, "is_installed", lambda mod: False)
     assert B.resolve_auto("cpu") == ("torch", "fp32")
 
 
 @pytest.mark.parametrize("flags, warned", [({"avx2", "fma"}, True), ({"avx512_bf16"}, False), ({"amx_bf16"}, False)])
 def test_bf16_where_the_cpu_emulates_it_warns_once(monkeypatch, model, pair, flags, warned):
-    monkeypatch.setattr(B, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: flags)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         be = create_backend("torch", model, "cpu", precision="bf16")  # any size: one backend per shape
@@ -232,13 +233,13 @@ def test_narrow_depthwise_channels_by_max_disp(max_disp, narrow):
     # MSCA's strip convolutions have D, 2D and 4D channels (D = max_disp / 4) at 1/4, 1/8 and 1/16; every
     # other depthwise layer (backbone, inverted residuals at expansion 4) has 32 or more.
     m, _, _ = build_model("lightstereo_s", "random", max_disp=max_disp)
-    assert B.narrow_depthwise_channels(m) == narrow
+    assert hardware.narrow_depthwise_channels(m) == narrow
 
 
 @pytest.mark.parametrize("flags, refused", [({"avx2", "fma"}, False), ({"avx512_bf16"}, True), (AMX, True)])
 def test_openvino_bf16_refused_only_where_it_would_hang(monkeypatch, flags, refused):
-    monkeypatch.setattr(B, "cpu_flags", lambda: flags)
-    monkeypatch.setattr(B, "is_installed", lambda mod: True)
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(hardware, "is_installed", lambda mod: True)
     narrow, _, _ = build_model("lightstereo_s", "random", max_disp=64)
     wide, _, _ = build_model("lightstereo_s", "random", max_disp=96)
     with warnings.catch_warnings():
@@ -254,8 +255,8 @@ def test_openvino_bf16_refused_only_where_it_would_hang(monkeypatch, flags, refu
 
 @pytest.mark.parametrize("flags", [AMX, {"avx512_bf16"}])
 def test_auto_and_default_fall_back_to_fp32_where_bf16_would_hang(monkeypatch, flags):
-    monkeypatch.setattr(B, "cpu_flags", lambda: flags)
-    monkeypatch.setattr(B, "is_installed", lambda mod: True)
+    monkeypatch.setattr(hardware, "cpu_flags", lambda: flags)
+    monkeypatch.setattr(hardware, "is_installed", lambda mod: True)
     narrow, _, _ = build_model("lightstereo_s", "random", max_disp=48)
     wide, _, _ = build_model("lightstereo_s", "random", max_disp=96)
     assert B.resolve_auto("cpu", narrow) == ("openvino", "fp32")
@@ -293,12 +294,17 @@ def test_throughput_mode_is_openvino_only(model):
 
 
 @pytest.mark.skipif(not (HAS_OV and importlib.util.find_spec("nncf")), reason="openvino and nncf are needed")
-def test_openvino_int8_backend_within_tolerance_and_cached(pair, tmp_path):
+def test_openvino_int8_backend_within_tolerance_and_cached(tmp_path):
     from lightstereo.export import calibration_pairs
 
     trained, _, is_trained = build_model("lightstereo_s", None, max_disp=192)
     if not is_trained:
         pytest.skip("no shipped weights in this installation")
+    # 128 x 256, not the module's 64 x 128: at 64 x 128 (16 x 32 features) the shipped network's own fp32
+    # output is degenerate (disparities up to 120 px on a pair whose true ones are under 20), and int8's
+    # distance from it there says nothing (measured: 4.2 px at 64 x 128, 0.40 at 128 x 256, 0.27 at 544 x 960).
+    H, W = 128, 256
+    pair = real_pair(H, W)
     with torch.no_grad():
         want = trained(pair.left, pair.right)
     own = create_backend("openvino", trained, "cpu", H, W, "int8", tmp_path, threads=1, with_confidence=False)
