@@ -15,6 +15,7 @@ import torch
 
 from ..data.mixing import WeightedMixture
 from .distributed import DistInfo
+from .signals import current_sigchld_handler, restore_sigchld_handler
 
 def _dataset_specs(spec) -> list[dict]:
     if spec is None:
@@ -259,8 +260,16 @@ def training_batches(cfg: dict, count: int, seed: int = 0):
     workers = int(cfg["data"]["num_workers"])
     loader = torch.utils.data.DataLoader(AugmentedDataset(ds, build_transform(cfg)), batch_sampler=sampler,
                                          num_workers=workers, worker_init_fn=_worker_init if workers else None)
-    for i, batch in enumerate(loader):
-        if i >= count:
-            break
-        yield batch["left"], batch["right"]
+    previous_sigchld = current_sigchld_handler()
+    iterator = iter(loader)
+    try:
+        for i, batch in enumerate(iterator):
+            if i >= count:
+                break
+            yield batch["left"], batch["right"]
+    finally:
+        # As after training: stop the workers now and give SIGCHLD back (see shutdown_loader).
+        if hasattr(iterator, "_shutdown_workers"):
+            iterator._shutdown_workers()
+        restore_sigchld_handler(previous_sigchld)
 
