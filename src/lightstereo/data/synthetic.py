@@ -700,6 +700,82 @@ def _windows(rng: np.random.Generator, tex: np.ndarray, texel: float) -> np.ndar
     return out
 
 
+def _vehicles(rng: np.random.Generator, road_left: float, road_right: float, lane_w: float, n_lanes: int,
+              cam_h: float, ground_half: float) -> tuple[list[tuple], list[tuple[float, float, float, float]]]:
+    """Vehicles in lanes or parked at the kerb: ``(kind, centre, size, yaw)`` objects and their road shadows."""
+    shadows: list[tuple[float, float, float, float]] = []
+    objects: list[tuple] = []  # (kind, centre, size, yaw)
+    for _ in range(int(rng.integers(0, 9))):
+        z = float(np.exp(rng.uniform(np.log(4.0), np.log(70.0))))
+        truck = rng.random() < 0.15
+        w, h, l = (rng.uniform(2.3, 2.6), rng.uniform(2.8, 3.8), rng.uniform(6, 10)) if truck else \
+            (rng.uniform(1.6, 2.0), rng.uniform(1.35, 1.9), rng.uniform(3.8, 5.0))
+        if rng.random() < 0.7:
+            x = road_left + (int(rng.integers(0, n_lanes)) + 0.5) * lane_w + rng.uniform(-0.4, 0.4)
+        else:
+            x = (road_left - w / 2 - 0.2) if rng.random() < 0.5 else (road_right + w / 2 + 0.2)
+        if abs(x) < w / 2 + 0.3 and z < 8:  # not on the bonnet
+            continue
+        objects.append(("vehicle", (x, cam_h, z + l / 2), (w, h, l), rng.uniform(-0.08, 0.08)))
+        shadows.append((x - w / 2 - 0.3 + ground_half, x + w / 2 + 0.3 + ground_half, z - 0.2, z + l + 0.3))
+    return objects, shadows
+
+
+def _roadside(rng: np.random.Generator, side: int, edge: float, cam: "Camera", cam_h: float, faces: list,
+              objects: list, light) -> None:
+    """One side of the road (``side`` -1 left, 1 right of the road edge ``edge``): appends its faces and objects."""
+    kerb = edge + side * rng.uniform(1.5, 4.0)
+    if rng.random() < 0.4:  # a fence or a low wall along the kerb
+        z0 = rng.uniform(0.5, 15)
+        fence_h = rng.uniform(0.6, 1.6)
+        tex, texel = _plane_texture(rng, 60.0, fence_h, max_texels=60_000, allow_flat=False)
+        faces.append(Face(_rect((kerb, cam_h, z0), (0, 0, 1), (0, -1, 0), 60.0, fence_h), tex, texel, light))
+    z = rng.uniform(0.5, 12)
+    while z < 150 and rng.random() < 0.93:  # a row of buildings with gaps and set-backs
+        length = rng.uniform(8, 40)
+        bh = rng.uniform(3, 25)
+        x = kerb + side * rng.uniform(0.5, 6)
+        tex, texel = _plane_texture(rng, length, bh, max_texels=80_000, allow_flat=False)
+        if rng.random() < 0.7:
+            tex = _windows(rng, tex, texel)
+        faces.append(Face(_rect((x, cam_h, z), (0, 0, 1), (0, -1, 0), length, bh), tex, texel, light))
+        depth = rng.uniform(5, 15)  # the end wall facing the camera
+        tex, texel = _plane_texture(rng, depth, bh, max_texels=30_000, allow_flat=False)
+        faces.append(Face(_rect((x, cam_h, z), (side, 0, 0), (0, -1, 0), depth, bh), tex, texel, light))
+        z += length + (rng.uniform(0, 12) if rng.random() < 0.5 else 0.0)
+    pole_z = float(rng.uniform(3, 20))
+    pole_tops = []
+    while pole_z < 90:
+        if rng.random() < 0.7:
+            ph = rng.uniform(4, 9)
+            objects.append(("pole", (kerb - side * rng.uniform(0.2, 1.0), cam_h, pole_z), (rng.uniform(0.12, 0.3), ph, 0.2), 0.0))
+            pole_tops.append((objects[-1][1][0], cam_h - ph + 0.3, pole_z))
+        elif rng.random() < 0.6:
+            objects.append(("tree", (kerb - side * rng.uniform(0.3, 1.5), cam_h, pole_z), (rng.uniform(0.2, 0.5), rng.uniform(2, 4), 0.3), 0.0))
+        pole_z += rng.uniform(8, 35)
+    for (xa, ya, za), (xb, yb, zb) in zip(pole_tops[:-1], pole_tops[1:]):  # wires between poles
+        thick = max(0.02, 1.3 * zb / cam.f)
+        a = np.array([xa, ya, za])
+        b = np.array([xb, yb, zb])
+        faces.append(Face(np.array([a, b, b + [0, thick, 0], a + [0, thick, 0]]),
+                          np.full((2, 2, 3), rng.uniform(10, 60), np.float32), 1.0, None))
+
+
+def _skyline(rng: np.random.Generator, cam: "Camera", cam_h: float, width: int, max_disp: float,
+             faces: list) -> float:
+    """A skyline of flat blocks standing on the road at 0.5-2 px, appended to ``faces``; returns its depth."""
+    z_sky = cam.f * cam.baseline / rng.uniform(0.5, 2.0)
+    x = -z_sky * (cam.cx + 10) / cam.f
+    x_end = z_sky * (width + max_disp + 10 - cam.cx) / cam.f
+    while x < x_end:
+        wdt = rng.uniform(0.05, 0.25) * z_sky
+        bh = rng.uniform(0.0, 0.15) * z_sky
+        tex, texel = _plane_texture(rng, wdt, max(bh, 1.0), max_texels=20_000)
+        faces.append(Face(_rect((x, cam_h, z_sky), (1, 0, 0), (0, -1, 0), wdt * 1.01, cam_h + bh), tex, texel, None))
+        x += wdt
+    return z_sky
+
+
 def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: float) -> tuple[list[Layer], Camera]:
     """A street seen from a car: road, sky, facades and fences, vehicles, poles, trees and wires.
 
@@ -725,59 +801,9 @@ def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: f
     ground_len = 60.0
     lane_x = [road_left + k * lane_w + ground_half for k in range(n_lanes + 1)]
     dashed = [0 < k < n_lanes for k in range(n_lanes + 1)]
-    shadows: list[tuple[float, float, float, float]] = []
-    objects: list[tuple] = []  # (kind, centre, size, yaw)
-    for _ in range(int(rng.integers(0, 9))):  # vehicles in lanes or parked at the kerb
-        z = float(np.exp(rng.uniform(np.log(4.0), np.log(70.0))))
-        truck = rng.random() < 0.15
-        w, h, l = (rng.uniform(2.3, 2.6), rng.uniform(2.8, 3.8), rng.uniform(6, 10)) if truck else \
-            (rng.uniform(1.6, 2.0), rng.uniform(1.35, 1.9), rng.uniform(3.8, 5.0))
-        if rng.random() < 0.7:
-            x = road_left + (int(rng.integers(0, n_lanes)) + 0.5) * lane_w + rng.uniform(-0.4, 0.4)
-        else:
-            x = (road_left - w / 2 - 0.2) if rng.random() < 0.5 else (road_right + w / 2 + 0.2)
-        if abs(x) < w / 2 + 0.3 and z < 8:  # not on the bonnet
-            continue
-        objects.append(("vehicle", (x, cam_h, z + l / 2), (w, h, l), rng.uniform(-0.08, 0.08)))
-        shadows.append((x - w / 2 - 0.3 + ground_half, x + w / 2 + 0.3 + ground_half, z - 0.2, z + l + 0.3))
-    # Side of the road: fences, facades, poles and trees.
-    for side in (-1, 1):
-        edge = road_left if side < 0 else road_right
-        kerb = edge + side * rng.uniform(1.5, 4.0)
-        if rng.random() < 0.4:  # a fence or a low wall along the kerb
-            z0 = rng.uniform(0.5, 15)
-            fence_h = rng.uniform(0.6, 1.6)
-            tex, texel = _plane_texture(rng, 60.0, fence_h, max_texels=60_000, allow_flat=False)
-            faces.append(Face(_rect((kerb, cam_h, z0), (0, 0, 1), (0, -1, 0), 60.0, fence_h), tex, texel, light))
-        z = rng.uniform(0.5, 12)
-        while z < 150 and rng.random() < 0.93:  # a row of buildings with gaps and set-backs
-            length = rng.uniform(8, 40)
-            bh = rng.uniform(3, 25)
-            x = kerb + side * rng.uniform(0.5, 6)
-            tex, texel = _plane_texture(rng, length, bh, max_texels=80_000, allow_flat=False)
-            if rng.random() < 0.7:
-                tex = _windows(rng, tex, texel)
-            faces.append(Face(_rect((x, cam_h, z), (0, 0, 1), (0, -1, 0), length, bh), tex, texel, light))
-            depth = rng.uniform(5, 15)  # the end wall facing the camera
-            tex, texel = _plane_texture(rng, depth, bh, max_texels=30_000, allow_flat=False)
-            faces.append(Face(_rect((x, cam_h, z), (side, 0, 0), (0, -1, 0), depth, bh), tex, texel, light))
-            z += length + (rng.uniform(0, 12) if rng.random() < 0.5 else 0.0)
-        pole_z = float(rng.uniform(3, 20))
-        pole_tops = []
-        while pole_z < 90:
-            if rng.random() < 0.7:
-                ph = rng.uniform(4, 9)
-                objects.append(("pole", (kerb - side * rng.uniform(0.2, 1.0), cam_h, pole_z), (rng.uniform(0.12, 0.3), ph, 0.2), 0.0))
-                pole_tops.append((objects[-1][1][0], cam_h - ph + 0.3, pole_z))
-            elif rng.random() < 0.6:
-                objects.append(("tree", (kerb - side * rng.uniform(0.3, 1.5), cam_h, pole_z), (rng.uniform(0.2, 0.5), rng.uniform(2, 4), 0.3), 0.0))
-            pole_z += rng.uniform(8, 35)
-        for (xa, ya, za), (xb, yb, zb) in zip(pole_tops[:-1], pole_tops[1:]):  # wires between poles
-            thick = max(0.02, 1.3 * zb / cam.f)
-            a = np.array([xa, ya, za])
-            b = np.array([xb, yb, zb])
-            faces.append(Face(np.array([a, b, b + [0, thick, 0], a + [0, thick, 0]]),
-                              np.full((2, 2, 3), rng.uniform(10, 60), np.float32), 1.0, None))
+    objects, shadows = _vehicles(rng, road_left, road_right, lane_w, n_lanes, cam_h, ground_half)
+    for side in (-1, 1):  # the sides of the road: fences, facades, poles and trees
+        _roadside(rng, side, road_left if side < 0 else road_right, cam, cam_h, faces, objects, light)
     for _ in range(int(rng.integers(0, 3))):  # wires across the road
         z = rng.uniform(8, 60)
         y = cam_h - rng.uniform(5, 9)
@@ -801,16 +827,7 @@ def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: f
         else:  # a trunk and a canopy (a blob, fronto-parallel at the trunk's depth)
             faces += _box_faces(rng, centre, size, 0.0, lambda r, h, w: make_texture(r, h, w), 0.03, light)
             canopies.append((centre, rng.uniform(1.5, 3.5), size[1]))
-    # Far background: a skyline standing on the road at 0.5-2 px, then the sky at 0.25 px.
-    z_sky = cam.f * cam.baseline / rng.uniform(0.5, 2.0)
-    x = -z_sky * (cam.cx + 10) / cam.f
-    x_end = z_sky * (width + max_disp + 10 - cam.cx) / cam.f
-    while x < x_end:
-        wdt = rng.uniform(0.05, 0.25) * z_sky
-        bh = rng.uniform(0.0, 0.15) * z_sky
-        tex, texel = _plane_texture(rng, wdt, max(bh, 1.0), max_texels=20_000)
-        faces.append(Face(_rect((x, cam_h, z_sky), (1, 0, 0), (0, -1, 0), wdt * 1.01, cam_h + bh), tex, texel, None))
-        x += wdt
+    z_sky = _skyline(rng, cam, cam_h, width, max_disp, faces)  # 0.5-2 px; the sky behind it is at 0.25 px
     layers = []
     sky = _sky_texture(rng, height, width + int(max_disp) + 6)
     width_ext = width + int(max_disp) + 2
@@ -847,6 +864,48 @@ def _sky_texture(rng: np.random.Generator, h: int, w: int) -> np.ndarray:
     clouds = _fractal_noise(rng, h, w)[..., None]
     tex = tex + rng.uniform(0, 40) * np.clip(clouds, 0, None)
     return np.clip(np.broadcast_to(tex, (h, w, 3)), 0, 255).astype(np.float32)
+
+
+def _doors(rng: np.random.Generator, walls: list, up: np.ndarray, world: list, weak, grey_walls: bool) -> None:
+    """Up to two doors, each a leaf (closed, or open into the room) in a frame, appended to ``world``."""
+    for _ in range(int(rng.integers(0, 3))):
+        o, a, n_in, length = walls[int(rng.integers(len(walls)))]
+        dw, dh = rng.uniform(0.75, 1.0), rng.uniform(1.95, 2.15)
+        if length < dw + 0.5:
+            continue
+        s0 = rng.uniform(0.2, length - dw - 0.2)
+        fw, proud = rng.uniform(0.05, 0.1), rng.uniform(0.01, 0.03)
+        frame = lambda r, h, w: _weak_texture(r, h, w, grey=grey_walls) * np.float32(r.uniform(0.8, 1.05))
+        base = o + s0 * a
+        for corner, along, w_, h_ in ((base - fw * a, a, fw, dh + fw), (base + dw * a, a, fw, dh + fw),
+                                      (base + dh * up, a, dw, fw)):
+            world.append((_rect(corner + proud * n_in, along, up, w_, h_), frame, 0.01))
+        opening = rng.uniform(0.0, 1.4) if rng.random() < 0.6 else 0.0
+        if opening > 0:  # the doorway shows a dark room behind it
+            dark = lambda r, h, w: _weak_texture(r, h, w) * np.float32(r.uniform(0.15, 0.4))
+            world.append((_rect(base + 0.003 * n_in, a, up, dw, dh), dark, 0.03))
+        leaf_dir = a * math.cos(opening) + n_in * math.sin(opening)
+        leaf_tex = weak if rng.random() < 0.5 else (lambda r, h, w: make_texture(r, h, w, allow_flat=False))
+        world.append((_rect(base + 0.006 * n_in, leaf_dir, up, dw, dh), leaf_tex, 0.01))
+
+
+def _room_baseline(rng: np.random.Generator, faces: list, cam: "Camera", height: int, width: int,
+                   max_disp: float) -> float:
+    """The room's stereo baseline for a camera with unit baseline (``cam.baseline`` still 1)."""
+    # Baseline: the nearest visible point at 30-95 % of the range, and no large surface near edge-on to
+    # the right camera (small ones that would be, slivers seen at grazing angles, are dropped instead).
+    max_d1, max_gx1 = 1e-6, 1e-6
+    for face in faces:
+        coeffs = _face_disparity_coefficients(face, cam)
+        pts = _view_polygon(face, cam, height, width, 0.05) if coeffs is not None else None
+        if pts is None:
+            continue
+        d = coeffs[0] + coeffs[1] * (pts[:, 0] - cam.cx) + coeffs[2] * (pts[:, 1] - cam.cy)
+        max_d1 = max(max_d1, float(d.max()))
+        if _polygon_area(pts) > 0.02 * height * width:
+            max_gx1 = max(max_gx1, coeffs[1])
+    target = rng.uniform(0.3, 0.95) * (max_disp - 1.0)
+    return min(target / max_d1, 0.7 / max_gx1)
 
 
 def room_scene(rng: np.random.Generator, height: int, width: int, max_disp: float) -> tuple[list[Layer], Camera]:
@@ -899,25 +958,7 @@ def room_scene(rng: np.random.Generator, height: int, width: int, max_disp: floa
         (np.array([right, floor_y, front]), np.array([-1.0, 0, 0]), np.array([0, 0, 1.0]), room_w),
     ]
     up = np.array([0, -1.0, 0])
-    for _ in range(int(rng.integers(0, 3))):  # doors: a leaf (closed, or open into the room) in a frame
-        o, a, n_in, length = walls[int(rng.integers(len(walls)))]
-        dw, dh = rng.uniform(0.75, 1.0), rng.uniform(1.95, 2.15)
-        if length < dw + 0.5:
-            continue
-        s0 = rng.uniform(0.2, length - dw - 0.2)
-        fw, proud = rng.uniform(0.05, 0.1), rng.uniform(0.01, 0.03)
-        frame = lambda r, h, w: _weak_texture(r, h, w, grey=grey_walls) * np.float32(r.uniform(0.8, 1.05))
-        base = o + s0 * a
-        for corner, along, w_, h_ in ((base - fw * a, a, fw, dh + fw), (base + dw * a, a, fw, dh + fw),
-                                      (base + dh * up, a, dw, fw)):
-            world.append((_rect(corner + proud * n_in, along, up, w_, h_), frame, 0.01))
-        opening = rng.uniform(0.0, 1.4) if rng.random() < 0.6 else 0.0
-        if opening > 0:  # the doorway shows a dark room behind it
-            dark = lambda r, h, w: _weak_texture(r, h, w) * np.float32(r.uniform(0.15, 0.4))
-            world.append((_rect(base + 0.003 * n_in, a, up, dw, dh), dark, 0.03))
-        leaf_dir = a * math.cos(opening) + n_in * math.sin(opening)
-        leaf_tex = weak if rng.random() < 0.5 else (lambda r, h, w: make_texture(r, h, w, allow_flat=False))
-        world.append((_rect(base + 0.006 * n_in, leaf_dir, up, dw, dh), leaf_tex, 0.01))
+    _doors(rng, walls, up, world, weak, grey_walls)
     for _ in range(int(rng.integers(0, 3))):  # pictures and posters
         o, a, n_in, length = walls[int(rng.integers(len(walls)))]
         pw, ph = rng.uniform(0.3, 1.2), rng.uniform(0.3, 1.0)
@@ -954,20 +995,7 @@ def room_scene(rng: np.random.Generator, height: int, width: int, max_disp: floa
         for face in _box_faces(rng, centre, size, byaw, furniture, texel, light):
             face.corners = face.corners @ rot.T
             faces.append(face)
-    # Baseline: the nearest visible point at 30-95 % of the range, and no large surface near edge-on to
-    # the right camera (small ones that would be, slivers seen at grazing angles, are dropped instead).
-    max_d1, max_gx1 = 1e-6, 1e-6
-    for face in faces:
-        coeffs = _face_disparity_coefficients(face, cam)
-        pts = _view_polygon(face, cam, height, width, 0.05) if coeffs is not None else None
-        if pts is None:
-            continue
-        d = coeffs[0] + coeffs[1] * (pts[:, 0] - cam.cx) + coeffs[2] * (pts[:, 1] - cam.cy)
-        max_d1 = max(max_d1, float(d.max()))
-        if _polygon_area(pts) > 0.02 * height * width:
-            max_gx1 = max(max_gx1, coeffs[1])
-    target = rng.uniform(0.3, 0.95) * (max_disp - 1.0)
-    cam.baseline = min(target / max_d1, 0.7 / max_gx1)
+    cam.baseline = _room_baseline(rng, faces, cam, height, width, max_disp)
     width_ext = width + int(max_disp) + 2
     backdrop = Layer(Shape("all", width_ext / 2, height / 2, 0.0, {}), 0.25, 0.0, 0.0, 0.0, 0.0, width_ext / 2,
                      height / 2, 0.25, max_disp - 1.0, np.zeros((height, width_ext + 4, 3), np.float32), -2, 0,
