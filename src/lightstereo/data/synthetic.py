@@ -489,13 +489,14 @@ def _convex_polygon_shape(points: np.ndarray) -> Shape:
     return Shape("polygon", float(c[0]), float(c[1]), 0.0, {"r": r, "halfplanes": halfplanes})
 
 
-def _face_image_polygon(face: Face, cam: Camera, height: int, width_ext: int,
-                        z_near: float) -> np.ndarray | None:
-    poly = _clip_polygon(face.corners, z_near, True, 2)
-    if len(poly) < 3:
+def _projected_in_box(face: Face, cam: Camera, z_near: float, x_range: tuple[float, float],
+                      y_range: tuple[float, float]) -> np.ndarray | None:
+    """The face clipped to ``z >= z_near``, projected, then clipped to a box (None when nothing is left)."""
+    pts = _clip_polygon(face.corners, z_near, True, 2)
+    if len(pts) < 3:
         return None
-    pts = cam.project(poly)
-    for axis, lo, hi in ((0, -2.0, width_ext + 2.0), (1, -1.0, height + 1.0)):
+    pts = cam.project(pts)
+    for axis, (lo, hi) in ((0, x_range), (1, y_range)):
         pts = _clip_polygon(pts, lo, True, axis)
         if len(pts) < 3:
             return None
@@ -503,6 +504,11 @@ def _face_image_polygon(face: Face, cam: Camera, height: int, width_ext: int,
         if len(pts) < 3:
             return None
     return pts
+
+
+def _face_image_polygon(face: Face, cam: Camera, height: int, width_ext: int,
+                        z_near: float) -> np.ndarray | None:
+    return _projected_in_box(face, cam, z_near, (-2.0, width_ext + 2.0), (-1.0, height + 1.0))
 
 
 def _face_disparity_coefficients(face: Face, cam: Camera) -> tuple[float, float, float] | None:
@@ -581,18 +587,7 @@ def faces_to_layers(faces: list[Face], cam: Camera, height: int, width: int, max
 
 def _view_polygon(face: Face, cam: Camera, height: int, width: int, z_near: float) -> np.ndarray | None:
     """The face's polygon in the left image, clipped to the image rectangle (None when outside)."""
-    pts = _clip_polygon(face.corners, z_near, True, 2)
-    if len(pts) < 3:
-        return None
-    pts = cam.project(pts)
-    for axis, hi in ((0, float(width)), (1, float(height))):
-        pts = _clip_polygon(pts, 0.0, True, axis)
-        if len(pts) < 3:
-            return None
-        pts = _clip_polygon(pts, hi, False, axis)
-        if len(pts) < 3:
-            return None
-    return pts
+    return _projected_in_box(face, cam, z_near, (0.0, float(width)), (0.0, float(height)))
 
 
 def _polygon_area(pts: np.ndarray) -> float:
