@@ -25,22 +25,32 @@ def _warp_right_to_left(right, disp):
     return cv2.remap(right, mx, my, cv2.INTER_LINEAR, borderMode=cv2.BORDER_CONSTANT, borderValue=-1)
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
-def test_right_view_warped_by_gt_reproduces_left_at_subpixel_accuracy(seed):
-    h, w, max_disp = 96, 160, 48
-    layers = _coordinate_textures(random_scene(np.random.default_rng(seed), h, w, max_disp))
-    out = render(layers, h, w)
+def _warp_check(out):
+    """The right view warped by the ground truth, and the pixels where that warp has a sub-pixel claim.
+
+    Right-view pixels on both sides of the sampling point must show the same layer (channel 2 of the
+    coordinate textures) for bilinear interpolation to be meaningful; elsewhere there is nothing to check.
+    Returns ``(warped, xr, rows, layer_left, check)``.
+    """
     disp, occ = out["disp"], out["occluded"]
+    h, w = disp.shape
     warped = _warp_right_to_left(out["right"], disp)
-    # Right-view pixels on both sides of the sampling point must show the same layer for bilinear
-    # interpolation to be meaningful; elsewhere the test has no sub-pixel claim to check.
     xr = np.arange(w)[None, :] - disp
     x0 = np.clip(np.floor(xr).astype(int), 0, w - 1)
     x1 = np.clip(x0 + 1, 0, w - 1)
     rows = np.arange(h)[:, None]
     layer_left = out["left"][..., 2]
     same = (out["right"][rows, x0, 2] == layer_left) & (out["right"][rows, x1, 2] == layer_left)
-    check = ~occ & same & (xr >= 0) & (xr <= w - 1)
+    return warped, xr, rows, layer_left, ~occ & same & (xr >= 0) & (xr <= w - 1)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_right_view_warped_by_gt_reproduces_left_at_subpixel_accuracy(seed):
+    h, w, max_disp = 96, 160, 48
+    layers = _coordinate_textures(random_scene(np.random.default_rng(seed), h, w, max_disp))
+    out = render(layers, h, w)
+    disp, occ = out["disp"], out["occluded"]
+    warped, xr, rows, layer_left, check = _warp_check(out)
     assert check.mean() > 0.5, "too few checkable pixels: the scene generator changed?"
     x_err = np.abs(warped[..., 0] - out["left"][..., 0])[check]
     y_err = np.abs(warped[..., 1] - out["left"][..., 1])[check]
@@ -170,14 +180,7 @@ def test_family_right_view_warped_by_gt_reproduces_left(family, seed):
     out = render(_coordinate_textures(layers), h, w)
     disp, occ = out["disp"], out["occluded"]
     assert np.isfinite(disp).all() and disp.min() >= 0.25 and disp.max() <= max_disp - 1
-    warped = _warp_right_to_left(out["right"], disp)
-    xr = np.arange(w)[None, :] - disp
-    x0 = np.clip(np.floor(xr).astype(int), 0, w - 1)
-    x1 = np.clip(x0 + 1, 0, w - 1)
-    rows = np.arange(h)[:, None]
-    layer_left = out["left"][..., 2]
-    same = (out["right"][rows, x0, 2] == layer_left) & (out["right"][rows, x1, 2] == layer_left)
-    check = ~occ & same & (xr >= 0) & (xr <= w - 1)
+    warped, xr, rows, layer_left, check = _warp_check(out)
     assert check.mean() > 0.5
     x_err = np.abs(warped[..., 0] - out["left"][..., 0])[check]
     y_err = np.abs(warped[..., 1] - out["left"][..., 1])[check]
