@@ -127,12 +127,9 @@ def remove_stale_frames(frames_dir: Path, written: set[int]) -> list[Path]:
     return removed
 
 
-def run(args: argparse.Namespace) -> int:
-    from tqdm import tqdm
-
+def _checked_arguments(args: argparse.Namespace) -> tuple[Path, tuple[int, int] | None]:
+    """Refuse bad options before anything is opened; returns the output folder and ``--camera-size``."""
     from ..cli import CLIError
-    from ..video import DEFAULT_FPS, DisparityVideoWriter, open_stream, run_pipeline
-    from .predict import build_predictor
 
     if args.max_frames is not None and args.max_frames < 1:
         raise CLIError(f"--max-frames must be at least 1, got {args.max_frames}")
@@ -145,27 +142,42 @@ def run(args: argparse.Namespace) -> int:
     out_dir = Path(args.output)
     if out_dir.exists() and not out_dir.is_dir():
         raise CLIError(f"output {out_dir} exists and is not a folder")
-    rectifier = expected_size = None
-    if args.calib is not None:
-        from ..calib import is_stereo_yaml
-        from ..data.io import read_calib
-        from .rectify import load_rectifying_calibration
-
-        if not Path(args.calib).is_file():
-            raise FileNotFoundError(f"calibration file not found: {args.calib}")
-        if is_stereo_yaml(args.calib):
-            calib = load_rectifying_calibration(args.calib)
-            rectifier, expected_size = calib.rectifier(), (calib.width, calib.height)
-        else:
-            c = read_calib(args.calib)
-            if c.width is not None and c.height is not None:
-                expected_size = (c.width, c.height)
     camera_size = None
     if args.camera_size is not None:
         m = re.fullmatch(r"\s*(\d+)\s*[xX]\s*(\d+)\s*", args.camera_size)
         if not m or min(int(m.group(1)), int(m.group(2))) < 1:
             raise CLIError(f"--camera-size must be WIDTHxHEIGHT in pixels, e.g. 2560x720, got {args.camera_size!r}")
         camera_size = (int(m.group(1)), int(m.group(2)))
+    return out_dir, camera_size
+
+
+def _calibration(path: str | None):
+    """``(rectifier or None, expected (width, height) or None)`` from ``--calib``: a stereo.yaml from
+    calibrate rectifies raw frames; a Middlebury / KITTI file only states the size it was made for."""
+    if path is None:
+        return None, None
+    from ..calib import is_stereo_yaml
+    from ..data.io import read_calib
+    from .rectify import load_rectifying_calibration
+
+    if not Path(path).is_file():
+        raise FileNotFoundError(f"calibration file not found: {path}")
+    if is_stereo_yaml(path):
+        calib = load_rectifying_calibration(path)
+        return calib.rectifier(), (calib.width, calib.height)
+    c = read_calib(path)
+    return None, ((c.width, c.height) if c.width is not None and c.height is not None else None)
+
+
+def run(args: argparse.Namespace) -> int:
+    from tqdm import tqdm
+
+    from ..cli import CLIError
+    from ..video import DEFAULT_FPS, DisparityVideoWriter, open_stream, run_pipeline
+    from .predict import build_predictor
+
+    out_dir, camera_size = _checked_arguments(args)
+    rectifier, expected_size = _calibration(args.calib)
     stream = open_stream(args.source, args.right, args.sbs, camera_size)
     try:
         # The first frame is read here, so that a source with no frame or of the wrong size is refused
