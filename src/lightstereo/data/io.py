@@ -532,6 +532,16 @@ def _read_map(path: Path, png_scale: float, what: str) -> np.ndarray:
     return np.ascontiguousarray(arr, dtype=np.float32)
 
 
+def _read_positive_map(path: PathLike, png_scale: float, kind: str, caller: str) -> tuple[np.ndarray, np.ndarray]:
+    """``(values, valid)`` of a disparity or depth file: valid where finite and > 0, values 0 elsewhere."""
+    if not png_scale > 0:
+        raise ValueError(f"{caller}: png_scale must be > 0, got {png_scale}")
+    values = _read_map(Path(path), png_scale, kind)
+    with np.errstate(invalid="ignore"):
+        valid = np.isfinite(values) & (values > 0)
+    return np.where(valid, values, np.float32(0)).astype(np.float32), valid
+
+
 def read_disparity_map(path: PathLike, png_scale: float = KITTI_DISP_SCALE) -> tuple[np.ndarray, np.ndarray]:
     """Read a disparity map in any of the formats users keep them in.
 
@@ -548,12 +558,7 @@ def read_disparity_map(path: PathLike, png_scale: float = KITTI_DISP_SCALE) -> t
         FileNotFoundError: the file does not exist.
         ValueError: unknown suffix, unreadable file, or a PNG that is not 16-bit single-channel.
     """
-    if not png_scale > 0:
-        raise ValueError(f"read_disparity_map: png_scale must be > 0, got {png_scale}")
-    disp = _read_map(Path(path), png_scale, "disparity")
-    with np.errstate(invalid="ignore"):
-        valid = np.isfinite(disp) & (disp > 0)
-    return np.where(valid, disp, np.float32(0)).astype(np.float32), valid
+    return _read_positive_map(path, png_scale, "disparity", "read_disparity_map")
 
 
 def read_depth_map(path: PathLike, png_scale: float = DEPTH_PNG_SCALE) -> tuple[np.ndarray, np.ndarray]:
@@ -570,12 +575,7 @@ def read_depth_map(path: PathLike, png_scale: float = DEPTH_PNG_SCALE) -> tuple[
     Raises:
         FileNotFoundError, ValueError: as :func:`read_disparity_map`.
     """
-    if not png_scale > 0:
-        raise ValueError(f"read_depth_map: png_scale must be > 0, got {png_scale}")
-    depth = _read_map(Path(path), png_scale, "depth")
-    with np.errstate(invalid="ignore"):
-        valid = np.isfinite(depth) & (depth > 0)
-    return np.where(valid, depth, np.float32(0)).astype(np.float32), valid
+    return _read_positive_map(path, png_scale, "depth", "read_depth_map")
 
 
 def disparity_from_depth(depth: np.ndarray, valid: np.ndarray, focal_px: float, baseline_m: float,
