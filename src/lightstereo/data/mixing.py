@@ -75,7 +75,7 @@ class WeightedMixture:
     """Several datasets of sample dicts behind one index space, with a sampling weight each.
 
     ``torch.utils.data.Dataset``-compatible: index ``i`` is sample ``i - offset[k]`` of dataset ``k``,
-    in the order given. Draw from it with :class:`MixtureBatchSampler` (or :func:`mixture_order`): a plain
+    in the order given. Draw from it with :meth:`epoch_order` (or :func:`mixture_order`): a plain
     shuffle would weigh the datasets by their sizes, not by ``weights``.
 
     Args:
