@@ -98,6 +98,35 @@ def test_cost_volume_onnx_graph_has_constant_node_count(tmp_path):
     assert naive_counts[48] > naive_counts[16] + 8 * 4, naive_counts
 
 
+def test_cost_volume_exported_at_one_size_is_exact_at_others(tmp_path):
+    # Exported once (20 wide, 12 candidates) with dynamic batch, height and width; run at a width below
+    # the number of candidates, at one column, at an odd size and with batch 3, in ONNX Runtime and OpenVINO.
+    import onnx
+
+    num_disp = 12
+    path = tmp_path / "cv.onnx"
+    g = torch.Generator().manual_seed(0)
+    example = torch.randn(1, 8, 6, 20, generator=g), torch.randn(1, 8, 6, 20, generator=g)
+    torch.onnx.export(_Correlation(num_disp), example, str(path), input_names=["l", "r"], output_names=["c"],
+                      opset_version=17, dynamo=False,
+                      dynamic_axes={n: {0: "b", 2: "h", 3: "w"} for n in ("l", "r", "c")})
+    # The band is gathered, not cut out of a padded copy of the W x W matrices.
+    assert not {n.op_type for n in onnx.load(str(path)).graph.node} & {"Pad", "Slice"}
+    runners = [lambda f: _ort(path).run(None, f)[0]]
+    if HAS_OV:
+        import openvino as ov
+
+        compiled = ov.Core().compile_model(str(path), "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
+        runners.append(lambda f: np.asarray(compiled(f)[0]))
+    for shape in ((1, 8, 6, 20), (2, 8, 5, 7), (3, 8, 3, 1), (1, 8, 7, 33)):
+        left, right = torch.randn(*shape, generator=g), torch.randn(*shape, generator=g)
+        ref = correlation_volume_naive(left, right, num_disp).numpy()
+        for run in runners:
+            got = run({"l": left.numpy(), "r": right.numpy()})
+            assert got.shape == ref.shape
+            np.testing.assert_allclose(got, ref, atol=1e-5)
+
+
 def test_export_model_checks_and_writes_onnx(model, tmp_path):
     out = tmp_path / "sub" / "m.onnx"
     report = export_model(model, "onnx", out, H, W, dynamic=True)

@@ -1,7 +1,7 @@
 import pytest
 import torch
 
-from lightstereo.models.cost_volume import correlation_volume, correlation_volume_naive
+from lightstereo.models.cost_volume import band_index, correlation_volume, correlation_volume_naive
 
 
 @pytest.mark.parametrize("shape,num_disp", [
@@ -9,6 +9,8 @@ from lightstereo.models.cost_volume import correlation_volume, correlation_volum
     ((1, 24, 4, 13), 5),   # D does not divide W
     ((2, 3, 3, 7), 16),    # D larger than W: the far candidates are all zero
     ((1, 16, 6, 40), 48),
+    ((3, 4, 2, 1), 12),    # one column: only d = 0 exists
+    ((3, 24, 3, 16), 48),  # a 64-pixel-wide input at 1/4 resolution, batch 3
 ])
 def test_vectorised_equals_naive_loop(shape, num_disp):
     g = torch.Generator().manual_seed(0)
@@ -31,10 +33,19 @@ def test_definition_on_a_hand_made_example():
     torch.testing.assert_close(vol, expected)
 
 
-def test_gradients_match_naive():
-    left = torch.randn(1, 4, 3, 9, requires_grad=True)
-    right = torch.randn(1, 4, 3, 9, requires_grad=True)
-    w = torch.randn(1, 6, 3, 9)
+def test_band_index_by_hand():
+    # W = 3, D = 2: index[x * 2 + d] = x * 3 + max(x - d, 0); (x=0, d=1) has no right pixel.
+    index, valid = band_index(3, 2)
+    assert index.tolist() == [0, 0, 4, 3, 8, 7]
+    assert valid.tolist() == [[True, False], [True, True], [True, True]]
+
+
+@pytest.mark.parametrize("width", [9, 4])  # 4 < D: the masked candidates share indices and get no gradient
+def test_gradients_match_naive(width):
+    g = torch.Generator().manual_seed(1)
+    left = torch.randn(2, 4, 3, width, generator=g).requires_grad_()
+    right = torch.randn(2, 4, 3, width, generator=g).requires_grad_()
+    w = torch.randn(2, 6, 3, width, generator=g)
     (correlation_volume(left, right, 6) * w).sum().backward()
     g_fast = left.grad.clone(), right.grad.clone()
     left.grad = right.grad = None
