@@ -41,7 +41,9 @@ BACKEND_PRECISIONS: dict[str, tuple[str, ...]] = {
     "onnxruntime": ("fp32",),
     "openvino": ("fp32", "bf16", "int8"),
 }
-CACHE_VERSION = "1"
+# Part of every cache key: raised whenever the exported graph changes for the same weights and libraries
+# (2: the cost volume gathers its band instead of a pad / slice skew), so no stale graph is reused.
+CACHE_VERSION = "2"
 
 
 class PerformanceWarning(UserWarning):
