@@ -54,7 +54,8 @@ def test_onnx_dynamic_axes_runs_at_two_sizes_and_matches_pytorch(model, tmp_path
     sess = _ort(path)
     assert [i.name for i in sess.get_inputs()] == ["left", "right"]
     assert [o.name for o in sess.get_outputs()] == ["disparity"]
-    for h, w, b in ((H, W, 1), (96, 192, 2)):
+    # 64 wide: 16 columns at 1/4 resolution, fewer than the 24 candidates of max_disp 96.
+    for h, w, b in ((H, W, 1), (96, 192, 2), (H, 64, 1)):
         pair = real_pair(h, w)
         left, right = pair.left.repeat(b, 1, 1, 1), pair.right.repeat(b, 1, 1, 1)
         ref = reference_disparity(model, left, right)
@@ -110,8 +111,6 @@ def test_cost_volume_exported_at_one_size_is_exact_at_others(tmp_path):
     torch.onnx.export(_Correlation(num_disp), example, str(path), input_names=["l", "r"], output_names=["c"],
                       opset_version=17, dynamo=False,
                       dynamic_axes={n: {0: "b", 2: "h", 3: "w"} for n in ("l", "r", "c")})
-    # The band is gathered, not cut out of a padded copy of the W x W matrices.
-    assert not {n.op_type for n in onnx.load(str(path)).graph.node} & {"Pad", "Slice"}
     runners = [lambda f: _ort(path).run(None, f)[0]]
     if HAS_OV:
         import openvino as ov
@@ -125,6 +124,25 @@ def test_cost_volume_exported_at_one_size_is_exact_at_others(tmp_path):
             got = run({"l": left.numpy(), "r": right.numpy()})
             assert got.shape == ref.shape
             np.testing.assert_allclose(got, ref, atol=1e-5)
+
+
+def test_cost_volume_graph_never_builds_a_width_by_width_matrix(tmp_path):
+    # At W = 240, D = 48 (960 pixels at 1/4 resolution) no tensor of the graph holds more than the
+    # 2 W D products per row of the tiles (shapes from ONNX shape inference on a static export).
+    import onnx
+
+    num_disp, (b, c, h, w) = 48, (1, 4, 2, 240)
+    path = tmp_path / "cv.onnx"
+    torch.onnx.export(_Correlation(num_disp), (torch.zeros(b, c, h, w), torch.zeros(b, c, h, w)), str(path),
+                      input_names=["l", "r"], output_names=["c"], opset_version=17, dynamo=False)
+    graph = onnx.shape_inference.infer_shapes(onnx.load(str(path))).graph
+    shapes = {v.name: [d.dim_value if d.HasField("dim_value") else None for d in v.type.tensor_type.shape.dim]
+              for v in list(graph.value_info) + list(graph.output)}
+    matmul = [shapes[n.output[0]] for n in graph.node if n.op_type == "MatMul"]
+    assert matmul == [[b * h, w // num_disp, num_disp, 2 * num_disp]]
+    # Only the feature-sized pads' shapes stay unknown to the inference (their widths are computed).
+    sizes = [int(np.prod(s)) for s in shapes.values() if None not in s]
+    assert len(sizes) > 10 and max(sizes) == 2 * b * h * w * num_disp < b * h * w * w
 
 
 def test_export_model_checks_and_writes_onnx(model, tmp_path):
@@ -159,10 +177,11 @@ def test_openvino_export_and_inference_match_pytorch(model, tmp_path):
     report = export_model(model, "openvino", out, H, W, dynamic=True)
     assert sorted(report["files"]) == sorted([str(out), str(out.with_suffix(".bin"))])
     assert all(c["mean_abs_diff_px"] < 1e-4 for c in report["checks"])
-    pair = real_pair(96, 192)
-    got = run_exported(out, "openvino", pair.left, pair.right, threads=1)
-    ref = reference_disparity(model, pair.left, pair.right)
-    assert got.shape == ref.shape and np.abs(got - ref).max() < 1e-3
+    for h, w in ((96, 192), (H, 64)):  # 64 wide: fewer columns at 1/4 resolution than candidates
+        pair = real_pair(h, w)
+        got = run_exported(out, "openvino", pair.left, pair.right, threads=1)
+        ref = reference_disparity(model, pair.left, pair.right)
+        assert got.shape == ref.shape and np.abs(got - ref).max() < 1e-3
 
 
 @pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")

@@ -34,13 +34,15 @@ def test_definition_on_a_hand_made_example():
 
 
 def test_band_index_by_hand():
-    # W = 3, D = 2: index[x * 2 + d] = x * 3 + max(x - d, 0); (x=0, d=1) has no right pixel.
-    index, valid = band_index(3, 2)
-    assert index.tolist() == [0, 0, 4, 3, 8, 7]
-    assert valid.tolist() == [[True, False], [True, True], [True, True]]
+    # W = 3, D = 2: tiles {0, 1} and {2}; each tile's block is D x 2D = 2 x 4 (8 entries), its window the
+    # right-image columns [(i - 1) D, (i + 1) D). x = 0, d = 1 reads column -1: the zero tile (entry 1).
+    index = band_index(3, 2)
+    assert index.tolist() == [0 * 4 + 2, 0 * 4 + 1,  # x = 0: right columns 0, -1 at window entries 2, 1
+                              1 * 4 + 3, 1 * 4 + 2,  # x = 1: columns 1, 0
+                              8 + 0 * 4 + 2, 8 + 0 * 4 + 1]  # x = 2, tile 1: columns 2, 1 at entries 2, 1
 
 
-@pytest.mark.parametrize("width", [9, 4])  # 4 < D: the masked candidates share indices and get no gradient
+@pytest.mark.parametrize("width", [9, 4, 13])  # 4 < D: one tile; 13: a last tile with one column
 def test_gradients_match_naive(width):
     g = torch.Generator().manual_seed(1)
     left = torch.randn(2, 4, 3, width, generator=g).requires_grad_()

@@ -5,41 +5,47 @@
 from __future__ import annotations
 
 import torch
+import torch.nn.functional as F
 
 
 def band_index(width: int, num_disp: int,
-               device: torch.device | str | None = None) -> tuple[torch.Tensor, torch.Tensor]:
-    """Where each ``(x, d)`` of the band sits in a row's flattened ``[W, W]`` correlation matrix.
+               device: torch.device | str | None = None) -> torch.Tensor:
+    """Where each ``(x, d)`` of the band sits in the flattened tile-by-window products of
+    :func:`correlation_volume`.
+
+    Column ``x`` is in tile ``i = x // D`` at offset ``p = x % D``; its tile meets the window of right-image
+    columns ``[(i - 1) D, (i + 1) D)``, in which column ``x - d`` is entry ``D + p - d``. Each tile's block
+    holds ``D x 2D`` products.
 
     Args:
         width: feature width W (pixels at the features' resolution).
-        num_disp: number of disparity candidates D.
-        device: device of the returned tensors.
+        num_disp: number of disparity candidates D (also the tile width).
+        device: device of the returned tensor.
 
     Returns:
-        ``(index, valid)``: int64 ``[W * D]`` with ``index[x * D + d] = x * W + max(x - d, 0)``, and bool
-        ``[W, D]``, True where ``x - d >= 0`` (elsewhere the index points at a real element, column 0 of
-        row x, whose value must be replaced by 0).
+        int64 ``[W * D]``: ``index[x * D + d] = i * 2 D^2 + p * 2 D + D + p - d``.
     """
     x = torch.arange(width, device=device).view(width, 1)
-    source = x - torch.arange(num_disp, device=device).view(1, num_disp)  # [W, D]: right-image column x - d
-    return (x * width + source.clamp(min=0)).reshape(-1), source >= 0
+    d = torch.arange(num_disp, device=device).view(1, num_disp)
+    p = x % num_disp
+    return ((x // num_disp) * (2 * num_disp * num_disp) + p * (2 * num_disp + 1) + num_disp - d).reshape(-1)
 
 
 def correlation_volume(left: torch.Tensor, right: torch.Tensor, num_disp: int) -> torch.Tensor:
-    """Vectorised correlation volume.
+    """Vectorised correlation volume, computed in tiles of D columns.
 
-    All row-wise correlations come from one batched matmul, ``[W, C] @ [C, W]`` per image row; the band
-    ``w - d`` for ``d < num_disp`` is then read out of each flattened row matrix by one index gather
-    (:func:`band_index`, built from the width at run time), so the graph has a fixed number of nodes
-    whatever ``num_disp`` is and exports to compact ONNX with dynamic sizes.
+    Each image row of the left features is cut into tiles of D = ``num_disp`` columns (the last one
+    zero-padded). Tile ``i`` needs the right-image columns ``iD - D + 1 ... iD + D - 1``: they lie in the
+    2D-wide window made of the right row's tiles ``i - 1`` and ``i``, where tile -1 is zeros, so a candidate
+    that falls off the left image border correlates with zeros and gives the definition's 0 with no mask.
+    One batched matmul multiplies every tile by its window (``[D, C] @ [C, 2D]``) and one index gather
+    (:func:`band_index`) reads the band out of the blocks.
 
-    Both operands enter the matmul as ``[B*H, W, C]`` and the right one is transposed by the matmul itself:
-    OpenVINO then folds that transpose into its MatMul and, since its CPU plugin keeps features
-    channels-last, needs no copy for either operand. (Without the reshape, the ONNX exporter merges the two
-    permutes into one ``[0, 2, 1, 3]`` Transpose that OpenVINO has to run.) The gather replaced a pad /
-    reshape / slice "skew" whose Pad and Slice ran on OpenVINO's reference kernels over the whole
-    ``W x (W + D)`` matrix (docs/benchmarks.md has the per-layer figures).
+    That is ``2 W D`` products per row rather than the ``W^2`` of a full row-by-row matrix (0.4x at
+    W = 240, D = 48, the 1/4 resolution of 960 pixels; the saving grows with the width), and no pad or
+    slice over such a matrix: those ran on OpenVINO's reference kernels (docs/benchmarks.md has the
+    per-layer figures). The graph has a fixed number of nodes whatever D is and exports to ONNX with
+    dynamic sizes: the tile count and the gather index follow the width at run time.
 
     Args:
         left, right: features ``[B, C, H, W]``.
@@ -52,12 +58,18 @@ def correlation_volume(left: torch.Tensor, right: torch.Tensor, num_disp: int) -
         raise ValueError(f"left and right features must be equal 4-D shapes, got {tuple(left.shape)} "
                          f"and {tuple(right.shape)}")
     b, c, h, w = left.shape
+    t = num_disp
+    tiles = (w + t - 1) // t
+    # Rows as [B*H, W, C]: the operands' channels-last order, which OpenVINO's CPU plugin already keeps.
     lt = left.permute(0, 2, 3, 1).reshape(b * h, w, c)
     rt = right.permute(0, 2, 3, 1).reshape(b * h, w, c)
-    corr = torch.matmul(lt, rt.transpose(1, 2)) / c  # [B*H, W (left x), W (right x')]
-    index, valid = band_index(w, num_disp, left.device)
-    band = corr.reshape(b, h, w * w).index_select(2, index).reshape(b, h, w, num_disp)  # [B, H, W, D]
-    band = torch.where(valid, band, band.new_zeros(()))
+    lt = F.pad(lt, (0, 0, 0, tiles * t - w)).reshape(b * h, tiles, t, c)
+    rt = F.pad(rt, (0, 0, t, tiles * t - w)).reshape(b * h, tiles + 1, t * c)  # tile 0 = zeros
+    pairs = torch.arange(tiles, device=left.device).view(tiles, 1) + torch.arange(2, device=left.device)
+    windows = rt.index_select(1, pairs.reshape(-1)).reshape(b * h, tiles, 2 * t, c)  # tiles (i - 1, i)
+    blocks = torch.matmul(lt, windows.transpose(2, 3)) / c  # [B*H, tiles, D, 2D]
+    index = band_index(w, t, left.device)
+    band = blocks.reshape(b, h, tiles * 2 * t * t).index_select(2, index).reshape(b, h, w, t)  # [B, H, W, D]
     return band.permute(0, 3, 1, 2).contiguous()
 
 
