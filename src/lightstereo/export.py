@@ -241,7 +241,7 @@ def openvino_config(precision: str, threads: int | None = None, mode: str = "lat
 # The legacy ONNX exporter names every node after the module scope it ran in ("/cost_agg/att0/Mul",
 # "/backbone/conv_stem/Conv"); nodes of the functional code between the modules (staged_forward, the
 # cost volume, the heads) get a one-level name ("/MatMul", "/Softmax", "/Mul_4"). Those are exactly the
-# parts that must stay exact under int8: the correlation (its MatMul and pad/reshape skew), both softmaxes,
+# parts that must stay exact under int8: the correlation (its pads, MatMul and gathers), both softmaxes,
 # the soft-argmax and the context upsampling. Quantising them is what made the first int8 path 2.3 px off
 # eager fp32 (+46 points of bad-2 on the Cones pair at 544x960): the 9-neighbour upsampling then mixes
 # disparities rounded to 1/255 of their range (0.75 px steps at max_disp 192), the soft-argmax weights
