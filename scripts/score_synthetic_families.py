@@ -16,6 +16,15 @@ Sets (all pixels with ground truth, 256 x 448 renders with disparities up to 128
 * ``motorcycle``: the Middlebury 2014 Motorcycle pair that scikit-image ships (quarter size, written by
   scripts/motorcycle_pair.py into ``--motorcycle-root`` when missing), bad-2 %.
 
+Sets of the second stage (recipes/lightstereo_s_synthetic_fullscale.yaml), disparities up to 191 px:
+
+* ``driving_full``: whole 375 x 1242 driving frames (KITTI's size and disparity scale), seed 2800021,
+  6 pairs, D1-all % pooled;
+* ``clutter``: the default family at 352 x 640 with 40-90 objects, seed 2800022, 6 pairs, bad-3 % (its
+  EPE is printed too).
+
+The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
+
 The Cones pair is deliberately absent: it is a test, never a criterion.
 """
 from __future__ import annotations
@@ -37,7 +46,15 @@ SETS = {
     "room": (["--dataset", "synthetic", "--data-option", "seed=2800002", "--data-option", "layout=room",
               "--data-option", "num_samples=8", *SYNTHETIC], [], "bad2"),
     "motorcycle": (["--dataset", "middlebury2014", "--data-option", "resolution=Q"], [], "bad2"),
+    "driving_full": (["--dataset", "synthetic", "--data-option", "seed=2800021", "--data-option", "layout=driving",
+                      "--data-option", "num_samples=6", "--data-option", "height=375", "--data-option", "width=1242",
+                      "--data-option", "max_disp=192", "--max-samples", "6"], ["--protocol", "kitti2015"], "d1"),
+    "clutter": (["--dataset", "synthetic", "--data-option", "seed=2800022", "--data-option", "num_samples=6",
+                 "--data-option", "height=352", "--data-option", "width=640", "--data-option", "max_disp=192",
+                 "--data-option", "num_objects=[40, 90]", "--data-option", "far_background=0.2",
+                 "--max-samples", "6"], [], "bad3"),
 }
+FIRST_STAGE = ("default", "driving", "room", "motorcycle")
 
 
 def run_eval(args: list[str]) -> dict:
@@ -55,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     who = parser.add_mutually_exclusive_group(required=True)
     who.add_argument("--weights", help="weights file or tag")
     who.add_argument("--method", help="another method, e.g. sgbm")
-    parser.add_argument("--sets", default=",".join(SETS), help="comma-separated subset of " + ", ".join(SETS))
+    parser.add_argument("--sets", default=",".join(FIRST_STAGE), help="comma-separated, of " + ", ".join(SETS))
     parser.add_argument("--synthetic-scale", default="1", help="--scale of the synthetic sets (rule: 1)")
     parser.add_argument("--motorcycle-scale", default="auto", help="--scale of Motorcycle (rule: auto)")
     parser.add_argument("--motorcycle-root", default="data/motorcycle")
@@ -68,25 +85,31 @@ def main(argv: list[str] | None = None) -> int:
     if "motorcycle" in names and not (Path(args.motorcycle_root) / "trainingQ" / "Motorcycle").is_dir():
         subprocess.run([sys.executable, "scripts/motorcycle_pair.py", args.motorcycle_root], check=True,
                        capture_output=True)
-    figures = {}
+    figures: dict[str, float] = {}
+    reported: dict[str, float] = {}  # printed and written, not scored
     for name in names:
         data, protocol, metric = SETS[name]
         if name == "motorcycle":
             data = [*data, "--root", args.motorcycle_root]
         who_args = ["--weights", args.weights] if args.weights else ["--method", args.method]
         if args.method == "sgbm":
-            who_args += ["--max-disp", "64" if name == "motorcycle" else "128"]
+            who_args += ["--max-disp", {"motorcycle": "64", "driving_full": "192", "clutter": "192"}.get(name, "128")]
         else:
             who_args += ["--scale", args.motorcycle_scale if name == "motorcycle" else args.synthetic_scale]
         result = run_eval([*data, *protocol, *who_args])
-        figures[name] = float(result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"][metric])
-        print(f"{name:11s} {metric:5s} {figures[name]:7.3f} %", flush=True)
+        region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
+        figures[name] = float(region[metric])
+        extra = ""
+        if name == "clutter":
+            reported["clutter_epe"] = float(region["epe"])
+            extra = f"   (epe {region['epe']:.3f} px)"
+        print(f"{name:12s} {metric:5s} {figures[name]:7.3f} %{extra}", flush=True)
     score = sum(figures.values()) / len(figures)
     print(f"score (mean of {len(figures)}) {score:.3f}")
     if args.json:
-        Path(args.json).write_text(json.dumps({"who": args.weights or args.method, "figures": figures,
-                                               "score": score, "synthetic_scale": args.synthetic_scale,
-                                               "motorcycle_scale": args.motorcycle_scale}, indent=1) + "\n")
+        record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
+                  "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale}
+        Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0
 
 
