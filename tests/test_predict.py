@@ -252,8 +252,8 @@ def test_memory_estimate_grows_with_size_and_disparity_range():
     assert est(512, 1024, 192) < est(512, 1024, 384)
     # Padding counts: 97 rows cost what 128 rows cost.
     assert est(97, 200) == est(128, 200)
-    # The cost volume's W^2 term dominates very wide images: doubling W more than doubles the estimate.
-    assert est(128, 16384) > 2.5 * est(128, 8192)
+    # The tiled correlation has no W^2 buffer: very wide images cost what their pixel count says.
+    assert 1.9 * est(128, 8192) < est(128, 16384) < 2.0 * est(128, 8192)
 
 
 def test_check_memory_says_how_far_to_downscale(predictor, monkeypatch):

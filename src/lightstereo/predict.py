@@ -37,17 +37,15 @@ MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a s
 BACKENDS = ("torch",)
 PREDICTOR_MODES = ("latency", "throughput")
 
-# Peak memory of one forward pass, calibrated on lightstereo_s (CPU, float32, batch 1, 2025 build) by
-# measuring the peak RSS increase of a subprocess at 12 sizes from 256x256 to 128x4096 and 512x1024 at
-# max_disp 384 (M, L and H measured within 6 % of S at 512x1024: the trunk and the aggregation are not
-# what dominates). Two phases peak separately:
-#   * the per-pixel phase (features, aggregation, upsampling): ~190 B/px + ~1.5 B/px per disparity
-#     step measured; the constants below carry ~30 % head-room over the worst size seen;
-#   * the cost volume: the [H/4, W/4, W/4] correlation matmul and its skewed, padded copies, about four
-#     float32 buffers of [H/4, W/4, W/4 + D/4] alive at once (measured 3.6-3.9x one buffer).
-_BYTES_PER_PIXEL = 250.0
-_BYTES_PER_PIXEL_PER_DISP = 2.0
-_COST_VOLUME_COPIES = 4.0
+# Peak memory of one forward pass, calibrated on lightstereo_s (CPU, float32, batch 1, through
+# StereoPredictor at scale 1) by measuring the peak RSS increase of a subprocess at 11 sizes from 256x256
+# to 1080x1920, 128x8192 and 512x1024 at max_disp 384: 570-680 B per padded pixel at max_disp 192 (814
+# at 375x1242, whose padding and cropping copies add), growing by ~0.7 B/px per disparity step (M, L and
+# H measured within 6 % of S at 512x1024 in an earlier calibration). The correlation is computed in tiles
+# of D columns (models/cost_volume.py), so no buffer grows with W^2: the estimate is linear in the
+# pixel count. The constants carry ~20 % head-room over the worst size seen.
+_BYTES_PER_PIXEL = 600.0
+_BYTES_PER_PIXEL_PER_DISP = 1.0
 _FIXED_OVERHEAD = 64 * 2**20  # interpreter-side buffers, the padded inputs, the outputs
 _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 
@@ -176,9 +174,7 @@ def estimate_peak_memory(height: int, width: int, max_disp: int = 192) -> int:
         max_disp: the model's disparity range in pixels.
     """
     h, w = _padded(height), _padded(width)
-    per_pixel = h * w * (_BYTES_PER_PIXEL + _BYTES_PER_PIXEL_PER_DISP * max_disp)
-    cost_volume = _COST_VOLUME_COPIES * 4.0 * (h / 4) * (w / 4) * (w / 4 + max_disp / 4)
-    return int(max(per_pixel, cost_volume) + _FIXED_OVERHEAD)
+    return int(h * w * (_BYTES_PER_PIXEL + _BYTES_PER_PIXEL_PER_DISP * max_disp) + _FIXED_OVERHEAD)
 
 
 def _cgroup_memory_left() -> int | None:
