@@ -38,6 +38,9 @@
 #   half-way    candidate 4 is scored on (e) and (f) when it is written. If neither improves on
 #               candidate 1 by at least 1.0 point, the run stops there: the data, not the length, is
 #               what to change next.
+#               (Written when it did, after candidate 4's figures on (e) and (f), 19.203 and 45.655
+#               against 19.882 and 46.326, and before any other: the run was stopped at step 321;
+#               candidate 2 is that step's checkpoint, and the four candidates are scored as above.)
 model:
   name: lightstereo_s
   max_disp: 192
@@ -73,7 +76,7 @@ data:
     vertical_jitter: false
 train:
   batch_size: 4
-  steps: 600  # about 70 minutes on the 2-core CPU box (about 6.5 s per step)
+  steps: 600  # 7-12 s per step on the 2-core CPU box: rendering the full-scale frames takes a core
   max_minutes: 80
   lr: 3.0e-4
   weight_decay: 1.0e-5
