@@ -438,6 +438,31 @@ def test_auto_scale_aims_the_high_disparities_at_the_target(predictor, monkeypat
         np.testing.assert_allclose(r.disparity, first)
 
 
+@pytest.mark.parametrize("size, first, expected", [((64, 96), 40.0, 0.8), ((64, 96), 36.5, 32 / 36.5),
+                                                   ((64, 96), 200.0, 0.5), ((40, 96), 200.0, 0.8),
+                                                   ((64, 96), 36.0, 1.0), ((32, 96), 200.0, 1.0)])
+def test_auto_scale_shrinks_pairs_that_fill_the_range(predictor, monkeypatch, size, first, expected):
+    # max_disp 48: above 0.75 x 48 = 36 px the pair shrinks so that the first pass's 36.5 or 40 px land
+    # at 32 px; by at most 2x (200 px), and never below the 32 px minimum side (40 rows: 0.8x; 32 rows:
+    # not at all). 36 px itself is not above the threshold.
+    assert (predict_mod.AUTO_SHRINK_ABOVE, predict_mod.AUTO_SHRINK_TARGET, predict_mod.AUTO_SHRINK_FLOOR) == \
+        (0.75, 2 / 3, 0.5)
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(first, calls))
+    h, w = size
+    r = p(*_pair(h, w))
+    assert r.scale == pytest.approx(expected) and r.disparity.shape == (h, w)
+    if expected == 1.0:
+        assert len(calls) == 1
+        np.testing.assert_allclose(r.disparity, first)
+    else:
+        sh, sw = predict_mod.scaled_size(h, w, expected)
+        assert min(sh, sw) >= predict_mod.MIN_SIDE
+        assert calls[1] == (-(-sh // 32) * 32, -(-sw // 32) * 32)
+        np.testing.assert_allclose(r.disparity, first * w / sw, rtol=1e-5)  # back in input pixels
+
+
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
     calls = []

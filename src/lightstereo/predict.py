@@ -60,6 +60,15 @@ AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
 AUTO_SCALE_MIN = 1.1
+# The other way: a pair whose first pass puts the 99th percentile above AUTO_SHRINK_ABOVE x max_disp
+# is shrunk so that it lands at AUTO_SHRINK_TARGET x max_disp, by at most 1 / AUTO_SHRINK_FLOOR. The
+# network reads the top of its range low (full-scale driving renders: D1 66 % at 160-192 px, 2.3 % at
+# 96-128 px). Chosen among three settings by a rule declared before their figures (model_card_lineage.md,
+# "Shrinking pairs"), on the shipped weights: full-scale driving D1 18.5 -> 13.4 %, clutter bad-3
+# 46.2 -> 45.4 % (its EPE 11.6 -> 12.9 px). Tuned for those weights, like the upsampling.
+AUTO_SHRINK_ABOVE = 0.75
+AUTO_SHRINK_TARGET = 2.0 / 3.0
+AUTO_SHRINK_FLOOR = 0.5
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -371,7 +380,8 @@ class StereoPredictor:
         scale: resize both images by this factor for the network and bring the disparity back to the
             input size (in input pixels); ``"auto"``, the default, upsamples pairs whose disparities
             are small for the network's range (a first pass at the input size decides, see
-            ``AUTO_SCALE_*``; pairs already using the range run once, unscaled); 1.0 runs the network
+            ``AUTO_SCALE_*``), and shrinks pairs that fill the range (``AUTO_SHRINK_*``; pairs between
+            run once, unscaled); 1.0 runs the network
             on the pair as given, as the benchmarks' protocols do. Upsampling costs about
             ``scale ** 2`` times the time and memory, plus the first pass.
         precision: ``fp32``, ``bf16``, ``fp16`` or ``int8``, as the backend supports
@@ -585,7 +595,9 @@ class StereoPredictor:
 
         ``AUTO_SCALE_TARGET * max_disp`` over the 99th percentile of the disparity, capped at
         ``AUTO_SCALE_MAX`` and lowered until the resized pair fits in memory; 1.0 when that comes out
-        below ``AUTO_SCALE_MIN`` (or the map is empty or non-finite).
+        below ``AUTO_SCALE_MIN`` (or the map is empty or non-finite). When the percentile is above
+        ``AUTO_SHRINK_ABOVE * max_disp``, a factor below 1 instead: ``AUTO_SHRINK_TARGET * max_disp``
+        over it, not below ``AUTO_SHRINK_FLOOR``.
         """
         d = np.asarray(disparity, dtype=np.float64)
         h, w = d.shape[:2]
@@ -593,6 +605,9 @@ class StereoPredictor:
         if d.size == 0:
             return 1.0
         high = float(np.percentile(d, AUTO_SCALE_QUANTILE))
+        if high > AUTO_SHRINK_ABOVE * self.max_disp:
+            floor = max(AUTO_SHRINK_FLOOR, MIN_SIDE / min(h, w))  # never below the network's minimum side
+            return float(max(floor, AUTO_SHRINK_TARGET * self.max_disp / high)) if floor < 1.0 else 1.0
         scale = AUTO_SCALE_MAX if high <= 0 else min(AUTO_SCALE_MAX, AUTO_SCALE_TARGET * self.max_disp / high)
         while scale >= AUTO_SCALE_MIN and self.check_memory_enabled and not self._fits(*scaled_size(h, w, scale)):
             scale *= 0.9

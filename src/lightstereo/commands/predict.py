@@ -61,7 +61,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", default="auto", metavar="FACTOR|auto",
                         help="resize each pair by FACTOR for the network (disparities come back at the input "
                              "size, in input pixels); auto upsamples pairs whose disparities are small for the "
-                             "network's range, after a first pass at the input size; 1 runs the pair as given "
+                             "network's range and shrinks those that fill it, after a first pass at the input "
+                             "size; 1 runs the pair as given "
                              "(default: %(default)s)")
 
 
