@@ -62,8 +62,8 @@ AUTO_SCALE_MAX = 2.0
 AUTO_SCALE_MIN = 1.1
 # The other way: a pair whose first pass puts the 99th percentile above AUTO_SHRINK_ABOVE x max_disp
 # is shrunk so that it lands at AUTO_SHRINK_TARGET x max_disp, by at most 1 / AUTO_SHRINK_FLOOR. The
-# network reads the top of its range low (full-scale driving renders: D1 66 % at 160-192 px, 2.3 % at
-# 96-128 px). Chosen among three settings by a rule declared before their figures (model_card_lineage.md,
+# synthetic weights read the top of their range low (stage 23's file on full-scale driving renders: D1
+# 66 % at 160-192 px, 2.3 % at 96-128 px). Chosen among three settings by a rule declared before their figures (model_card_lineage.md,
 # "Shrinking pairs"), on the shipped weights: full-scale driving D1 18.5 -> 13.4 %, clutter bad-3
 # 46.2 -> 45.4 % (its EPE 11.6 -> 12.9 px). Tuned for those weights, like the upsampling.
 AUTO_SHRINK_ABOVE = 0.75
