@@ -23,6 +23,11 @@ Sets of the second stage (recipes/lightstereo_s_synthetic_fullscale.yaml), dispa
 * ``clutter``: the default family at 352 x 640 with 40-90 objects, seed 2800022, 6 pairs, bad-3 % (its
   EPE is printed too).
 
+Set of the fourth stage (recipes/lightstereo_s_synthetic_kitti.yaml):
+
+* ``driving_kitti``: whole 375 x 1242 driving frames with KITTI's geometry (bottom row at 55-80 px
+  instead of 150-200: the rig of KITTI's calibration), seed 2800025, 6 pairs, D1-all % pooled.
+
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
 The Cones pair is deliberately absent: it is a test, never a criterion.
@@ -49,6 +54,10 @@ SETS = {
     "driving_full": (["--dataset", "synthetic", "--data-option", "seed=2800021", "--data-option", "layout=driving",
                       "--data-option", "num_samples=6", "--data-option", "height=375", "--data-option", "width=1242",
                       "--data-option", "max_disp=192", "--max-samples", "6"], ["--protocol", "kitti2015"], "d1"),
+    "driving_kitti": (["--dataset", "synthetic", "--data-option", "seed=2800025", "--data-option", "layout=driving",
+                       "--data-option", "road_disp=[55, 80]", "--data-option", "num_samples=6",
+                       "--data-option", "height=375", "--data-option", "width=1242", "--data-option", "max_disp=192",
+                       "--max-samples", "6"], ["--protocol", "kitti2015"], "d1"),
     "clutter": (["--dataset", "synthetic", "--data-option", "seed=2800022", "--data-option", "num_samples=6",
                  "--data-option", "height=352", "--data-option", "width=640", "--data-option", "max_disp=192",
                  "--data-option", "num_objects=[40, 90]", "--data-option", "far_background=0.2",
@@ -93,7 +102,8 @@ def main(argv: list[str] | None = None) -> int:
             data = [*data, "--root", args.motorcycle_root]
         who_args = ["--weights", args.weights] if args.weights else ["--method", args.method]
         if args.method == "sgbm":
-            who_args += ["--max-disp", {"motorcycle": "64", "driving_full": "192", "clutter": "192"}.get(name, "128")]
+            who_args += ["--max-disp", {"motorcycle": "64", "driving_full": "192", "driving_kitti": "192",
+                                      "clutter": "192"}.get(name, "128")]
         else:
             who_args += ["--scale", args.motorcycle_scale if name == "motorcycle" else args.synthetic_scale]
         result = run_eval([*data, *protocol, *who_args])

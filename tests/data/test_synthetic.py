@@ -245,6 +245,25 @@ def test_driving_road_disparity_is_linear_in_the_row_and_kitti_sized(seed):
     assert (out["disp"][: int(cam.cy)] <= 2.0).mean() > 0.02
 
 
+def test_driving_road_disp_sets_the_rig():
+    h, w, max_disp = 96, 160, 64
+    # The default is the wide rig of earlier releases, sample for sample.
+    a = SyntheticStereo(2, h, w, max_disp, seed=3, layout="driving")
+    b = SyntheticStereo(2, h, w, max_disp, seed=3, layout="driving", road_disp=(150, 200))
+    np.testing.assert_array_equal(a[1]["disp"], b[1]["disp"])
+    np.testing.assert_array_equal(a[1]["left"], b[1]["left"])
+    # KITTI's geometry: the bottom row at 55-80 px of a 1242-wide frame, scaled to this width.
+    for seed in range(3):
+        layers, cam = driving_scene(np.random.default_rng(seed), h, w, max_disp, road_disp=(55, 80))
+        bottom = float(layers[1].gy) * (h - cam.cy)
+        assert 55 * w / KITTI_WIDTH - 1e-6 <= bottom <= 80 * w / KITTI_WIDTH + 1e-6
+    kitti = SyntheticStereo(2, h, w, max_disp, seed=3, layout="driving", road_disp=[55, 80])
+    assert kitti[1]["disp"].max() < 0.6 * a[1]["disp"].max()
+    for bad in [(80, 55), (0, 10), (50,)]:
+        with pytest.raises(ValueError, match="road_disp"):
+            SyntheticStereo(2, h, w, max_disp, layout="driving", road_disp=bad)
+
+
 def test_families_are_deterministic_and_mixed_by_ratio():
     for family in ("driving", "room"):
         a = SyntheticStereo(3, 48, 80, 32, seed=4, layout=family)

@@ -414,6 +414,7 @@ def render(layers: list[Layer], height: int, width: int) -> dict[str, np.ndarray
 
 LAYOUTS = ("default", "driving", "room")
 KITTI_WIDTH = 1242  # the driving family's ground disparity is quoted for a frame this wide
+ROAD_DISP = (150.0, 200.0)  # the driving family's bottom-row disparity on a KITTI_WIDTH frame, by default
 MAX_SLOPE_X = 0.8  # dd/dx above this would fold the right view (and near 1 the surface is edge-on to it)
 
 
@@ -771,17 +772,20 @@ def _skyline(rng: np.random.Generator, cam: "Camera", cam_h: float, width: int, 
     return z_sky
 
 
-def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: float) -> tuple[list[Layer], Camera]:
+def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: float,
+                  road_disp: tuple[float, float] = ROAD_DISP) -> tuple[list[Layer], Camera]:
     """A street seen from a car: road, sky, facades and fences, vehicles, poles, trees and wires.
 
     The camera looks along the road with no roll, so the road's disparity is ``B / h_cam * (y - cy)``:
     linear in the row below the horizon and constant along it. The baseline is set so that the bottom
-    row reaches 150-200 px on a frame ``KITTI_WIDTH`` pixels wide, scaled to ``width`` (and clamped to
-    ``max_disp - 1`` like every layer).
+    row reaches ``road_disp`` px (drawn uniformly in that range) on a frame ``KITTI_WIDTH`` pixels wide,
+    scaled to ``width`` (and clamped to ``max_disp - 1`` like every layer). The default, 150-200 px, is
+    a wide-baseline rig; KITTI's own (f 721 px, B 0.54 m, camera 1.65 m above the road, horizon near
+    row 173 of 375) puts its bottom row near 65 px, and everything else in the frame scales with it.
     """
     cam = Camera(f=width * rng.uniform(0.5, 0.75), cx=width * rng.uniform(0.4, 0.6), cy=height * rng.uniform(0.28, 0.48))
     cam_h = rng.uniform(1.3, 1.9)
-    bottom = rng.uniform(150, 200) * width / KITTI_WIDTH
+    bottom = rng.uniform(*road_disp) * width / KITTI_WIDTH
     cam.baseline = bottom * cam_h / (height - cam.cy)
     light = None
     faces: list[Face] = []
@@ -1066,6 +1070,9 @@ class SyntheticStereo:
             "driving": 0.35, "room": 0.25}``: each sample's family is then drawn from those ratios as a
             pure function of ``(seed, index)``. ``num_objects`` and ``far_background`` apply to the
             default family only.
+        road_disp: the driving family's range of bottom-row disparity on a 1242-wide frame (see
+            :func:`driving_scene`); the default ``(150, 200)`` renders exactly the driving scenes of
+            earlier releases, ``(55, 80)`` has KITTI's geometry.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
     ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``
@@ -1074,12 +1081,15 @@ class SyntheticStereo:
 
     def __init__(self, num_samples: int = 1000, height: int = 320, width: int = 736, max_disp: int = 192,
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
-                 far_background: float = 0.0, layout: str | dict[str, float] = "default") -> None:
+                 far_background: float = 0.0, layout: str | dict[str, float] = "default",
+                 road_disp: tuple[float, float] = ROAD_DISP) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
         if not 0.0 <= far_background <= 1.0:
             raise ValueError(f"far_background must be a probability in [0, 1], got {far_background}")
+        if len(road_disp) != 2 or not 0 < road_disp[0] <= road_disp[1]:
+            raise ValueError(f"road_disp must be a range (low, high) with 0 < low <= high, got {road_disp}")
         self.num_samples = num_samples
         self.height = height
         self.width = width
@@ -1091,6 +1101,7 @@ class SyntheticStereo:
         self.far_background = float(far_background)
         self.layout_weights = _layout_weights(layout)
         self.layout = layout
+        self.road_disp = (float(road_disp[0]), float(road_disp[1]))
 
     def __len__(self) -> int:
         return self.num_samples
@@ -1117,7 +1128,7 @@ class SyntheticStereo:
             layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects,
                                   self.far_background)
         elif family == "driving":
-            layers, _ = driving_scene(rng, self.height, self.width, float(self.max_disp))
+            layers, _ = driving_scene(rng, self.height, self.width, float(self.max_disp), self.road_disp)
         else:
             layers, _ = room_scene(rng, self.height, self.width, float(self.max_disp))
         out = render(layers, self.height, self.width)
