@@ -258,7 +258,9 @@ def test_int8_exact_scope_is_the_functional_code_between_modules(model, tmp_path
     types = {op.get_friendly_name(): op.get_type_name() for op in graph.get_ops()}
     kinds = {types[n] for n in scope}
     # The correlation (one MatMul in the whole network), the softmax, the soft-argmax and the upsampling.
-    assert {"MatMul", "Softmax", "ReduceSum", "Interpolate", "Multiply"} <= kinds
+    assert {"MatMul", "Softmax", "ReduceSum", "Multiply", "Reshape"} <= kinds
+    # The upsampling broadcasts each neighbour over its 4x4 block: no full-resolution nearest copy.
+    assert "Interpolate" not in kinds
     assert [n for n, t in types.items() if t == "MatMul"] == ["/MatMul"] and "/MatMul" in scope
     # No convolution of the backbone, the aggregation or the upsampling-weight branch is kept out.
     assert not kinds & {"Convolution", "GroupConvolution", "ConvolutionBackpropData"}

@@ -38,6 +38,9 @@ def context_upsample(disp_low: torch.Tensor, weights: torch.Tensor, scale: int =
         ``[B, 1, scale*h, scale*w]``.
     """
     b, _, h, w = disp_low.shape
-    neighbours = F.unfold(disp_low, kernel_size=3, padding=1).reshape(b, 9, h, w)
-    neighbours = F.interpolate(neighbours, scale_factor=scale, mode="nearest")
-    return (neighbours * weights).sum(1, keepdim=True)
+    neighbours = F.unfold(disp_low, kernel_size=3, padding=1).reshape(b, 9, h, 1, w, 1)
+    # Each low-res neighbour meets its scale x scale block of weights by broadcasting: the same products
+    # and sum as a nearest-neighbour upsampling of ``neighbours`` would give, without its 9-channel
+    # full-resolution copy (an Interpolate node of the exported graphs).
+    blocks = weights.reshape(b, 9, h, scale, w, scale)
+    return (neighbours * blocks).sum(1, keepdim=True).reshape(b, 1, h * scale, w * scale)
