@@ -41,6 +41,8 @@
 #   half-way    candidate 4 is scored on (g) and (e) when it is written. If neither improves on
 #               candidate 1 by at least 1.0 point, the run stops there: the data, not the length, is
 #               what to change next.
+#               (Written when it did: candidate 4, step 250, scored (g) 12.997 and (e) 18.327 against
+#               14.808 and 18.520; (g) moved by 1.8 points, so the run went on.)
 model:
   name: lightstereo_s
   max_disp: 192
