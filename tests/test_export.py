@@ -278,7 +278,10 @@ def test_int8_quantises_convolutions_and_never_the_exact_scope(trained, tmp_path
     fq = [op for op in quantised.get_ops() if op.get_type_name() == "FakeQuantize"]
     consumers = {t.get_node().get_friendly_name() for op in fq for t in op.output(0).get_target_inputs()}
     assert len(fq) > 50 and not consumers & kept  # most convolutions' inputs (S has 120), none of the float scope
-    assert any(n.startswith("/cost_agg/att0/") for n in consumers)
+    # The aggregation's and the backbone's later convolutions are quantised; the attention gates stay float.
+    assert any(n.startswith("/cost_agg/conv1/") for n in consumers)
+    assert any(n.startswith("/backbone/block4/") for n in consumers)
+    assert any(n.startswith("/cost_agg/att0/") for n in kept)
 
 
 @pytest.mark.skipif(not (HAS_OV and HAS_NNCF), reason="openvino and nncf are needed")

@@ -42,8 +42,9 @@ BACKEND_PRECISIONS: dict[str, tuple[str, ...]] = {
     "openvino": ("fp32", "bf16", "int8"),
 }
 # Part of every cache key: raised whenever the exported graph changes for the same weights and libraries
-# (2: the cost volume gathers its band instead of a pad / slice skew), so no stale graph is reused.
-CACHE_VERSION = "2"
+# (2: the cost volume gathers its band instead of a pad / slice skew; 3: the upsampling broadcasts its
+# neighbours instead of an Interpolate, and int8 keeps the attention float), so no stale graph is reused.
+CACHE_VERSION = "3"
 
 
 class PerformanceWarning(UserWarning):

@@ -247,13 +247,16 @@ def openvino_config(precision: str, threads: int | None = None, mode: str = "lat
 # disparities rounded to 1/255 of their range (0.75 px steps at max_disp 192), the soft-argmax weights
 # rounded probabilities, and the correlation rounded features.
 EXACT_SCOPE_NAME = re.compile(r"/[A-Za-z]+(_\d+)?")
-# Modules also kept in float: the ones whose rounding moved the disparity most when quantised alone (on
-# the Cones pair at 544x960 with the shipped S weights, one group at a time): the aggregation's last level
-# at 1/4 resolution, whose sum is the softmax's logits (0.57 -> 0.48 px), and the backbone's first
-# stages, whose features feed the correlation (0.57 -> 0.50 px). Together they are a quarter of the
-# convolutions' MACs; see docs/benchmarks.md for the accuracy and speed this gives.
+# Modules also kept in float: the aggregation's last level at 1/4 resolution, whose sum is the softmax's
+# logits, the backbone's first stages, whose features feed the correlation, and the MSCA attention of
+# every aggregation level, whose gates multiply the cost volume. Chosen by scripts/int8_scope.py's rule on
+# held-out synthetic pairs of every family (544x960, 7 pairs; no real pair): 0.551 px mean off eager fp32
+# with 28 % of the convolutions' MACs in float, against 0.598 px without the attention (24 %), 1.030 px
+# with only the exact scope float; the backbone's block 3 (37 %), the upsampling-weight branch (34 %)
+# and the FPN (41 %, over the rule's 40 % limit) gave 0.595, 0.591 and 0.570 px. See docs/benchmarks.md.
 FLOAT_MODULES = ("backbone/conv_stem", "backbone/bn1", "backbone/block0", "backbone/block1", "backbone/block2",
-                 "cost_agg/conv0", "cost_agg/redir1", "cost_agg/conv6", "cost_agg/Add_1", "cost_agg/Relu_1")
+                 "cost_agg/conv0", "cost_agg/redir1", "cost_agg/conv6", "cost_agg/Add_1", "cost_agg/Relu_1",
+                 "cost_agg/att0", "cost_agg/att2", "cost_agg/att4")
 _STRUCTURAL_OPS = {"Constant", "Parameter", "Result"}
 # Scene families of the calibration pairs (lightstereo.data.synthetic.LAYOUTS), taken in turn.
 CALIBRATION_LAYOUTS = ("default", "driving", "room")
