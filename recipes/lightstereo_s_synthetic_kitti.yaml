@@ -42,7 +42,8 @@
 #               candidate 1 by at least 1.0 point, the run stops there: the data, not the length, is
 #               what to change next.
 #               (Written when it did: candidate 4, step 250, scored (g) 12.997 and (e) 18.327 against
-#               14.808 and 18.520; (g) moved by 1.8 points, so the run went on.)
+#               14.808 and 18.520; (g) moved by 1.8 points, so the run went on. It then ran into
+#               train.max_minutes at step 453 of 500, lr down to 8e-6: candidate 2 is that step.)
 model:
   name: lightstereo_s
   max_disp: 192
