@@ -28,17 +28,21 @@ import torch
 
 from lightstereo import export
 from lightstereo.data.synthetic import SyntheticStereo
+from lightstereo.metrics import stereo_metrics
 from lightstereo.models import create_model
 
-CURRENT = export.FLOAT_MODULES
+# The scope before 2026-12-17 (chosen on Cones): the backbone's stem and blocks 0-2, the 1/4 level.
+BEFORE = ("backbone/conv_stem", "backbone/bn1", "backbone/block0", "backbone/block1", "backbone/block2",
+          "cost_agg/conv0", "cost_agg/redir1", "cost_agg/conv6", "cost_agg/Add_1", "cost_agg/Relu_1")
+ATTENTION = ("cost_agg/att0", "cost_agg/att2", "cost_agg/att4")
 CANDIDATES = {
     "exact scope only": (),
-    "current": CURRENT,
-    "current + backbone/block3": CURRENT + ("backbone/block3",),
-    "current + fpn": CURRENT + ("backbone/fpn_layer2", "backbone/fpn_layer3", "backbone/fpn_layer4",
-                                "backbone/out_conv"),
-    "current + attention": CURRENT + ("cost_agg/att0", "cost_agg/att2", "cost_agg/att4"),
-    "current + upsampling branch": CURRENT + ("stem_2", "refine_1", "refine_2"),
+    "before": BEFORE,
+    "before + backbone/block3": BEFORE + ("backbone/block3",),
+    "before + fpn": BEFORE + ("backbone/fpn_layer2", "backbone/fpn_layer3", "backbone/fpn_layer4",
+                              "backbone/out_conv"),
+    "before + attention": BEFORE + ATTENTION,  # chosen: export.FLOAT_MODULES
+    "before + upsampling branch": BEFORE + ("stem_2", "refine_1", "refine_2"),
 }
 # Held-out pairs (seeds no training or calibration set uses): (layout, seed, count, extra options).
 PAIRS = [("default", 2800031, 2, {}), ("driving", 2800032, 1, {}), ("driving", 2800035, 1, {"road_disp": (55, 80)}),
@@ -64,10 +68,6 @@ def pairs(height: int, width: int, max_disp: int) -> list[dict]:
                              layout=layout, **extra)
         out += [ds[i] for i in range(count)]
     return out
-
-
-def bad2(pred: np.ndarray, gt: np.ndarray, valid: np.ndarray) -> float:
-    return float(100.0 * (np.abs(pred - gt)[valid] > 2.0).mean())
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -100,14 +100,18 @@ def main(argv: list[str] | None = None) -> int:
               f"convolutions {total / 1e9:.1f} GMAC", flush=True)
         print(f"{'#':>2} {'candidate':30s} {'float MACs':>10s} {'mean px':>8s} {'max img px':>10s} {'bad-2 +pts':>10s}"
               f" {'build s':>7s}", flush=True)
+        shipped = export.FLOAT_MODULES
         for k, (name, modules) in enumerate(CANDIDATES.items()):
             if k not in chosen:
                 continue
-            export.FLOAT_MODULES = modules
-            t0 = time.perf_counter()
-            q = export.quantize_openvino_int8(core.read_model(str(onnx_path)), calibration)
-            build = time.perf_counter() - t0
-            scope = set(export.int8_float_scope(fp32))
+            export.FLOAT_MODULES = modules  # read by int8_float_scope, inside quantize_openvino_int8 too
+            try:
+                t0 = time.perf_counter()
+                q = export.quantize_openvino_int8(core.read_model(str(onnx_path)), calibration)
+                build = time.perf_counter() - t0
+                scope = set(export.int8_float_scope(fp32))
+            finally:
+                export.FLOAT_MODULES = shipped
             float_share = sum(conv_macs(op) for op in convs if op.get_friendly_name() in scope) / total
             compiled = core.compile_model(q, "CPU", export.openvino_config("int8", args.threads))
             diffs, deltas = [], []
@@ -116,10 +120,10 @@ def main(argv: list[str] | None = None) -> int:
                                 "right": export.normalize_image(s["right"]).numpy()})
                 pred = np.asarray(out[compiled.output("disparity")])[0, 0]
                 diffs.append(float(np.abs(pred - ref).mean()))
-                deltas.append(bad2(pred, s["disp"], s["valid"]) - bad2(ref, s["disp"], s["valid"]))
+                deltas.append(stereo_metrics(pred, s["disp"], s["valid"])["bad2"]
+                              - stereo_metrics(ref, s["disp"], s["valid"])["bad2"])
             print(f"{k:2d} {name:30s} {100 * float_share:9.1f}% {np.mean(diffs):8.4f} {max(diffs):10.4f}"
                   f" {np.mean(deltas):+10.2f} {build:7.0f}", flush=True)
-    export.FLOAT_MODULES = CURRENT
     return 0
 
 
