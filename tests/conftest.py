@@ -1,9 +1,14 @@
 """Suite-wide guards."""
 from __future__ import annotations
 
+import importlib.util
 import signal
+import sys
+from pathlib import Path
 
 import pytest
+
+SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
 
 
 @pytest.fixture(autouse=True)
@@ -16,3 +21,16 @@ def _sigchld_handler_restored():
     yield
     if signal.getsignal(signal.SIGCHLD) is not before:
         signal.signal(signal.SIGCHLD, before)
+
+
+@pytest.fixture(scope="session")
+def load_script():
+    """``load_script("error_breakdown")``: a script of ``scripts/`` imported as a module (registered in
+    ``sys.modules``, so its dataclasses and pickling work)."""
+    def load(name: str):
+        spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+        return module
+    return load

@@ -1,21 +1,13 @@
 """scripts/error_breakdown.py: region masks and pooled figures on a synthetic pair with a known error."""
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from lightstereo.data.synthetic import SyntheticStereo
 
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "error_breakdown.py"
-
 
 @pytest.fixture(scope="module")
-def eb():
-    spec = importlib.util.spec_from_file_location("error_breakdown", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+def eb(load_script):
+    return load_script("error_breakdown")
 
 
 @pytest.fixture(scope="module")

@@ -1,24 +1,10 @@
 """scripts/subpixel_check.py: the bicubic re-render and the report."""
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import cv2
 import numpy as np
 
 from lightstereo.data import synthetic
-
-SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "subpixel_check.py"
-
-
-def load_script():
-    spec = importlib.util.spec_from_file_location("subpixel_check", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["subpixel_check"] = module
-    spec.loader.exec_module(module)
-    return module
 
 
 def test_bicubic_render_changes_the_right_view_only_slightly_and_keeps_the_truth(monkeypatch):
@@ -33,8 +19,8 @@ def test_bicubic_render_changes_the_right_view_only_slightly_and_keeps_the_truth
     assert diff.mean() < 3  # ... on the same scene
 
 
-def test_report_and_sampler_restored(capsys):
-    script = load_script()
+def test_report_and_sampler_restored(capsys, load_script):
+    script = load_script("subpixel_check")
     original = synthetic.Layer.interpolation
     assert script.main(["--samples", "1"]) == 0
     assert synthetic.Layer.interpolation == original == cv2.INTER_LINEAR
@@ -46,7 +32,7 @@ def test_report_and_sampler_restored(capsys):
     assert sum(line.strip().startswith(("0.", "1.")) for line in out) == script.BINS
 
 
-def test_bad_sample_count(capsys):
-    assert load_script().main(["--samples", "0"]) == 2
+def test_bad_sample_count(capsys, load_script):
+    assert load_script("subpixel_check").main(["--samples", "0"]) == 2
     err = capsys.readouterr().err
     assert "--samples" in err and len(err.strip().splitlines()) == 1
