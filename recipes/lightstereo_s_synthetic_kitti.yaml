@@ -5,9 +5,9 @@
 #   (it checkpoints; stop any time and continue with --resume auto; train.max_minutes caps one session)
 #
 # Why this data: the full-scale driving frames of the second and third stages put the road's bottom row
-# at 150-200 px on a 1242-wide frame, a rig with about 2.3x KITTI's baseline. KITTI's calibration
+# at 150-200 px on a 1242-wide frame, a rig with 2.3-3.1x KITTI's baseline. KITTI's calibration
 # (f 721 px, B 0.54 m, cameras 1.65 m above the road, horizon near row 173 of 375) puts it near 65 px,
-# and every other disparity of the frame scales with it: a car 10 m ahead is at 39 px, not 90. On
+# and every other disparity of the frame scales with it: a car 10 m ahead is at 39 px, not 90-120. On
 # driving frames with that geometry (the new `driving_kitti` set) the shipped file has D1 14.8 %
 # (SGBM 36.1 %), with a third of its errors on non-occluded pixels at 10-20 px (facades and street
 # furniture at 20-40 m, EPE 8.6 px there) and 61 % in the upper 150 rows. So this stage trains on
