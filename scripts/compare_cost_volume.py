@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from lightstereo.backends import openvino_core
 from lightstereo.bench import machine_info, summarize
 from lightstereo.export import build_model, export_onnx, openvino_config, real_pair, reference_disparity
 from lightstereo.models import cost_volume
@@ -79,11 +80,9 @@ def _median_by_type(calls: list[dict[str, float]]) -> dict[str, float]:
 
 def compare(model, before, after, height: int, width: int, threads: int, repeat: int, warmup: int,
             precision: str) -> dict:
-    import openvino as ov
-
     from lightstereo.export import check_openvino_bf16_graph
 
-    core = ov.Core()
+    core = openvino_core()
     pair = real_pair(height, width)
     feeds = {"left": pair.left.numpy(), "right": pair.right.numpy()}
     ref = reference_disparity(model, pair.left, pair.right)

@@ -27,6 +27,7 @@ import numpy as np
 import torch
 
 from lightstereo import export
+from lightstereo.backends import openvino_core
 from lightstereo.data.synthetic import SyntheticStereo
 from lightstereo.metrics import stereo_metrics
 from lightstereo.models import create_model
@@ -78,8 +79,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--only", help="comma-separated candidate numbers (0-based) to run")
     args = parser.parse_args(argv)
-    import openvino as ov
-
     torch.set_num_threads(args.threads)
     model = create_model("lightstereo_s", weights=args.weights).eval()
     max_disp = model.config.max_disp
@@ -91,7 +90,7 @@ def main(argv: list[str] | None = None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         onnx_path = Path(tmp) / "model.onnx"
         export.export_onnx(model, onnx_path, args.height, args.width)
-        core = ov.Core()
+        core = openvino_core()
         fp32 = core.read_model(str(onnx_path))
         convs = [op for op in fp32.get_ops() if op.get_type_name() in CONV_TYPES]
         total = sum(conv_macs(op) for op in convs)

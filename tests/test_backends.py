@@ -2,7 +2,11 @@
 from __future__ import annotations
 
 import importlib.util
+import os
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import pytest
 import torch
@@ -329,3 +333,38 @@ def test_predictor_takes_a_precision(model):
         p = StereoPredictor(model, device="cpu", backend="torch", precision="bf16", scale=1)
     assert p._backend is not None and p._backend.precision == "bf16"
     assert StereoPredictor(model, device="cpu", backend="torch", scale=1)._backend is None
+
+
+# Two OpenVINO backends built, run and freed, then a signal with a Python handler (as Ctrl-C, SIGTERM or
+# a child's SIGCHLD has). Each backend once made its own ov.Core, and the CPU plugin left the main thread's
+# alternate signal stack pointing into freed memory: this exited with SIGSEGV (-11) instead of printing.
+BACKENDS_THEN_A_SIGNAL = """
+import gc, os, signal, sys, warnings
+import torch
+from lightstereo.backends import create_backend
+from lightstereo.models import create_model
+
+warnings.simplefilter("ignore")
+model = create_model("lightstereo_s", max_disp=32).eval()
+x = torch.rand(1, 3, 64, 128) * 255
+first = create_backend("openvino", model, "cpu", 64, 128, "fp32", sys.argv[1], threads=1)
+second = create_backend("openvino", model, "cpu", 64, 128, "fp32", sys.argv[1], threads=1, with_confidence=False)
+first(x, x), second(x, x)
+del first, second
+gc.collect()
+got = []
+signal.signal(signal.SIGTERM, lambda signum, frame: got.append(signum))
+os.kill(os.getpid(), signal.SIGTERM)
+print("handled", got)
+"""
+
+
+@pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")
+def test_signals_after_openvino_backends_are_freed_do_not_crash(tmp_path):
+    # A fresh interpreter: in the test process, whatever OpenVINO objects other tests left would decide it.
+    src = Path(__file__).resolve().parents[1] / "src"
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(src)}
+    res = subprocess.run([sys.executable, "-c", BACKENDS_THEN_A_SIGNAL, str(tmp_path)], env=env, capture_output=True,
+                         text=True, timeout=240)
+    assert res.returncode == 0, f"exit {res.returncode}: {res.stderr[-1500:]}"
+    assert res.stdout.strip() == "handled [15]"

@@ -9,6 +9,7 @@ import torch
 from torch import nn
 
 from lightstereo import hardware
+from lightstereo.backends import openvino_core
 from lightstereo.cli import main
 from lightstereo.export import (ExportableStereo, ExportCheckError, build_model, export_model, export_onnx,
                                 real_pair, reference_disparity, run_exported)
@@ -113,9 +114,7 @@ def test_cost_volume_exported_at_one_size_is_exact_at_others(tmp_path):
                       dynamic_axes={n: {0: "b", 2: "h", 3: "w"} for n in ("l", "r", "c")})
     runners = [lambda f: _ort(path).run(None, f)[0]]
     if HAS_OV:
-        import openvino as ov
-
-        compiled = ov.Core().compile_model(str(path), "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
+        compiled = openvino_core().compile_model(str(path), "CPU", {"INFERENCE_PRECISION_HINT": "f32"})
         runners.append(lambda f: np.asarray(compiled(f)[0]))
     for shape in ((1, 8, 6, 20), (2, 8, 5, 7), (3, 8, 3, 1), (1, 8, 7, 33)):
         left, right = torch.randn(*shape, generator=g), torch.randn(*shape, generator=g)
@@ -296,11 +295,9 @@ def test_openvino_int8_export_stays_within_tolerance_of_fp32(trained, tmp_path):
     got = run_exported(out, "openvino", pair.left, pair.right, threads=1)
     ref = reference_disparity(trained, pair.left, pair.right)
     assert np.abs(pair.crop(got[0, 0]) - pair.crop(ref[0, 0])).mean() == pytest.approx(diff, abs=1e-4)
-    import openvino as ov
-
     from lightstereo.export import openvino_file_precision
 
-    assert openvino_file_precision(ov.Core().read_model(str(out))) == "int8"
+    assert openvino_file_precision(openvino_core().read_model(str(out))) == "int8"
 
 
 def test_int8_is_openvino_only(model, tmp_path):
@@ -348,9 +345,7 @@ def test_bf16_ir_with_narrow_depthwise_refused_before_compile(monkeypatch, tmp_p
 
     m, _, _ = build_model("lightstereo_s", "random", max_disp=64)
     out = export_openvino(m, tmp_path / "b.xml", H, W, precision="bf16")  # writes; compiles nothing
-    import openvino as ov
-
-    graph = ov.Core().read_model(str(out))
+    graph = openvino_core().read_model(str(out))
     assert openvino_narrow_depthwise(graph) == [16]  # MSCA at 1/4: max_disp / 4 channels
     monkeypatch.setattr(hardware, "cpu_flags", lambda: {"avx2"})
     check_openvino_bf16_graph(graph)  # runs as fp32 there: nothing to refuse

@@ -47,6 +47,28 @@ BACKEND_PRECISIONS: dict[str, tuple[str, ...]] = {
 CACHE_VERSION = "3"
 
 
+_OPENVINO_CORE = None
+_OPENVINO_CORE_LOCK = threading.Lock()
+
+
+def openvino_core():
+    """The process's one ``openvino.Core``, created on first use and kept until the process ends.
+
+    OpenVINO's CPU plugin points the calling thread's alternate signal stack at memory of its own when a
+    Core first loads it, and a Core that goes away can leave the stack pointing at memory already freed.
+    Every Python signal handler runs on that stack, so the next Ctrl-C, SIGTERM or SIGCHLD (a child process
+    exiting, with torch's DataLoader handler) then killed the process with SIGSEGV. With one Core that is
+    never freed, the plugin and its stack live as long as the process (and the plugin loads once).
+    """
+    global _OPENVINO_CORE
+    with _OPENVINO_CORE_LOCK:
+        if _OPENVINO_CORE is None:
+            import openvino as ov
+
+            _OPENVINO_CORE = ov.Core()
+        return _OPENVINO_CORE
+
+
 class PerformanceWarning(UserWarning):
     """A requested setting works but is slow or not what it says on this machine."""
 
@@ -376,8 +398,6 @@ class OpenVINOBackend(Backend):
             raise ValueError(f"the openvino backend runs on the CPU, not {device} (use --device cpu)")
         super().__init__(device, height, width, precision, with_confidence)
         self.batch = batch
-        import openvino as ov
-
         from .export import openvino_config
 
         config = openvino_config(precision, threads or torch.get_num_threads(), mode)  # checks mode first
@@ -386,7 +406,7 @@ class OpenVINOBackend(Backend):
         if precision == "int8":
             extra["nncf"] = _nncf_version()
         key = cache_key(model, self.name, height, width, precision, extra)
-        core = ov.Core()
+        core = openvino_core()
         if calibration is not None:
             # A caller's own calibration set is not part of the cache key: build, compile, keep nothing.
             with tempfile.TemporaryDirectory() as tmp:

@@ -348,15 +348,14 @@ def profile_openvino(backend, left: torch.Tensor, right: torch.Tensor, calls: in
     Returns:
         ``[{"layer_type", "exec_type", "ms" (mean per call), "nodes"}]``, slowest first.
     """
-    import openvino as ov
-
+    from .backends import openvino_core
     from .export import openvino_config
 
     if backend.cache_dir is None:
         raise ValueError("profiling needs the backend's cached IR (built without a custom calibration set)")
     config = openvino_config(backend.precision, backend.compiled.get_property("INFERENCE_NUM_THREADS"), backend.mode)
     config["PERF_COUNT"] = True
-    compiled = ov.Core().compile_model(str(backend.cache_dir / "model.xml"), "CPU", config)
+    compiled = openvino_core().compile_model(str(backend.cache_dir / "model.xml"), "CPU", config)
     request = compiled.create_infer_request()
     feeds = {"left": left.numpy(), "right": right.numpy()}
     request.infer(feeds)

@@ -412,9 +412,9 @@ def run_exported(path: str | os.PathLike, fmt: str, left: torch.Tensor, right: t
         sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         return sess.run(["disparity"], {"left": lt, "right": rt})[0]
     if fmt == "openvino":
-        import openvino as ov
+        from .backends import openvino_core
 
-        core = ov.Core()
+        core = openvino_core()
         ov_model = core.read_model(str(path))
         file_precision = openvino_file_precision(ov_model)
         if file_precision == "bf16":
