@@ -264,6 +264,29 @@ def test_driving_road_disp_sets_the_rig():
             SyntheticStereo(2, h, w, max_disp, layout="driving", road_disp=bad)
 
 
+def test_driving_weak_facades_paints_plain_buildings():
+    h, w, max_disp = 96, 320, 64
+    # 0, the default, draws nothing more: the driving scenes of earlier releases, sample for sample.
+    a = SyntheticStereo(2, h, w, max_disp, seed=3, layout="driving")
+    b = SyntheticStereo(2, h, w, max_disp, seed=3, layout="driving", weak_facades=0.0)
+    for key in ("left", "disp"):
+        np.testing.assert_array_equal(a[1][key], b[1][key])
+
+    def flat_share(ds):  # pixels of the upper half with almost no image gradient
+        shares = []
+        for i in range(len(ds)):
+            g = cv2.cvtColor(ds[i]["left"], cv2.COLOR_RGB2GRAY).astype(np.float32)
+            mag = np.hypot(cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1))
+            shares.append(float((mag[: h // 2] < 4).mean()))
+        return float(np.mean(shares))
+
+    textured = flat_share(SyntheticStereo(8, h, w, max_disp, seed=3, layout="driving"))
+    plain = flat_share(SyntheticStereo(8, h, w, max_disp, seed=3, layout="driving", weak_facades=1.0))
+    assert plain > textured + 0.1  # measured: 0.36 against 0.14
+    with pytest.raises(ValueError, match="weak_facades"):
+        SyntheticStereo(2, h, w, max_disp, layout="driving", weak_facades=1.5)
+
+
 def test_families_are_deterministic_and_mixed_by_ratio():
     for family in ("driving", "room"):
         a = SyntheticStereo(3, 48, 80, 32, seed=4, layout=family)

@@ -718,8 +718,13 @@ def _vehicles(rng: np.random.Generator, road_left: float, road_right: float, lan
 
 
 def _roadside(rng: np.random.Generator, side: int, edge: float, cam: "Camera", cam_h: float, faces: list,
-              objects: list, light) -> None:
-    """One side of the road (``side`` -1 left, 1 right of the road edge ``edge``): appends its faces and objects."""
+              objects: list, light, weak_facades: float = 0.0) -> None:
+    """One side of the road (``side`` -1 left, 1 right of the road edge ``edge``): appends its faces and objects.
+
+    ``weak_facades``: the probability that a building is plain paint or plaster (one colour, faint noise,
+    its windows kept half the time) instead of a generic texture. At 0 no extra number is drawn, so the
+    scenes are those of earlier releases.
+    """
     kerb = edge + side * rng.uniform(1.5, 4.0)
     if rng.random() < 0.4:  # a fence or a low wall along the kerb
         z0 = rng.uniform(0.5, 15)
@@ -731,12 +736,23 @@ def _roadside(rng: np.random.Generator, side: int, edge: float, cam: "Camera", c
         length = rng.uniform(8, 40)
         bh = rng.uniform(3, 25)
         x = kerb + side * rng.uniform(0.5, 6)
-        tex, texel = _plane_texture(rng, length, bh, max_texels=80_000, allow_flat=False)
-        if rng.random() < 0.7:
-            tex = _windows(rng, tex, texel)
+        plain = weak_facades > 0 and rng.random() < weak_facades
+        if plain:
+            texel = max(0.01, math.sqrt(length * bh / 80_000))
+            tex = _weak_texture(rng, max(2, int(math.ceil(bh / texel))), max(2, int(math.ceil(length / texel))))
+            if rng.random() < 0.5:
+                tex = _windows(rng, tex, texel)
+        else:
+            tex, texel = _plane_texture(rng, length, bh, max_texels=80_000, allow_flat=False)
+            if rng.random() < 0.7:
+                tex = _windows(rng, tex, texel)
         faces.append(Face(_rect((x, cam_h, z), (0, 0, 1), (0, -1, 0), length, bh), tex, texel, light))
         depth = rng.uniform(5, 15)  # the end wall facing the camera
-        tex, texel = _plane_texture(rng, depth, bh, max_texels=30_000, allow_flat=False)
+        if plain:
+            texel = max(0.01, math.sqrt(depth * bh / 30_000))
+            tex = _weak_texture(rng, max(2, int(math.ceil(bh / texel))), max(2, int(math.ceil(depth / texel))))
+        else:
+            tex, texel = _plane_texture(rng, depth, bh, max_texels=30_000, allow_flat=False)
         faces.append(Face(_rect((x, cam_h, z), (side, 0, 0), (0, -1, 0), depth, bh), tex, texel, light))
         z += length + (rng.uniform(0, 12) if rng.random() < 0.5 else 0.0)
     pole_z = float(rng.uniform(3, 20))
@@ -773,7 +789,8 @@ def _skyline(rng: np.random.Generator, cam: "Camera", cam_h: float, width: int, 
 
 
 def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: float,
-                  road_disp: tuple[float, float] = ROAD_DISP) -> tuple[list[Layer], Camera]:
+                  road_disp: tuple[float, float] = ROAD_DISP,
+                  weak_facades: float = 0.0) -> tuple[list[Layer], Camera]:
     """A street seen from a car: road, sky, facades and fences, vehicles, poles, trees and wires.
 
     The camera looks along the road with no roll, so the road's disparity is ``B / h_cam * (y - cy)``:
@@ -782,6 +799,7 @@ def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: f
     scaled to ``width`` (and clamped to ``max_disp - 1`` like every layer). The default, 150-200 px, is
     a wide-baseline rig; KITTI's own (f 721 px, B 0.54 m, camera 1.65 m above the road, horizon near
     row 173 of 375) puts its bottom row near 65 px, and everything else in the frame scales with it.
+    ``weak_facades`` is the share of plain painted buildings (see :func:`_roadside`).
     """
     cam = Camera(f=width * rng.uniform(0.5, 0.75), cx=width * rng.uniform(0.4, 0.6), cy=height * rng.uniform(0.28, 0.48))
     cam_h = rng.uniform(1.3, 1.9)
@@ -802,7 +820,8 @@ def driving_scene(rng: np.random.Generator, height: int, width: int, max_disp: f
     dashed = [0 < k < n_lanes for k in range(n_lanes + 1)]
     objects, shadows = _vehicles(rng, road_left, road_right, lane_w, n_lanes, cam_h, ground_half)
     for side in (-1, 1):  # the sides of the road: fences, facades, poles and trees
-        _roadside(rng, side, road_left if side < 0 else road_right, cam, cam_h, faces, objects, light)
+        _roadside(rng, side, road_left if side < 0 else road_right, cam, cam_h, faces, objects, light,
+                  weak_facades)
     for _ in range(int(rng.integers(0, 3))):  # wires across the road
         z = rng.uniform(8, 60)
         y = cam_h - rng.uniform(5, 9)
@@ -1073,6 +1092,9 @@ class SyntheticStereo:
         road_disp: the driving family's range of bottom-row disparity on a 1242-wide frame (see
             :func:`driving_scene`); the default ``(150, 200)`` renders exactly the driving scenes of
             earlier releases, ``(55, 80)`` has KITTI's geometry.
+        weak_facades: the share of the driving family's buildings painted plain (one colour, faint
+            noise: surfaces that only context can resolve); the default 0 renders exactly the driving
+            scenes of earlier releases.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
     ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``
@@ -1082,7 +1104,7 @@ class SyntheticStereo:
     def __init__(self, num_samples: int = 1000, height: int = 320, width: int = 736, max_disp: int = 192,
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
                  far_background: float = 0.0, layout: str | dict[str, float] = "default",
-                 road_disp: tuple[float, float] = ROAD_DISP) -> None:
+                 road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
@@ -1090,6 +1112,8 @@ class SyntheticStereo:
             raise ValueError(f"far_background must be a probability in [0, 1], got {far_background}")
         if len(road_disp) != 2 or not 0 < road_disp[0] <= road_disp[1]:
             raise ValueError(f"road_disp must be a range (low, high) with 0 < low <= high, got {road_disp}")
+        if not 0.0 <= weak_facades <= 1.0:
+            raise ValueError(f"weak_facades must be a probability in [0, 1], got {weak_facades}")
         self.num_samples = num_samples
         self.height = height
         self.width = width
@@ -1102,6 +1126,7 @@ class SyntheticStereo:
         self.layout_weights = _layout_weights(layout)
         self.layout = layout
         self.road_disp = (float(road_disp[0]), float(road_disp[1]))
+        self.weak_facades = float(weak_facades)
 
     def __len__(self) -> int:
         return self.num_samples
@@ -1128,7 +1153,8 @@ class SyntheticStereo:
             layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects,
                                   self.far_background)
         elif family == "driving":
-            layers, _ = driving_scene(rng, self.height, self.width, float(self.max_disp), self.road_disp)
+            layers, _ = driving_scene(rng, self.height, self.width, float(self.max_disp), self.road_disp,
+                                      self.weak_facades)
         else:
             layers, _ = room_scene(rng, self.height, self.width, float(self.max_disp))
         out = render(layers, self.height, self.width)
