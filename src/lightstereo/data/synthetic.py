@@ -631,12 +631,24 @@ def _box_faces(rng: np.random.Generator, centre, size, yaw: float, texture_fn, t
     return faces
 
 
+def _texel_grid(width_m: float, height_m: float, max_texels: int, min_texel: float = 0.01) -> tuple[float, int, int]:
+    """Metres per texel, and the texture's height and width in texels, for a surface of this size."""
+    texel = max(min_texel, math.sqrt(width_m * height_m / max_texels))
+    return texel, max(2, int(math.ceil(height_m / texel))), max(2, int(math.ceil(width_m / texel)))
+
+
 def _plane_texture(rng: np.random.Generator, width_m: float, height_m: float, max_texels: int = 160_000,
                    min_texel: float = 0.01, allow_flat: bool = True) -> tuple[np.ndarray, float]:
     """A generic texture (see :func:`make_texture`) for a surface of this size, and its metres per texel."""
-    texel = max(min_texel, math.sqrt(width_m * height_m / max_texels))
-    tw, th = max(2, int(math.ceil(width_m / texel))), max(2, int(math.ceil(height_m / texel)))
+    texel, th, tw = _texel_grid(width_m, height_m, max_texels, min_texel)
     return make_texture(rng, th, tw, allow_flat=allow_flat), texel
+
+
+def _plain_texture(rng: np.random.Generator, width_m: float, height_m: float,
+                   max_texels: int) -> tuple[np.ndarray, float]:
+    """Paint or plaster (see :func:`_weak_texture`) for a surface of this size, and its metres per texel."""
+    texel, th, tw = _texel_grid(width_m, height_m, max_texels)
+    return _weak_texture(rng, th, tw), texel
 
 
 def _weak_texture(rng: np.random.Generator, h: int, w: int, grey: bool = False) -> np.ndarray:
@@ -738,8 +750,7 @@ def _roadside(rng: np.random.Generator, side: int, edge: float, cam: "Camera", c
         x = kerb + side * rng.uniform(0.5, 6)
         plain = weak_facades > 0 and rng.random() < weak_facades
         if plain:
-            texel = max(0.01, math.sqrt(length * bh / 80_000))
-            tex = _weak_texture(rng, max(2, int(math.ceil(bh / texel))), max(2, int(math.ceil(length / texel))))
+            tex, texel = _plain_texture(rng, length, bh, max_texels=80_000)
             if rng.random() < 0.5:
                 tex = _windows(rng, tex, texel)
         else:
@@ -749,8 +760,7 @@ def _roadside(rng: np.random.Generator, side: int, edge: float, cam: "Camera", c
         faces.append(Face(_rect((x, cam_h, z), (0, 0, 1), (0, -1, 0), length, bh), tex, texel, light))
         depth = rng.uniform(5, 15)  # the end wall facing the camera
         if plain:
-            texel = max(0.01, math.sqrt(depth * bh / 30_000))
-            tex = _weak_texture(rng, max(2, int(math.ceil(bh / texel))), max(2, int(math.ceil(depth / texel))))
+            tex, texel = _plain_texture(rng, depth, bh, max_texels=30_000)
         else:
             tex, texel = _plane_texture(rng, depth, bh, max_texels=30_000, allow_flat=False)
         faces.append(Face(_rect((x, cam_h, z), (side, 0, 0), (0, -1, 0), depth, bh), tex, texel, light))
