@@ -1,14 +1,17 @@
 #!/usr/bin/env python
 """Where a model's errors are, on held-out synthetic scenes: EPE and bad-2 by region.
 
-Regions: occluded / non-occluded; near a depth edge or away from one; low-texture or textured; and
-bins of true disparity. Each is pooled over all pairs (every pixel weighs the same). Meant to point
+Regions: occluded / non-occluded; near a depth edge or away from one; low-texture or textured; bins
+of true disparity; and, away from edges, bins of the surface's horizontal slope (|d disparity / dx|:
+fronto-parallel or turned away from the camera, as a facade along a road). Each is pooled over all pairs (every pixel weighs the same). Meant to point
 the synthetic generator and the training recipe at what the network gets wrong, so it runs on the
 validation scenes, never on the real pair.
 
     python scripts/error_breakdown.py --weights synthetic
     python scripts/error_breakdown.py --weights runs/x/model.safetensors --samples 16
     python scripts/error_breakdown.py --fine-bins 0,4,8,16,32,64,96,128   # plus signed errors by bin
+    python scripts/error_breakdown.py --layout driving --road-disp 55,80 --seed 2800025 --samples 6 \
+        --height 375 --width 1242 --max-disp 192 --fine-bins 0,10,20,40,80   # the driving_kitti set
 
 ``--fine-bins`` adds a second table over the non-occluded pixels away from depth edges, in the given
 bins of true disparity, with the signed error (prediction minus truth): its mean and median show a
@@ -29,6 +32,7 @@ EDGE_RADIUS = 3          # pixels within this many of an edge count as "near" (7
 TEXTURE_WINDOW = 9       # box filter over the image gradient magnitude
 LOW_TEXTURE_PERCENTILE = 20
 DISPARITY_BINS = 4       # equal bins of true disparity over 0..max_disp
+SLOPE_BINS = (0.0, 0.01, 0.05, 0.2)  # |d gt / dx| in px per px, away from edges; the last bin is open
 
 
 def _gradient(x: np.ndarray) -> np.ndarray:
@@ -65,6 +69,10 @@ def region_masks(sample: dict, max_disp: float) -> dict[str, np.ndarray]:
     for i, (lo, hi) in enumerate(zip(edges[:-1], edges[1:])):
         label = f"{lo:g}-{max_disp:g}" if i == DISPARITY_BINS - 1 else f"{lo:g}-{hi:g}"
         masks[f"noc, true disparity {label} px"] = noc & (gt >= lo) & (gt < hi)
+    slope = np.abs(np.gradient(gt, axis=1))
+    for lo, hi in zip(SLOPE_BINS, (*SLOPE_BINS[1:], np.inf)):
+        label = f"{lo:g}-{hi:g}" if np.isfinite(hi) else f">= {lo:g}"
+        masks[f"noc, away, x-slope {label} px/px"] = noc & ~edge & (slope >= lo) & (slope < hi)
     return masks
 
 
@@ -135,6 +143,10 @@ def main(argv=None) -> int:
     ap.add_argument("--height", type=int, default=256)
     ap.add_argument("--width", type=int, default=448)
     ap.add_argument("--max-disp", type=int, default=128, help="largest disparity in the scenes")
+    ap.add_argument("--layout", default="default", choices=("default", "driving", "room"),
+                    help="the scene family (default: the layered objects)")
+    ap.add_argument("--road-disp", type=_parse_bins, default=None, metavar="LO,HI",
+                    help="driving family: bottom-row disparity range on a 1242-wide frame (55,80: KITTI's rig)")
     ap.add_argument("--scale", default="1", help="the predictor's inference scale (default 1: the network as is)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
@@ -149,8 +161,12 @@ def main(argv=None) -> int:
     except (FileNotFoundError, ValueError, KeyError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    extra = {"road_disp": tuple(args.road_disp)} if args.road_disp else {}
+    if args.road_disp and len(args.road_disp) != 2:
+        print(f"error: --road-disp takes two numbers LO,HI, got {len(args.road_disp)}", file=sys.stderr)
+        return 2
     scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
-                             max_disp=args.max_disp, seed=args.seed)
+                             max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
     totals: dict = {}
     fine: dict = {}
     for i in range(len(scenes)):
@@ -160,7 +176,7 @@ def main(argv=None) -> int:
         accumulate(totals, pred, sample, args.max_disp, masks)
         if args.fine_bins:
             signed_errors(fine, pred, sample, masks["noc, away from edges"], args.fine_bins)
-    print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic pairs, seed "
+    print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic {args.layout} pairs, seed "
           f"{args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
     print(table(totals))
     if args.fine_bins:

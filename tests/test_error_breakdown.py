@@ -23,6 +23,22 @@ def test_masks_partition_the_valid_pixels(eb, sample):
     assert ((m["noc, near a depth edge"] | m["noc, away from edges"]) == m["non-occluded"]).all()
     bins = [k for k in m if k.startswith("noc, true disparity")]
     assert sum(int(m[k].sum()) for k in bins) == int(m["non-occluded"].sum())
+    slopes = [k for k in m if k.startswith("noc, away, x-slope")]
+    assert len(slopes) == len(eb.SLOPE_BINS)
+    assert sum(int(m[k].sum()) for k in slopes) == int(m["noc, away from edges"].sum())
+
+
+def test_slope_bins_find_a_facade_along_the_road(eb):
+    # A driving frame: the road is flat across x (its disparity grows with the row only), the facades
+    # along it are slanted in x; both must show up, in different bins.
+    # KITTI's rig: on the wide one, the road's 0.75 px per row already counts as a depth edge here.
+    frame = SyntheticStereo(num_samples=1, height=96, width=320, max_disp=64, seed=1, layout="driving",
+                            road_disp=(55, 80))[0]
+    m = eb.region_masks(frame, 64)
+    flat, slanted = m["noc, away, x-slope 0-0.01 px/px"], m["noc, away, x-slope 0.01-0.05 px/px"]
+    rows = np.arange(96)[:, None]
+    assert flat[rows[:, 0] > 80].mean() > 0.5  # the bottom rows: road
+    assert slanted.sum() > 0.02 * frame["valid"].sum()
 
 
 def test_known_errors_come_out_per_region(eb, sample):
@@ -41,6 +57,12 @@ def test_known_errors_come_out_per_region(eb, sample):
 def test_main_runs_and_bad_weights_exit_2(eb, capsys):
     assert eb.main(["--samples", "1", "--height", "64", "--width", "96", "--max-disp", "32"]) == 0
     assert "noc, away from edges" in capsys.readouterr().out
+    assert eb.main(["--samples", "1", "--height", "64", "--width", "160", "--max-disp", "32", "--layout", "driving",
+                    "--road-disp", "55,80"]) == 0
+    out = capsys.readouterr().out
+    assert "synthetic driving pairs" in out and "x-slope" in out
+    assert eb.main(["--samples", "1", "--layout", "driving", "--road-disp", "55,60,80"]) == 2
+    assert "two numbers" in capsys.readouterr().err
     assert eb.main(["--weights", "no-such-weights.safetensors", "--samples", "1"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("error:") and err.count("\n") == 1
