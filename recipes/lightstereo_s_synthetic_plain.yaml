@@ -39,6 +39,10 @@
 #   half-way    candidate 4 is scored on (g) and (e) when it is written. If neither improves on
 #               candidate 1 by at least 1.0 point, the run stops there: the data, not the length, is
 #               what to change next.
+#               (Written when it did: candidate 4, step 200, scored (g) 14.002 and (e) 17.849 against
+#               12.563 and 18.348: (g) got worse, (e) moved by 0.5, so the run was stopped (SIGTERM,
+#               step 210: candidate 2). Scores: 1 20.997, 2 21.907, 3 21.185, 4 21.962; candidate 1,
+#               the file as it was, stays shipped.)
 model:
   name: lightstereo_s
   max_disp: 192
