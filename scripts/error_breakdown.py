@@ -3,9 +3,9 @@
 
 Regions: occluded / non-occluded; near a depth edge or away from one; low-texture or textured; bins
 of true disparity; and, away from edges, bins of the surface's horizontal slope (|d disparity / dx|:
-fronto-parallel or turned away from the camera, as a facade along a road). Each is pooled over all pairs (every pixel weighs the same). Meant to point
-the synthetic generator and the training recipe at what the network gets wrong, so it runs on the
-validation scenes, never on the real pair.
+fronto-parallel or turned away from the camera, as a facade along a road). Each is pooled over all
+pairs (every pixel weighs the same). Meant to point the synthetic generator and the training recipe
+at what the network gets wrong, so it runs on the validation scenes, never on the real pair.
 
     python scripts/error_breakdown.py --weights synthetic
     python scripts/error_breakdown.py --weights runs/x/model.safetensors --samples 16
@@ -156,14 +156,14 @@ def main(argv=None) -> int:
     from lightstereo.data.synthetic import SyntheticStereo
     from lightstereo.predict import StereoPredictor
 
+    if args.road_disp and len(args.road_disp) != 2:
+        print(f"error: --road-disp takes two numbers LO,HI, got {len(args.road_disp)}", file=sys.stderr)
+        return 2
+    extra = {"road_disp": tuple(args.road_disp)} if args.road_disp else {}
     try:
         predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale)
     except (FileNotFoundError, ValueError, KeyError, RuntimeError) as e:
         print(f"error: {e}", file=sys.stderr)
-        return 2
-    extra = {"road_disp": tuple(args.road_disp)} if args.road_disp else {}
-    if args.road_disp and len(args.road_disp) != 2:
-        print(f"error: --road-disp takes two numbers LO,HI, got {len(args.road_disp)}", file=sys.stderr)
         return 2
     scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
                              max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
@@ -176,8 +176,8 @@ def main(argv=None) -> int:
         accumulate(totals, pred, sample, args.max_disp, masks)
         if args.fine_bins:
             signed_errors(fine, pred, sample, masks["noc, away from edges"], args.fine_bins)
-    print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic {args.layout} pairs, seed "
-          f"{args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
+    print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic {args.layout} pairs, "
+          f"seed {args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
     print(table(totals))
     if args.fine_bins:
         print()
