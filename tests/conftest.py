@@ -16,7 +16,7 @@ def _sigchld_handler_restored():
     # torch's DataLoader sets a SIGCHLD handler for its workers the first time a loader with workers
     # starts in a process, and never removes it; in a pytest worker that has also loaded OpenVINO, the
     # next child process to exit (a torchrun, an export subprocess) then crashed the whole worker with
-    # SIGSEGV (the cause was OpenVINO's freed signal stack, see backends.openvino_core; this guard stays
+    # SIGSEGV (the cause was OpenVINO's freed signal stack, see ov_runtime.openvino_core; this guard stays
     # as hygiene). Every test gets the handler back as it found it.
     before = signal.getsignal(signal.SIGCHLD)
     yield

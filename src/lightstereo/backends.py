@@ -32,6 +32,7 @@ import torch
 from torch import nn
 
 from . import hardware
+from .ov_runtime import openvino_core
 
 BACKENDS = ("torch", "torch-compile", "cuda-graphs", "onnxruntime", "openvino")
 BACKEND_PRECISIONS: dict[str, tuple[str, ...]] = {
@@ -45,28 +46,6 @@ BACKEND_PRECISIONS: dict[str, tuple[str, ...]] = {
 # (2: the cost volume gathers its band instead of a pad / slice skew; 3: the upsampling broadcasts its
 # neighbours instead of an Interpolate, and int8 keeps the attention float), so no stale graph is reused.
 CACHE_VERSION = "3"
-
-
-_OPENVINO_CORE = None
-_OPENVINO_CORE_LOCK = threading.Lock()
-
-
-def openvino_core():
-    """The process's one ``openvino.Core``, created on first use and kept until the process ends.
-
-    OpenVINO's CPU plugin points the calling thread's alternate signal stack at memory of its own when a
-    Core first loads it, and a Core that goes away can leave the stack pointing at memory already freed.
-    Every Python signal handler runs on that stack, so the next Ctrl-C, SIGTERM or SIGCHLD (a child process
-    exiting, with torch's DataLoader handler) then killed the process with SIGSEGV. With one Core that is
-    never freed, the plugin and its stack live as long as the process (and the plugin loads once).
-    """
-    global _OPENVINO_CORE
-    with _OPENVINO_CORE_LOCK:
-        if _OPENVINO_CORE is None:
-            import openvino as ov
-
-            _OPENVINO_CORE = ov.Core()
-        return _OPENVINO_CORE
 
 
 class PerformanceWarning(UserWarning):

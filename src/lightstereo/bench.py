@@ -348,7 +348,7 @@ def profile_openvino(backend, left: torch.Tensor, right: torch.Tensor, calls: in
     Returns:
         ``[{"layer_type", "exec_type", "ms" (mean per call), "nodes"}]``, slowest first.
     """
-    from .backends import openvino_core
+    from .ov_runtime import openvino_core
     from .export import openvino_config
 
     if backend.cache_dir is None:

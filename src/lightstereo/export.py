@@ -412,7 +412,7 @@ def run_exported(path: str | os.PathLike, fmt: str, left: torch.Tensor, right: t
         sess = ort.InferenceSession(str(path), opts, providers=["CPUExecutionProvider"])
         return sess.run(["disparity"], {"left": lt, "right": rt})[0]
     if fmt == "openvino":
-        from .backends import openvino_core
+        from .ov_runtime import openvino_core
 
         core = openvino_core()
         ov_model = core.read_model(str(path))

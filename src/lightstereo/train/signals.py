@@ -131,8 +131,8 @@ def restore_sigchld_handler(previous) -> None:
 
     torch's DataLoader installs a SIGCHLD handler for its workers and never removes it; with OpenVINO
     loaded in the same process, the next child process to exit (any subprocess) then crashed the process
-    with SIGSEGV (through OpenVINO's freed alternate signal stack, which :func:`lightstereo.backends.openvino_core`
-    now prevents; a handler left behind is still wrong).
+    with SIGSEGV: through OpenVINO's freed alternate signal stack, which
+    :func:`lightstereo.ov_runtime.openvino_core` now prevents. A handler left behind is still wrong.
     """
     if previous is not None and signal.getsignal(signal.SIGCHLD) is not previous:
         signal.signal(signal.SIGCHLD, previous)
