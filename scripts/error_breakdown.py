@@ -27,7 +27,7 @@ import numpy as np
 
 from lightstereo.metrics import image_sums, metrics_from_sums
 
-EDGE_GRADIENT_PX = 4.0   # |grad gt disparity| above this marks a depth edge
+EDGE_GRADIENT_PX = 1.0   # |grad gt disparity| (px per px) above this marks a depth edge: a step of 2 px
 EDGE_RADIUS = 3          # pixels within this many of an edge count as "near" (7x7 dilation)
 TEXTURE_WINDOW = 9       # box filter over the image gradient magnitude
 LOW_TEXTURE_PERCENTILE = 20
@@ -36,8 +36,9 @@ SLOPE_BINS = (0.0, 0.01, 0.05, 0.2)  # |d gt / dx| in px per px, away from edges
 
 
 def _gradient(x: np.ndarray) -> np.ndarray:
+    """Gradient magnitude per pixel: a ramp of slope g gives g (the 3x3 Sobel's gain of 8 divided out)."""
     x = x.astype(np.float32)
-    return np.hypot(cv2.Sobel(x, cv2.CV_32F, 1, 0), cv2.Sobel(x, cv2.CV_32F, 0, 1))
+    return np.hypot(cv2.Sobel(x, cv2.CV_32F, 1, 0), cv2.Sobel(x, cv2.CV_32F, 0, 1)) / 8.0
 
 
 def region_masks(sample: dict, max_disp: float) -> dict[str, np.ndarray]:

@@ -31,7 +31,6 @@ def test_masks_partition_the_valid_pixels(eb, sample):
 def test_slope_bins_find_a_facade_along_the_road(eb):
     # A driving frame: the road is flat across x (its disparity grows with the row only), the facades
     # along it are slanted in x; both must show up, in different bins.
-    # KITTI's rig: on the wide one, the road's 0.75 px per row already counts as a depth edge here.
     frame = SyntheticStereo(num_samples=1, height=96, width=320, max_disp=64, seed=1, layout="driving",
                             road_disp=(55, 80))[0]
     m = eb.region_masks(frame, 64)
@@ -39,6 +38,21 @@ def test_slope_bins_find_a_facade_along_the_road(eb):
     rows = np.arange(96)[:, None]
     assert flat[rows[:, 0] > 80].mean() > 0.5  # the bottom rows: road
     assert slanted.sum() > 0.02 * frame["valid"].sum()
+
+
+def test_edges_are_depth_steps_not_slanted_planes(eb):
+    # The wide rig's road rises 0.75 px per row: a surface, not an edge. A 3 px step is an edge.
+    h, w = 48, 64
+    ramp = np.repeat((np.arange(h, dtype=np.float32) * 0.75)[:, None], w, 1)
+    step = np.where(np.arange(w)[None, :] < w // 2, 10.0, 13.0).astype(np.float32).repeat(h, 0)
+    for gt, has_edge in ((ramp, False), (step, True)):
+        pair = {"disp": gt, "valid": np.ones((h, w), bool), "occluded": np.zeros((h, w), bool),
+                "left": np.random.default_rng(0).integers(0, 255, (h, w, 3), dtype=np.uint8)}
+        near = eb.region_masks(pair, 64)["noc, near a depth edge"]
+        if has_edge:
+            assert near[:, w // 2 - 4:w // 2 + 4].all() and not near[:, :w // 2 - 5].any()
+        else:
+            assert not near.any()
 
 
 def test_known_errors_come_out_per_region(eb, sample):
