@@ -39,6 +39,9 @@
 #   half-way    candidate 4 is scored on (g) and (e) when it is written. If neither improves on
 #               candidate 1 by at least 1.0 point, the run stops there: the data, not the length, is
 #               what to change next.
+#               (Written when it did: candidate 4, step 300, scored (g) 13.417 and (e) 18.170 against
+#               12.563 and 18.348: (g) got worse, (e) moved by 0.2, so the run was stopped (SIGTERM,
+#               step 324: candidate 2).)
 model:
   name: lightstereo_s
   max_disp: 192
