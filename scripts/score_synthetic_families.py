@@ -64,6 +64,7 @@ SETS = {
                  "--max-samples", "6"], [], "bad3"),
 }
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
+REPO = Path(__file__).resolve().parent.parent  # paths below are the repository's, wherever this runs from
 
 
 def run_eval(args: list[str]) -> dict:
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sets", default=",".join(FIRST_STAGE), help="comma-separated, of " + ", ".join(SETS))
     parser.add_argument("--synthetic-scale", default="1", help="--scale of the synthetic sets (rule: 1)")
     parser.add_argument("--motorcycle-scale", default="auto", help="--scale of Motorcycle (rule: auto)")
-    parser.add_argument("--motorcycle-root", default="data/motorcycle")
+    parser.add_argument("--motorcycle-root", default=str(REPO / "data" / "motorcycle"))
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
     names = [s for s in args.sets.split(",") if s]
@@ -92,8 +93,11 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown set {unknown[0]!r} (known: {', '.join(SETS)})")
     if "motorcycle" in names and not (Path(args.motorcycle_root) / "trainingQ" / "Motorcycle").is_dir():
-        subprocess.run([sys.executable, "scripts/motorcycle_pair.py", args.motorcycle_root], check=True,
-                       capture_output=True)
+        proc = subprocess.run([sys.executable, str(REPO / "scripts" / "motorcycle_pair.py"), args.motorcycle_root],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            raise SystemExit(f"error: could not write the Motorcycle pair into {args.motorcycle_root}: "
+                             f"{(proc.stderr.strip().splitlines() or ['no message'])[-1]}")
     figures: dict[str, float] = {}
     reported: dict[str, float] = {}  # printed and written, not scored
     for name in names:
