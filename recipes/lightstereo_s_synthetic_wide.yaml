@@ -41,7 +41,8 @@
 #               what to change next.
 #               (Written when it did: candidate 4, step 300, scored (g) 13.417 and (e) 18.170 against
 #               12.563 and 18.348: (g) got worse, (e) moved by 0.2, so the run was stopped (SIGTERM,
-#               step 324: candidate 2).)
+#               step 324: candidate 2). Scores: 1 20.997, 2 22.232, 3 21.341, 4 22.013; candidate 1,
+#               the file as it was, stays shipped.)
 model:
   name: lightstereo_s
   max_disp: 192
