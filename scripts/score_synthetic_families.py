@@ -27,6 +27,9 @@ Set of the fourth stage (recipes/lightstereo_s_synthetic_kitti.yaml):
 
 * ``driving_kitti``: whole 375 x 1242 driving frames with KITTI's geometry (bottom row at 55-80 px
   instead of 150-200: the rig of KITTI's calibration), seed 2800025, 6 pairs, D1-all % pooled.
+* ``driving_kitti_24``: the same geometry, seed 2800027, 24 pairs. Six frames are too few to rank
+  files by one point (two of the six above carry most of their errors; six of another seed score
+  half as many), so this larger set is for the rules of later stages. No choice so far used it.
 
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
@@ -58,6 +61,10 @@ SETS = {
                        "--data-option", "road_disp=[55, 80]", "--data-option", "num_samples=6",
                        "--data-option", "height=375", "--data-option", "width=1242", "--data-option", "max_disp=192",
                        "--max-samples", "6"], ["--protocol", "kitti2015"], "d1"),
+    "driving_kitti_24": (["--dataset", "synthetic", "--data-option", "seed=2800027", "--data-option", "layout=driving",
+                          "--data-option", "road_disp=[55, 80]", "--data-option", "num_samples=24",
+                          "--data-option", "height=375", "--data-option", "width=1242", "--data-option", "max_disp=192",
+                          "--max-samples", "24"], ["--protocol", "kitti2015"], "d1"),
     "clutter": (["--dataset", "synthetic", "--data-option", "seed=2800022", "--data-option", "num_samples=6",
                  "--data-option", "height=352", "--data-option", "width=640", "--data-option", "max_disp=192",
                  "--data-option", "num_objects=[40, 90]", "--data-option", "far_background=0.2",
@@ -107,7 +114,7 @@ def main(argv: list[str] | None = None) -> int:
         who_args = ["--weights", args.weights] if args.weights else ["--method", args.method]
         if args.method == "sgbm":
             who_args += ["--max-disp", {"motorcycle": "64", "driving_full": "192", "driving_kitti": "192",
-                                      "clutter": "192"}.get(name, "128")]
+                                      "driving_kitti_24": "192", "clutter": "192"}.get(name, "128")]
         else:
             who_args += ["--scale", args.motorcycle_scale if name == "motorcycle" else args.synthetic_scale]
         result = run_eval([*data, *protocol, *who_args])
