@@ -113,8 +113,9 @@ def main(argv: list[str] | None = None) -> int:
             data = [*data, "--root", args.motorcycle_root]
         who_args = ["--weights", args.weights] if args.weights else ["--method", args.method]
         if args.method == "sgbm":
-            who_args += ["--max-disp", {"motorcycle": "64", "driving_full": "192", "driving_kitti": "192",
-                                      "driving_kitti_24": "192", "clutter": "192"}.get(name, "128")]
+            # SGBM searches the set's own range (its renders' max_disp; Motorcycle's disparities end near 60 px).
+            ranges = [a.split("=", 1)[1] for a in data if a.startswith("max_disp=")]
+            who_args += ["--max-disp", "64" if name == "motorcycle" else ranges[-1]]
         else:
             who_args += ["--scale", args.motorcycle_scale if name == "motorcycle" else args.synthetic_scale]
         result = run_eval([*data, *protocol, *who_args])
