@@ -60,8 +60,10 @@ AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
 AUTO_SCALE_MIN = 1.1
-# Upsampling never makes the pair wider than this many pixels (None: no such cap).
+# Upsampling never makes the pair wider than AUTO_SCALE_MAX_WIDTH pixels, and pairs at least
+# AUTO_SCALE_NO_UPSAMPLE_WIDTH wide are not upsampled (None: no such limit).
 AUTO_SCALE_MAX_WIDTH: int | None = None
+AUTO_SCALE_NO_UPSAMPLE_WIDTH: int | None = None
 # The other way: a pair whose first pass puts the 99th percentile above AUTO_SHRINK_ABOVE x max_disp
 # is shrunk so that it lands at AUTO_SHRINK_TARGET x max_disp, by at most 1 / AUTO_SHRINK_FLOOR. The
 # synthetic weights read the top of their range low (stage 23's file on full-scale driving renders: D1
@@ -614,6 +616,8 @@ class StereoPredictor:
         scale = AUTO_SCALE_MAX if high <= 0 else min(AUTO_SCALE_MAX, AUTO_SCALE_TARGET * self.max_disp / high)
         if AUTO_SCALE_MAX_WIDTH is not None:
             scale = min(scale, AUTO_SCALE_MAX_WIDTH / w)
+        if AUTO_SCALE_NO_UPSAMPLE_WIDTH is not None and w >= AUTO_SCALE_NO_UPSAMPLE_WIDTH:
+            return 1.0
         while scale >= AUTO_SCALE_MIN and self.check_memory_enabled and not self._fits(*scaled_size(h, w, scale)):
             scale *= 0.9
         return float(scale) if scale >= AUTO_SCALE_MIN else 1.0
