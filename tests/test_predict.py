@@ -463,6 +463,18 @@ def test_auto_scale_shrinks_pairs_that_fill_the_range(predictor, monkeypatch, si
         np.testing.assert_allclose(r.disparity, first * w / sw, rtol=1e-5)  # back in input pixels
 
 
+def test_auto_scale_does_not_upsample_pairs_that_are_already_wide(predictor):
+    # KITTI-size frames lost when upsampled: from 1024 px wide on, a pair with small disparities stays
+    # at scale 1 (one pass); narrower ones are still upsampled, and wide ones still shrink.
+    assert predict_mod.AUTO_SCALE_NO_UPSAMPLE_WIDTH == 1024
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    p.check_memory_enabled = False
+    small = 0.2 * MAX_DISP  # wants 2/3 / 0.2 = 3.3x, capped at 2
+    assert p.auto_scale(np.full((40, 1024), small, np.float32)) == 1.0
+    assert p.auto_scale(np.full((40, 1023), small, np.float32)) == pytest.approx(2.0)
+    assert p.auto_scale(np.full((64, 1242), 0.9 * MAX_DISP, np.float32)) == pytest.approx((2 / 3) / 0.9)
+
+
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
     calls = []

@@ -60,10 +60,11 @@ AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
 AUTO_SCALE_MIN = 1.1
-# Upsampling never makes the pair wider than AUTO_SCALE_MAX_WIDTH pixels, and pairs at least
-# AUTO_SCALE_NO_UPSAMPLE_WIDTH wide are not upsampled (None: no such limit).
-AUTO_SCALE_MAX_WIDTH: int | None = None
-AUTO_SCALE_NO_UPSAMPLE_WIDTH: int | None = None
+# Pairs at least this wide are not upsampled (None: no limit). KITTI-size frames (1242 px) lost when
+# upsampled (a 1.6-2x upsampling of 24 held-out KITTI-geometry renders: D1 9.12 %, 7.25 % without);
+# chosen over no limit and a 1600 px cap on the upsampled width by a rule declared before their
+# figures (model_card_lineage.md, "Not upsampling frames that are already wide").
+AUTO_SCALE_NO_UPSAMPLE_WIDTH: int | None = 1024
 # The other way: a pair whose first pass puts the 99th percentile above AUTO_SHRINK_ABOVE x max_disp
 # is shrunk so that it lands at AUTO_SHRINK_TARGET x max_disp, by at most 1 / AUTO_SHRINK_FLOOR. The
 # synthetic weights read the top of their range low (stage 23's file on full-scale driving renders: D1
@@ -598,9 +599,9 @@ class StereoPredictor:
         """The factor ``scale="auto"`` picks for a pair whose unscaled disparity is ``disparity``.
 
         ``AUTO_SCALE_TARGET * max_disp`` over the 99th percentile of the disparity, capped at
-        ``AUTO_SCALE_MAX`` (and at ``AUTO_SCALE_MAX_WIDTH`` over the width, when set) and lowered until
-        the resized pair fits in memory; 1.0 when that comes out
-        below ``AUTO_SCALE_MIN`` (or the map is empty or non-finite). When the percentile is above
+        ``AUTO_SCALE_MAX`` and lowered until the resized pair fits in memory; 1.0 when that comes out
+        below ``AUTO_SCALE_MIN``, when the pair is at least ``AUTO_SCALE_NO_UPSAMPLE_WIDTH`` wide, or
+        when the map is empty or non-finite. When the percentile is above
         ``AUTO_SHRINK_ABOVE * max_disp``, a factor below 1 instead: ``AUTO_SHRINK_TARGET * max_disp``
         over it, not below ``AUTO_SHRINK_FLOOR``.
         """
@@ -614,8 +615,6 @@ class StereoPredictor:
             floor = max(AUTO_SHRINK_FLOOR, MIN_SIDE / min(h, w))  # never below the network's minimum side
             return float(max(floor, AUTO_SHRINK_TARGET * self.max_disp / high)) if floor < 1.0 else 1.0
         scale = AUTO_SCALE_MAX if high <= 0 else min(AUTO_SCALE_MAX, AUTO_SCALE_TARGET * self.max_disp / high)
-        if AUTO_SCALE_MAX_WIDTH is not None:
-            scale = min(scale, AUTO_SCALE_MAX_WIDTH / w)
         if AUTO_SCALE_NO_UPSAMPLE_WIDTH is not None and w >= AUTO_SCALE_NO_UPSAMPLE_WIDTH:
             return 1.0
         while scale >= AUTO_SCALE_MIN and self.check_memory_enabled and not self._fits(*scaled_size(h, w, scale)):
