@@ -614,9 +614,9 @@ class StereoPredictor:
         if high > AUTO_SHRINK_ABOVE * self.max_disp:
             floor = max(AUTO_SHRINK_FLOOR, MIN_SIDE / min(h, w))  # never below the network's minimum side
             return float(max(floor, AUTO_SHRINK_TARGET * self.max_disp / high)) if floor < 1.0 else 1.0
-        scale = AUTO_SCALE_MAX if high <= 0 else min(AUTO_SCALE_MAX, AUTO_SCALE_TARGET * self.max_disp / high)
         if AUTO_SCALE_NO_UPSAMPLE_WIDTH is not None and w >= AUTO_SCALE_NO_UPSAMPLE_WIDTH:
             return 1.0
+        scale = AUTO_SCALE_MAX if high <= 0 else min(AUTO_SCALE_MAX, AUTO_SCALE_TARGET * self.max_disp / high)
         while scale >= AUTO_SCALE_MIN and self.check_memory_enabled and not self._fits(*scaled_size(h, w, scale)):
             scale *= 0.9
         return float(scale) if scale >= AUTO_SCALE_MIN else 1.0
