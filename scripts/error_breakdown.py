@@ -12,6 +12,8 @@ at what the network gets wrong, so it runs on the validation scenes, never on th
     python scripts/error_breakdown.py --fine-bins 0,4,8,16,32,64,96,128   # plus signed errors by bin
     python scripts/error_breakdown.py --layout driving --road-disp 55,80 --seed 2800025 --samples 6 \
         --height 375 --width 1242 --max-disp 192 --fine-bins 0,10,20,40,80   # the driving_kitti set
+    python scripts/error_breakdown.py --seed 2800022 --samples 6 --height 352 --width 640 --max-disp 192 \
+        --data-option "num_objects=[40, 90]" --data-option far_background=0.2   # the clutter set
 
 ``--fine-bins`` adds a second table over the non-occluded pixels away from depth edges, in the given
 bins of true disparity, with the signed error (prediction minus truth): its mean and median show a
@@ -152,8 +154,12 @@ def main(argv=None) -> int:
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
                          "second table with signed errors")
+    ap.add_argument("--data-option", action="append", default=[], metavar="KEY=VALUE",
+                    help="any other SyntheticStereo option, as in `lightstereo eval` (repeatable)")
     args = ap.parse_args(argv)
 
+    from lightstereo.cli import CLIError
+    from lightstereo.commands.evaluate import parse_data_options
     from lightstereo.data.synthetic import SyntheticStereo
     from lightstereo.predict import StereoPredictor
 
@@ -162,12 +168,13 @@ def main(argv=None) -> int:
         return 2
     extra = {"road_disp": tuple(args.road_disp)} if args.road_disp else {}
     try:
+        extra.update(parse_data_options(args.data_option))
+        scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
+                                 max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
         predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale)
-    except (FileNotFoundError, ValueError, KeyError, RuntimeError) as e:
+    except (CLIError, FileNotFoundError, ValueError, KeyError, RuntimeError, TypeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
-                             max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
     totals: dict = {}
     fine: dict = {}
     for i in range(len(scenes)):

@@ -31,6 +31,13 @@ Set of the fourth stage (recipes/lightstereo_s_synthetic_kitti.yaml):
   files by one point (two of the six above carry most of their errors; six of another seed score
   half as many), so this larger set is for the rules of later stages. No choice so far used it.
 
+Larger sets for the rules from stage 29 on (recipes/lightstereo_s_synthetic_rooms.yaml):
+
+* ``room_32``: the room family as ``room``, seed 2800042, 32 pairs, bad-2 %;
+* ``clutter_18``: as ``clutter``, seed 2800043, 18 pairs, bad-3 % (EPE printed);
+* ``room_vga``: the room family at 640 x 480 (a cheap grey-level or colour camera's size), max_disp 128,
+  seed 2800044, 16 pairs, bad-2 %, always at ``--scale auto`` (how a user runs such frames).
+
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
 The Cones pair is deliberately absent: it is a test, never a criterion.
@@ -69,7 +76,19 @@ SETS = {
                  "--data-option", "height=352", "--data-option", "width=640", "--data-option", "max_disp=192",
                  "--data-option", "num_objects=[40, 90]", "--data-option", "far_background=0.2",
                  "--max-samples", "6"], [], "bad3"),
+    "room_32": (["--dataset", "synthetic", "--data-option", "seed=2800042", "--data-option", "layout=room",
+                 "--data-option", "num_samples=32", *SYNTHETIC[:6], "--max-samples", "32"], [], "bad2"),
+    "clutter_18": (["--dataset", "synthetic", "--data-option", "seed=2800043", "--data-option", "num_samples=18",
+                    "--data-option", "height=352", "--data-option", "width=640", "--data-option", "max_disp=192",
+                    "--data-option", "num_objects=[40, 90]", "--data-option", "far_background=0.2",
+                    "--max-samples", "18"], [], "bad3"),
+    "room_vga": (["--dataset", "synthetic", "--data-option", "seed=2800044", "--data-option", "layout=room",
+                  "--data-option", "num_samples=16", "--data-option", "height=480", "--data-option", "width=640",
+                  "--data-option", "max_disp=128", "--max-samples", "16"], [], "bad2"),
 }
+# Sets always run at one scale, whatever --synthetic-scale says: a 640 x 480 camera's frames are run the
+# way a user runs them, at the default scale (``auto`` upsamples most of them up to 2x).
+FIXED_SCALE = {"room_vga": "auto"}
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
 REPO = Path(__file__).resolve().parent.parent  # paths below are the repository's, wherever this runs from
 
@@ -117,13 +136,14 @@ def main(argv: list[str] | None = None) -> int:
             ranges = [a.split("=", 1)[1] for a in data if a.startswith("max_disp=")]
             who_args += ["--max-disp", "64" if name == "motorcycle" else ranges[-1]]
         else:
-            who_args += ["--scale", args.motorcycle_scale if name == "motorcycle" else args.synthetic_scale]
+            scale = args.motorcycle_scale if name == "motorcycle" else FIXED_SCALE.get(name, args.synthetic_scale)
+            who_args += ["--scale", scale]
         result = run_eval([*data, *protocol, *who_args])
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
         figures[name] = float(region[metric])
         extra = ""
-        if name == "clutter":
-            reported["clutter_epe"] = float(region["epe"])
+        if name.startswith("clutter"):
+            reported[f"{name}_epe"] = float(region["epe"])
             extra = f"   (epe {region['epe']:.3f} px)"
         print(f"{name:12s} {metric:5s} {figures[name]:7.3f} %{extra}", flush=True)
     score = sum(figures.values()) / len(figures)

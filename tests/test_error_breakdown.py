@@ -82,6 +82,16 @@ def test_main_runs_and_bad_weights_exit_2(eb, capsys):
     assert err.startswith("error:") and err.count("\n") == 1
 
 
+def test_data_options_reach_the_scenes(eb, capsys):
+    assert eb.main(["--samples", "1", "--height", "64", "--width", "96", "--max-disp", "32",
+                    "--data-option", "num_objects=[2, 3]", "--data-option", "far_background=1.0"]) == 0
+    assert "noc, away from edges" in capsys.readouterr().out
+    for bad in ("no_such_option=1", "num_objects"):
+        assert eb.main(["--samples", "1", "--height", "64", "--width", "96", "--data-option", bad]) == 2
+        err = capsys.readouterr().err
+        assert err.startswith("error:") and err.count("\n") == 1
+
+
 def test_fine_bins_report_the_signed_bias(eb, sample):
     gt = sample["disp"]
     pred = gt + np.where(gt < 25, 2.5, -0.5).astype(np.float32)  # pulled up below 25 px, down above
