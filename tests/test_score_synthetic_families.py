@@ -31,3 +31,33 @@ def test_motorcycle_root_that_cannot_be_written_is_one_line_error_from_any_direc
     lines = done.stderr.strip().splitlines()
     assert done.returncode == 1 and len(lines) == 1, done.stderr
     assert lines[0].startswith("error: could not write the Motorcycle pair into")
+
+
+def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_script, monkeypatch, tmp_path):
+    score = load_script("score_synthetic_families")
+    calls = {}
+
+    def fake_eval(args):
+        name = next(a.split("=", 1)[1] for a in args if a.startswith("seed="))
+        calls[name] = args
+        return {"regions": {"all": {"pooled": {"d1": 1.0, "epe": 1.0}, "per_image_mean": {"bad2": 2.0, "bad3": 3.0,
+                                                                                            "epe": 4.0}}}}
+
+    monkeypatch.setattr(score, "run_eval", fake_eval)
+    out = tmp_path / "fig.json"
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_32,room_vga,clutter_18",
+                       "--synthetic-scale", "1", "--json", str(out)]) == 0
+
+    def opt(args, key):
+        return args[args.index(key) + 1]
+
+    room32, vga, clutter18 = calls["2800042"], calls["2800044"], calls["2800043"]
+    assert opt(room32, "--scale") == "1" and opt(clutter18, "--scale") == "1"
+    assert opt(vga, "--scale") == "auto"  # a camera's frames, as a user runs them
+    assert "height=480" in vga and "width=640" in vga and "layout=room" in vga
+    assert opt(room32, "--max-samples") == "32" and "num_samples=32" in room32 and "height=256" in room32
+    assert opt(clutter18, "--max-samples") == "18" and "num_objects=[40, 90]" in clutter18
+    import json
+    record = json.loads(out.read_text())
+    assert record["figures"] == {"room_32": 2.0, "room_vga": 2.0, "clutter_18": 3.0}
+    assert record["reported"] == {"clutter_18_epe": 4.0}
