@@ -40,6 +40,10 @@
 #   half-way    candidate 4 is scored on (r) and (v) when it is written. If neither improves on
 #               candidate 1 by at least 1.0 point, the run stops there: the data, not the length, is
 #               what to change next.
+#               (Written when it did: candidate 4, step 150, scored (r) 18.558 and (v) 16.073 against
+#               19.554 and 15.495: (r) moved by 0.996 point, short of 1.0, (v) got worse, so the run was
+#               stopped (SIGTERM, step 190: candidate 2). Scores: 1 20.285, 2 20.271, 3 20.076, 4 20.965;
+#               candidate 3, the mean of the shipped file and step 190, is shipped.)
 model:
   name: lightstereo_s
   max_disp: 192
