@@ -38,6 +38,12 @@ Larger sets for the rules from stage 29 on (recipes/lightstereo_s_synthetic_room
 * ``room_vga``: the room family at 640 x 480 (a cheap grey-level or colour camera's size), max_disp 128,
   seed 2800044, 16 pairs, bad-2 %, always at ``--scale auto`` (how a user runs such frames).
 
+Sets of the rule of stage 30 (recipes/lightstereo_s_synthetic_vjitter.yaml), the same frames with the
+right view moved down by 1 px (``right_dy=1.0``: a rig whose rectification is off by a pixel):
+
+* ``room_vga_dy1``: ``room_vga`` so misaligned, at ``--scale auto`` (where it becomes 2 px when upsampled 2x);
+* ``driving_kitti_24_dy1``: ``driving_kitti_24`` so misaligned.
+
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
 The Cones pair is deliberately absent: it is a test, never a criterion.
@@ -86,9 +92,13 @@ SETS = {
                   "--data-option", "num_samples=16", "--data-option", "height=480", "--data-option", "width=640",
                   "--data-option", "max_disp=128", "--max-samples", "16"], [], "bad2"),
 }
+# The same frames with the right view 1 px lower, as a rig whose rectification is off by a pixel.
+SETS["room_vga_dy1"] = ([*SETS["room_vga"][0], "--data-option", "right_dy=1.0"], [], "bad2")
+SETS["driving_kitti_24_dy1"] = ([*SETS["driving_kitti_24"][0], "--data-option", "right_dy=1.0"],
+                                ["--protocol", "kitti2015"], "d1")
 # Sets always run at one scale, whatever --synthetic-scale says: a 640 x 480 camera's frames are run the
 # way a user runs them, at the default scale (``auto`` upsamples most of them up to 2x).
-FIXED_SCALE = {"room_vga": "auto"}
+FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto"}
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
 REPO = Path(__file__).resolve().parent.parent  # paths below are the repository's, wherever this runs from
 

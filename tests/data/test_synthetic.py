@@ -338,3 +338,26 @@ def test_layout_errors():
         SyntheticStereo(2, 48, 80, 32, layout={"room": 0.0})
     with pytest.raises(ValueError, match="family name or a mapping"):
         SyntheticStereo(2, 48, 80, 32, layout=3)
+
+
+@pytest.mark.parametrize("dy", [2.0, -1.0, 0.5])
+def test_right_dy_moves_only_the_right_view(dy):
+    kw = dict(num_samples=2, height=64, width=96, max_disp=32, seed=3)
+    a, b = SyntheticStereo(**kw)[1], SyntheticStereo(**kw, right_dy=dy)[1]
+    for key in ("left", "disp", "occluded", "valid"):
+        assert np.array_equal(a[key], b[key]), key
+    if dy == int(dy):  # a whole-pixel shift moves the rendered rows exactly
+        k = int(abs(dy))
+        top, bottom = (slice(0, -k), slice(k, None)) if dy > 0 else (slice(k, None), slice(0, -k))
+        assert np.array_equal(a["right"][top], b["right"][bottom])
+        assert np.array_equal(a["disp_right"][top], b["disp_right"][bottom])
+    else:  # half a pixel: each row is the mean of two neighbours of the aligned render (to rounding)
+        mid = (a["right"][:-1].astype(np.float32) + a["right"][1:]) / 2
+        assert np.abs(mid[:-1] - b["right"][1:-1]).max() <= 1.0
+    assert not np.array_equal(a["right"], b["right"])
+
+
+def test_right_dy_must_be_a_small_finite_shift():
+    for bad in (float("nan"), 20.0):
+        with pytest.raises(ValueError, match="right_dy"):
+            SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, right_dy=bad)

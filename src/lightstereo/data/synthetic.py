@@ -1105,6 +1105,9 @@ class SyntheticStereo:
         weak_facades: the share of the driving family's buildings painted plain (one colour, faint
             noise: surfaces that only context can resolve); the default 0 renders exactly the driving
             scenes of earlier releases.
+        right_dy: the right view moved down by this many pixels (bilinear; negative: up), as by an
+            imperfect rectification: the left view and its ground truth are unchanged, ``disp_right``
+            moves with the view. The default 0 renders exactly the pairs of earlier releases.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
     ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``
@@ -1114,7 +1117,8 @@ class SyntheticStereo:
     def __init__(self, num_samples: int = 1000, height: int = 320, width: int = 736, max_disp: int = 192,
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
                  far_background: float = 0.0, layout: str | dict[str, float] = "default",
-                 road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0) -> None:
+                 road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0,
+                 right_dy: float = 0.0) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
@@ -1124,6 +1128,8 @@ class SyntheticStereo:
             raise ValueError(f"road_disp must be a range (low, high) with 0 < low <= high, got {road_disp}")
         if not 0.0 <= weak_facades <= 1.0:
             raise ValueError(f"weak_facades must be a probability in [0, 1], got {weak_facades}")
+        if not (math.isfinite(right_dy) and abs(right_dy) < height / 4):
+            raise ValueError(f"right_dy must be a finite shift of less than a quarter of the height, got {right_dy}")
         self.num_samples = num_samples
         self.height = height
         self.width = width
@@ -1137,6 +1143,7 @@ class SyntheticStereo:
         self.layout = layout
         self.road_disp = (float(road_disp[0]), float(road_disp[1]))
         self.weak_facades = float(weak_facades)
+        self.right_dy = float(right_dy)
 
     def __len__(self) -> int:
         return self.num_samples
@@ -1172,6 +1179,13 @@ class SyntheticStereo:
             out["left"], out["right"] = _exposure_and_glare(rng, out["left"], out["right"])
         elif family == "room" and rng.random() < ROOM_GREY_SHARE:
             out["left"], out["right"] = _grey(out["left"]), _grey(out["right"])
+        if self.right_dy:
+            shift = np.array([[1, 0, 0], [0, 1, self.right_dy]], np.float32)
+            size = (self.width, self.height)
+            out["right"] = cv2.warpAffine(out["right"], shift, size, flags=cv2.INTER_LINEAR,
+                                          borderMode=cv2.BORDER_REPLICATE)
+            out["disp_right"] = cv2.warpAffine(out["disp_right"], shift, size, flags=cv2.INTER_NEAREST,
+                                               borderMode=cv2.BORDER_REPLICATE)
         valid = np.isfinite(out["disp"]) & (out["disp"] > 0)
         if self.nonocc:
             valid &= ~out["occluded"]
