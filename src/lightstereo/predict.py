@@ -56,6 +56,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 # AUTO_SCALE_MIN. The target and the cap were chosen among four settings by a rule declared before
 # their figures (docs/model_card_lineage.md, "Inference scale"), on the tuning sets, not on Cones.
 SCALE_RANGE = (0.125, 4.0)
+ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
@@ -301,6 +302,9 @@ class StereoResult:
         disparity_right: float32 ``[H, W]`` right-view disparity when the left-right check ran, else None.
         scale: the factor the pair was resized by for the network (1.0: its own size); the maps above
             are always at the input resolution, in input pixels.
+        row_offset: the pair's measured vertical offset (:class:`lightstereo.rows.RowOffset`) when the
+            predictor checks rows and enough corners tracked, else None.
+        row_shift: the vertical shift applied to the right view before matching (px; 0.0: none).
     """
 
     disparity: np.ndarray
@@ -309,6 +313,8 @@ class StereoResult:
     left: np.ndarray
     disparity_right: np.ndarray | None = None
     scale: float = 1.0
+    row_offset: object | None = None
+    row_shift: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -395,6 +401,10 @@ class StereoPredictor:
             THROUGHPUT hint and a pool of infer requests: the predictor may then be called from
             :attr:`requests` threads at once, each call blocking only its own thread). ``throughput``
             needs the ``openvino`` backend, or ``auto`` where that picks OpenVINO.
+        rows: ``off`` (default), ``check`` (measure each pair's vertical offset,
+            :func:`lightstereo.rows.row_offset`, and report it in the result) or ``fix`` (also move the
+            right view by minus that offset when it exceeds ``lightstereo.rows.FIX_DY``): the network
+            matches along rows, and a pixel of misalignment costs it much of its accuracy.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -411,7 +421,8 @@ class StereoPredictor:
     def __init__(self, model: str | LightStereo = "lightstereo_s", weights: str | os.PathLike | None = None,
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
-                 scale: float | str = "auto", precision: str | None = None, mode: str = "latency") -> None:
+                 scale: float | str = "auto", precision: str | None = None, mode: str = "latency",
+                 rows: str = "off") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -423,6 +434,9 @@ class StereoPredictor:
         if mode not in PREDICTOR_MODES:
             raise ValueError(f"unknown mode {mode!r}; choose from {', '.join(PREDICTOR_MODES)}")
         self.mode = mode
+        if rows not in ROW_MODES:
+            raise ValueError(f"unknown rows mode {rows!r}; choose from {', '.join(ROW_MODES)}")
+        self.rows = rows
         backends_module = None
         if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
             # Other backends (ONNX Runtime, OpenVINO ...) and reduced precision live in lightstereo.backends.
@@ -578,6 +592,14 @@ class StereoPredictor:
         h, w = _check_pair(left_rgb, right_rgb)
         if self.check_memory_enabled:
             self.check_memory(h, w)
+        offset, row_shift = None, 0.0
+        if self.rows != "off":
+            from .rows import FIX_DY, row_offset, shift_rows
+
+            offset = row_offset(left_rgb, right_rgb)
+            if self.rows == "fix" and offset is not None and abs(offset.dy) > FIX_DY:
+                row_shift = -offset.dy
+                right_rgb = shift_rows(right_rgb, row_shift)
         scale = self.scale
         if scale == "auto":
             # The first pass decides; when it keeps scale 1 it is the answer, and only the mirrored pass
@@ -593,7 +615,7 @@ class StereoPredictor:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
         left_u8 = np.rint(left_rgb * 255.0).astype(np.uint8)
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
-                            scale=float(scale))
+                            scale=float(scale), row_offset=offset, row_shift=row_shift)
 
     def auto_scale(self, disparity: np.ndarray) -> float:
         """The factor ``scale="auto"`` picks for a pair whose unscaled disparity is ``disparity``.

@@ -86,6 +86,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ply", action="store_true", help="also write a coloured point cloud (needs calibration)")
     parser.add_argument("--ply-format", choices=("binary", "ascii"), default="binary", help="PLY encoding")
     parser.add_argument("--max-depth", type=float, default=None, help="leave points farther than this out of the PLY")
+    parser.add_argument("--rows", choices=("check", "fix", "off"), default="check",
+                        help="check: measure how far the right view's rows are off the left's (tracked corners) "
+                             "and warn from 0.5 px on; fix: also move the right view back when it is off by more "
+                             "than 0.25 px (a constant offset of an imperfect rectification); off: neither "
+                             "(default: %(default)s)")
     parser.add_argument("--lr-check", action="store_true",
                         help="left-right consistency check: inconsistent pixels become invalid")
     parser.add_argument("--color-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
@@ -364,7 +369,8 @@ def build_predictor(args: argparse.Namespace, lr_check: bool, mode: str = "laten
         warnings.simplefilter("always")
         predictor = StereoPredictor(args.model, weights=args.weights, device=args.device, max_disp=args.max_disp,
                                     backend=args.backend, lr_check=lr_check, scale=args.scale,
-                                    precision=getattr(args, "precision", None), mode=mode)
+                                    precision=getattr(args, "precision", None), mode=mode,
+                                    rows=getattr(args, "rows", "off"))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return predictor
@@ -395,6 +401,8 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
+    from ..rows import WARN_DY
+
     # No mkdir here: the writers create the folder with the first file, so a pair that fails to decode
     # (a truncated file passes the header check) leaves nothing behind.
     lines, times, n_files = [], [], 0
@@ -421,6 +429,12 @@ def run(args: argparse.Namespace) -> int:
             line += f", {info['points']} points"
         if result.scale != 1.0:
             line += f", run at scale {result.scale:.2f}"
+        if result.row_shift:
+            line += f", right view moved {result.row_shift:+.2f} px vertically"
+        elif args.rows == "check" and result.row_offset is not None and abs(result.row_offset.dy) > WARN_DY:
+            tqdm.write(f"warning: {pair.stem}: the right view's rows are {result.row_offset.dy:+.2f} px off the "
+                       f"left's ({result.row_offset.tracks} tracked corners); the network matches along rows: check "
+                       f"the rectification, or run with --rows fix", file=sys.stderr)
         line += f", {times[-1]:.2f} s"
         lines.append(line)
         if len(pairs) >= 2:

@@ -1,0 +1,94 @@
+"""lightstereo.rows: a pair's vertical offset measured from tracked corners, the predictor's rows modes and
+``lightstereo predict --rows``."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+
+from lightstereo.cli import main
+from lightstereo.data.io import write_image
+from lightstereo.data.synthetic import SyntheticStereo
+from lightstereo.predict import StereoPredictor
+from lightstereo.rows import FIX_DY, row_offset, shift_rows
+
+
+def _pair(dy: float, seed: int = 7):
+    return SyntheticStereo(num_samples=1, height=240, width=320, max_disp=48, seed=seed, layout="room",
+                           right_dy=dy)[0]
+
+
+@pytest.mark.parametrize("dy", [0.0, 1.0, -0.6, 2.5])
+def test_row_offset_recovers_a_known_shift(dy):
+    s = _pair(dy)
+    off = row_offset(s["left"], s["right"])
+    assert off is not None and off.tracks >= 30
+    assert abs(off.dy - dy) < 0.1, off
+    # floats in [0, 1] and grey images give the same answer
+    grey = row_offset(s["left"].mean(2).astype(np.uint8), s["right"].mean(2).astype(np.uint8))
+    assert grey is not None and abs(grey.dy - dy) < 0.1
+    assert abs(row_offset(s["left"] / 255.0, s["right"] / 255.0).dy - off.dy) < 1e-3
+
+
+def test_shift_rows_undoes_the_offset():
+    s = _pair(1.5)
+    fixed = shift_rows(s["right"], -1.5)
+    assert fixed.dtype == np.uint8 and fixed.shape == s["right"].shape
+    assert abs(row_offset(s["left"], fixed).dy) < 0.1
+
+
+def test_no_estimate_without_corners_or_with_unrelated_views():
+    flat = np.full((64, 96, 3), 128, np.uint8)
+    assert row_offset(flat, flat) is None
+    rng = np.random.default_rng(0)
+    a, b = (rng.integers(0, 256, (64, 96, 3), dtype=np.uint8) for _ in range(2))
+    assert row_offset(a, b) is None  # nothing tracks both ways between two noise images
+    with pytest.raises(ValueError, match="differ in size"):
+        row_offset(a, b[:32])
+
+
+def _predictor(rows):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return StereoPredictor("lightstereo_s", device="cpu", backend="torch", scale=1, rows=rows)
+
+
+def test_predictor_fix_moves_the_right_view_and_off_does_nothing():
+    s = _pair(1.2)
+    fixed = _predictor("fix")(s["left"], s["right"])
+    assert abs(fixed.row_shift + 1.2) < 0.1 and abs(fixed.row_offset.dy - 1.2) < 0.1
+    checked = _predictor("check")(s["left"], s["right"])
+    assert checked.row_shift == 0.0 and abs(checked.row_offset.dy - 1.2) < 0.1
+    plain = _predictor("off")(s["left"], s["right"])
+    assert plain.row_offset is None and plain.row_shift == 0.0
+    assert np.array_equal(plain.disparity, checked.disparity)  # check measures, never changes the input
+    # The fix helps the network: the corrected pair is closer to the truth than the misaligned one.
+    gt = s["disp"]
+    err = {name: float(np.abs(r.disparity - gt)[gt > 0].mean()) for name, r in (("fix", fixed), ("off", plain))}
+    assert err["fix"] < err["off"], err
+    aligned = _predictor("fix")(*(_pair(0.0)[k] for k in ("left", "right")))
+    assert aligned.row_shift == 0.0 and abs(aligned.row_offset.dy) <= FIX_DY  # nothing to fix: left alone
+    with pytest.raises(ValueError, match="rows mode"):
+        _predictor("auto")
+
+
+def test_cli_warns_on_misaligned_rows_and_fixes_them(tmp_path, capsys):
+    s = _pair(1.5)
+    write_image(tmp_path / "l.png", s["left"])
+    write_image(tmp_path / "r.png", s["right"])
+    base = [str(tmp_path / "l.png"), str(tmp_path / "r.png"), "--device", "cpu", "--backend", "torch", "--scale", "1"]
+    assert main(["predict", *base, "-o", str(tmp_path / "a")]) == 0
+    captured = capsys.readouterr()
+    warning = [line for line in captured.err.splitlines() if "rows are" in line]
+    assert len(warning) == 1 and "+1.5" in warning[0] and "--rows fix" in warning[0]
+    assert main(["predict", *base, "-o", str(tmp_path / "b"), "--rows", "fix"]) == 0
+    captured = capsys.readouterr()
+    assert "rows are" not in captured.err and "right view moved -1.5" in captured.out
+    aligned = _pair(0.0)
+    write_image(tmp_path / "l0.png", aligned["left"])
+    write_image(tmp_path / "r0.png", aligned["right"])
+    assert main(["predict", str(tmp_path / "l0.png"), str(tmp_path / "r0.png"), "--device", "cpu", "--backend",
+                 "torch", "--scale", "1", "-o", str(tmp_path / "c")]) == 0
+    captured = capsys.readouterr()
+    assert "rows are" not in captured.err and "moved" not in captured.out
