@@ -33,6 +33,9 @@
 #               is out unless all are. Cones is used for no choice: measured after it, for reporting.
 #   half-way    candidate 4 is scored on the two misaligned sets when it is written. If neither
 #               improves on candidate 1 by at least 1.0 point, the run stops there.
+#               (Written when it was scored, after the run had passed step 190: candidate 4, step 120,
+#               scored room_vga_dy1 32.351 and driving_kitti_24_dy1 18.289 against 32.807 and 20.166;
+#               the second moved by 1.9 points, so the run went on to step 240.)
 model:
   name: lightstereo_s
   max_disp: 192
