@@ -35,7 +35,9 @@
 #               improves on candidate 1 by at least 1.0 point, the run stops there.
 #               (Written when it was scored, after the run had passed step 190: candidate 4, step 120,
 #               scored room_vga_dy1 32.351 and driving_kitti_24_dy1 18.289 against 32.807 and 20.166;
-#               the second moved by 1.9 points, so the run went on to step 240.)
+#               the second moved by 1.9 points, so the run went on to step 240. Scores: 1 21.679,
+#               2 21.648, 3 21.482, 4 21.924; candidate 3, the mean of the shipped file and step 240, is
+#               shipped.)
 model:
   name: lightstereo_s
   max_disp: 192
