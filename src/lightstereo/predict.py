@@ -23,12 +23,16 @@ import os
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
 from .models.lightstereo import IMAGENET_MEAN, IMAGENET_STD, SIZE_MULTIPLE, LightStereo
 from .padding import pad_to_multiple
+
+if TYPE_CHECKING:
+    from .rows import RowOffset
 
 __all__ = ["StereoPredictor", "StereoResult", "MIN_SIDE", "to_rgb_float", "estimate_peak_memory",
            "available_memory", "lr_consistency", "parse_scale", "scaled_size"]
@@ -313,7 +317,7 @@ class StereoResult:
     left: np.ndarray
     disparity_right: np.ndarray | None = None
     scale: float = 1.0
-    row_offset: object | None = None
+    row_offset: RowOffset | None = None
     row_shift: float = 0.0
 
     @property

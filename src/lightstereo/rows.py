@@ -70,8 +70,10 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     return RowOffset(med, int(dy.size), spread)
 
 
-def shift_rows(img: np.ndarray, dy: float) -> np.ndarray:
-    """``img`` moved down by ``dy`` pixels (negative: up), bilinear, edges repeated; same dtype."""
+def shift_rows(img: np.ndarray, dy: float, nearest: bool = False) -> np.ndarray:
+    """``img`` moved down by ``dy`` pixels (negative: up), bilinear (``nearest``: nearest row, for
+    maps such as disparity), edges repeated; same dtype."""
     h, w = img.shape[:2]
     m = np.array([[1, 0, 0], [0, 1, dy]], np.float32)
-    return cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    flags = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
+    return cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)

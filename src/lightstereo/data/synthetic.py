@@ -1180,12 +1180,10 @@ class SyntheticStereo:
         elif family == "room" and rng.random() < ROOM_GREY_SHARE:
             out["left"], out["right"] = _grey(out["left"]), _grey(out["right"])
         if self.right_dy:
-            shift = np.array([[1, 0, 0], [0, 1, self.right_dy]], np.float32)
-            size = (self.width, self.height)
-            out["right"] = cv2.warpAffine(out["right"], shift, size, flags=cv2.INTER_LINEAR,
-                                          borderMode=cv2.BORDER_REPLICATE)
-            out["disp_right"] = cv2.warpAffine(out["disp_right"], shift, size, flags=cv2.INTER_NEAREST,
-                                               borderMode=cv2.BORDER_REPLICATE)
+            from ..rows import shift_rows
+
+            out["right"] = shift_rows(out["right"], self.right_dy)
+            out["disp_right"] = shift_rows(out["disp_right"], self.right_dy, nearest=True)
         valid = np.isfinite(out["disp"]) & (out["disp"] > 0)
         if self.nonocc:
             valid &= ~out["occluded"]
