@@ -57,8 +57,8 @@ import sys
 import tempfile
 from pathlib import Path
 
-SYNTHETIC = ["--data-option", "height=256", "--data-option", "width=448", "--data-option", "max_disp=128",
-             "--max-samples", "8"]
+SYNTHETIC_SIZE = ["--data-option", "height=256", "--data-option", "width=448", "--data-option", "max_disp=128"]
+SYNTHETIC = [*SYNTHETIC_SIZE, "--max-samples", "8"]
 SETS = {
     # name: (dataset arguments, protocol arguments, metric)
     "default": (["--dataset", "synthetic", "--data-option", "seed=1000003", *SYNTHETIC], [], "bad2"),
@@ -83,7 +83,7 @@ SETS = {
                  "--data-option", "num_objects=[40, 90]", "--data-option", "far_background=0.2",
                  "--max-samples", "6"], [], "bad3"),
     "room_32": (["--dataset", "synthetic", "--data-option", "seed=2800042", "--data-option", "layout=room",
-                 "--data-option", "num_samples=32", *SYNTHETIC[:6], "--max-samples", "32"], [], "bad2"),
+                 "--data-option", "num_samples=32", *SYNTHETIC_SIZE, "--max-samples", "32"], [], "bad2"),
     "clutter_18": (["--dataset", "synthetic", "--data-option", "seed=2800043", "--data-option", "num_samples=18",
                     "--data-option", "height=352", "--data-option", "width=640", "--data-option", "max_disp=192",
                     "--data-option", "num_objects=[40, 90]", "--data-option", "far_background=0.2",

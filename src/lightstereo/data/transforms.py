@@ -444,6 +444,8 @@ class VerticalJitter:
         self.max_shift, self.prob = float(max_shift), prob
 
     def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
+        from ..rows import shift_rows
+
         h, w = _check_pair(sample)
         if rng.random() >= self.prob:
             return sample
@@ -457,8 +459,7 @@ class VerticalJitter:
                                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
                     out[key] = moved.astype(bool)
                 else:
-                    flags = cv2.INTER_LINEAR if key in IMAGE_KEYS else cv2.INTER_NEAREST
-                    out[key] = cv2.warpAffine(value, m, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+                    out[key] = shift_rows(value, dy, nearest=key not in IMAGE_KEYS)
         return out
 
     def __repr__(self) -> str:
