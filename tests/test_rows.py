@@ -2,6 +2,8 @@
 ``lightstereo predict --rows``."""
 from __future__ import annotations
 
+import json
+import re
 import warnings
 
 import numpy as np
@@ -11,7 +13,7 @@ from lightstereo.cli import main
 from lightstereo.data.io import write_image
 from lightstereo.data.synthetic import SyntheticStereo
 from lightstereo.predict import StereoPredictor
-from lightstereo.rows import FIX_DY, row_offset, shift_rows
+from lightstereo.rows import FIX_DY, RowOffset, row_correction, row_offset, shift_rows
 
 
 def _pair(dy: float, seed: int = 7):
@@ -29,6 +31,29 @@ def test_row_offset_recovers_a_known_shift(dy):
     grey = row_offset(s["left"].mean(2).astype(np.uint8), s["right"].mean(2).astype(np.uint8))
     assert grey is not None and abs(grey.dy - dy) < 0.1
     assert abs(row_offset(s["left"] / 255.0, s["right"] / 255.0).dy - off.dy) < 1e-3
+    # 16-bit frames (machine-vision cameras) are read on their own scale, not clipped to white
+    wide = row_offset(s["left"].astype(np.uint16) * 257, s["right"].astype(np.uint16) * 257)
+    assert wide is not None and abs(wide.dy - off.dy) < 1e-3
+
+
+def test_row_offset_on_a_plain_room_with_camera_noise():
+    # A room with plain walls and independent sensor noise in each view. Corners above 1 % of the
+    # strongest one's response (the first version's threshold) give under 30 tracks here: no estimate.
+    # The weak ones still give the offset.
+    s = SyntheticStereo(num_samples=1, height=240, width=320, max_disp=48, seed=16, layout="room",
+                        right_dy=1.0)[0]
+    rng = np.random.default_rng(0)
+    noisy = [np.clip(s[k] + rng.normal(0, 2.0, s[k].shape), 0, 255).astype(np.uint8) for k in ("left", "right")]
+    off = row_offset(*noisy)
+    assert off is not None and abs(off.dy - 1.0) < 0.1 and off.stderr < 0.1, off
+    assert abs(row_correction(off) + off.dy) < 1e-9
+
+
+def test_row_correction_leaves_small_or_uncertain_offsets_alone():
+    assert row_correction(None) == 0.0
+    assert row_correction(RowOffset(FIX_DY / 2, 500, 0.05, 0.003)) == 0.0      # small
+    assert row_correction(RowOffset(0.6, 40, 0.9, 0.25)) == 0.0               # within 3 standard errors of 0
+    assert row_correction(RowOffset(-0.6, 400, 0.1, 0.01)) == 0.6
 
 
 def test_shift_rows_undoes_the_offset():
@@ -81,10 +106,12 @@ def test_cli_warns_on_misaligned_rows_and_fixes_them(tmp_path, capsys):
     assert main(["predict", *base, "-o", str(tmp_path / "a")]) == 0
     captured = capsys.readouterr()
     warning = [line for line in captured.err.splitlines() if "rows are" in line]
-    assert len(warning) == 1 and "+1.5" in warning[0] and "--rows fix" in warning[0]
+    assert len(warning) == 1 and "--rows fix" in warning[0]
+    assert abs(float(re.search(r"rows are ([-+.\d]+) px off", warning[0]).group(1)) - 1.5) < 0.1, warning
     assert main(["predict", *base, "-o", str(tmp_path / "b"), "--rows", "fix"]) == 0
     captured = capsys.readouterr()
-    assert "rows are" not in captured.err and "right view moved -1.5" in captured.out
+    moved = re.search(r"right view moved ([-+.\d]+)", captured.out)
+    assert "rows are" not in captured.err and moved and abs(float(moved.group(1)) + 1.5) < 0.1, captured.out
     aligned = _pair(0.0)
     write_image(tmp_path / "l0.png", aligned["left"])
     write_image(tmp_path / "r0.png", aligned["right"])
@@ -92,3 +119,21 @@ def test_cli_warns_on_misaligned_rows_and_fixes_them(tmp_path, capsys):
                  "torch", "--scale", "1", "-o", str(tmp_path / "c")]) == 0
     captured = capsys.readouterr()
     assert "rows are" not in captured.err and "moved" not in captured.out
+
+
+def test_eval_rows_fix_scores_the_corrected_pair(tmp_path, capsys):
+    base = ["eval", "--dataset", "synthetic", "--data-option", "num_samples=2", "--data-option", "height=240",
+            "--data-option", "width=320", "--data-option", "max_disp=48", "--data-option", "layout=room",
+            "--data-option", "seed=7", "--data-option", "right_dy=1.5", "--device", "cpu", "--no-progress"]
+    epe = {}
+    for rows in ("off", "fix"):
+        out = tmp_path / f"{rows}.json"
+        assert main([*base, "--rows", rows, "--json", str(out)]) == 0
+        doc = json.loads(out.read_text())
+        epe[rows] = doc["regions"]["all"]["per_image_mean"]["epe"]
+        assert ("rows fixed" in doc["method"]) == (rows == "fix")
+    assert epe["fix"] < 0.8 * epe["off"], epe
+    capsys.readouterr()
+    assert main([*base, "--method", "sgbm", "--rows", "fix"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--rows applies to the network" in err[0]

@@ -141,7 +141,7 @@ def sgbm_predict_fn(max_disp: int = 192, **overrides) -> PredictFn:
 
 
 def model_predict_fn(model: str | None = None, weights: str | None = None, device: str = "auto",
-                     max_disp: int | None = None, scale: float | str = 1.0) -> PredictFn:
+                     max_disp: int | None = None, scale: float | str = 1.0, rows: str = "off") -> PredictFn:
     """A LightStereo network as a method, through :class:`lightstereo.predict.StereoPredictor`.
 
     The predictor pads each pair to a multiple of 32 (top and right, as the authors do) and crops the
@@ -156,6 +156,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         max_disp: disparity range, pixels (default: the checkpoint's, or 192).
         scale: the predictor's inference scale (1.0, the benchmarks' protocol, or a factor, or
             ``"auto"``; see :class:`lightstereo.predict.StereoPredictor`).
+        rows: the predictor's rows mode (``off``, the benchmarks' protocol: their pairs are rectified;
+            ``fix`` moves a misaligned right view back first; see :mod:`lightstereo.rows`).
 
     Returns:
         ``predict_fn`` with a ``label`` attribute naming the network and weights.
@@ -172,10 +174,10 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         if max_disp is not None and max_disp != net.config.max_disp:
             raise ValueError(f"{weights} was trained with max_disp {net.config.max_disp}, not {max_disp}: "
                              f"leave --max-disp out")
-        predictor = StereoPredictor(net, device=device, scale=scale)
+        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows)
     else:
         predictor = StereoPredictor(model=model or "lightstereo_s", weights=weights, device=device,
-                                    max_disp=192 if max_disp is None else max_disp, scale=scale)
+                                    max_disp=192 if max_disp is None else max_disp, scale=scale, rows=rows)
 
     def predict(left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return np.asarray(predictor(left, right).disparity, dtype=np.float32)
@@ -184,6 +186,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
                                               if predictor.untrained else f" ({predictor.weights})")
     if predictor.scale != 1.0:
         predict.label += f", scale {predictor.scale}"
+    if rows == "fix":
+        predict.label += ", rows fixed"
     return predict
 
 

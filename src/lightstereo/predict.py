@@ -407,8 +407,9 @@ class StereoPredictor:
             needs the ``openvino`` backend, or ``auto`` where that picks OpenVINO.
         rows: ``off`` (default), ``check`` (measure each pair's vertical offset,
             :func:`lightstereo.rows.row_offset`, and report it in the result) or ``fix`` (also move the
-            right view by minus that offset when it exceeds ``lightstereo.rows.FIX_DY``): the network
-            matches along rows, and a pixel of misalignment costs it much of its accuracy.
+            right view back by :func:`lightstereo.rows.row_correction`: offsets over
+            ``lightstereo.rows.FIX_DY`` that are clear of the estimate's noise): the network matches
+            along rows, and a pixel of misalignment costs it much of its accuracy.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -598,12 +599,13 @@ class StereoPredictor:
             self.check_memory(h, w)
         offset, row_shift = None, 0.0
         if self.rows != "off":
-            from .rows import FIX_DY, row_offset, shift_rows
+            from .rows import row_correction, row_offset, shift_rows
 
             offset = row_offset(left_rgb, right_rgb)
-            if self.rows == "fix" and offset is not None and abs(offset.dy) > FIX_DY:
-                row_shift = -offset.dy
-                right_rgb = shift_rows(right_rgb, row_shift)
+            if self.rows == "fix":
+                row_shift = row_correction(offset)
+                if row_shift:
+                    right_rgb = shift_rows(right_rgb, row_shift)
         scale = self.scale
         if scale == "auto":
             # The first pass decides; when it keeps scale 1 it is the answer, and only the mirrored pass

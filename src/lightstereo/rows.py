@@ -1,16 +1,17 @@
 """How well a rectified pair's rows line up: the vertical offset between the views, from tracked corners.
 
 A stereo network matches along rows. Off by a pixel, the shipped weights lose much of their accuracy
-(see the model card: D1 6.4 -> 20.2 % on KITTI-geometry renders), and ``auto`` upsampling doubles
+(see the model card: D1 6.2 -> 18.8 % on KITTI-geometry renders), and ``auto`` upsampling doubles
 what the network sees. Rigs calibrated by hand, or cheap cameras whose calibration has drifted, are
 often off by that much, mostly as a constant offset. :func:`row_offset` measures it without any
 network: corners of the left view tracked into the right one (pyramidal Lucas-Kanade, checked back
-to where they started), the median of their vertical displacement. :func:`shift_rows` moves the
-right view by a sub-pixel amount, the correction ``lightstereo predict --rows fix`` applies.
+to where they started), the median of their vertical displacement. Weak corners are kept (a plain
+room has few strong ones); the check back and the median reject the tracks that slip.
+:func:`row_correction` is the shift ``lightstereo predict --rows fix`` applies, and :func:`shift_rows`
+applies it.
 
     off = row_offset(left, right)          # None when too few corners track
-    if off is not None and abs(off.dy) > 0.5:
-        right = shift_rows(right, -off.dy)
+    right = shift_rows(right, row_correction(off))
 """
 from __future__ import annotations
 
@@ -21,9 +22,11 @@ import numpy as np
 
 MIN_TRACKS = 30          # fewer tracked corners than this: no estimate
 MAX_DY = 8.0             # a track further off vertically is a wrong one, not a rectification error
-MAX_SPREAD = 0.75        # px: tracks that disagree more than this (median absolute deviation) are no estimate
+MAX_SPREAD = 1.0         # px: tracks that disagree more than this (median absolute deviation) are no estimate
 WARN_DY = 0.5            # px: `predict --rows check` warns from here on
-FIX_DY = 0.25            # px: `predict --rows fix` leaves smaller offsets alone
+FIX_DY = 0.25            # px: `predict --rows fix` leaves smaller offsets alone ...
+FIX_SIGMAS = 3.0         # ... and those within this many standard errors of 0
+CORNER_QUALITY = 0.001   # of the strongest corner's response: plain rooms have few strong corners
 
 
 @dataclass(frozen=True)
@@ -31,10 +34,13 @@ class RowOffset:
     dy: float        # right-view row minus left-view row of the same point, px (median over tracks)
     tracks: int      # corners that tracked both ways
     spread: float    # median absolute deviation of the tracks' offsets, px
+    stderr: float = 0.0  # standard error of ``dy``, px (from ``spread`` and ``tracks``)
 
 
 def _grey8(img: np.ndarray) -> np.ndarray:
     img = np.asarray(img)
+    if img.dtype == np.uint16:
+        img = (img.astype(np.float32) * (255.0 / 65535.0))
     if img.dtype != np.uint8:
         img = np.clip(np.rint(img.astype(np.float32) * (255.0 if img.max() <= 1.0 else 1.0)), 0, 255).astype(np.uint8)
     if img.ndim == 3:
@@ -43,7 +49,8 @@ def _grey8(img: np.ndarray) -> np.ndarray:
 
 
 def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> RowOffset | None:
-    """The vertical offset of ``right`` against ``left`` (arrays, RGB or grey, uint8 or float in [0, 1]).
+    """The vertical offset of ``right`` against ``left`` (arrays, RGB or grey; uint8, uint16, or float in
+    [0, 1] or [0, 255]).
 
     Returns None when fewer than ``MIN_TRACKS`` corners track there and back, or when they disagree
     by more than ``MAX_SPREAD`` px (a pair that is not rectified at all, or too plain to tell).
@@ -51,7 +58,7 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     gl, gr = _grey8(left), _grey8(right)
     if gl.shape != gr.shape:
         raise ValueError(f"left and right differ in size: {gl.shape[1]}x{gl.shape[0]} and {gr.shape[1]}x{gr.shape[0]}")
-    pts = cv2.goodFeaturesToTrack(gl, max_corners, 0.01, 7, blockSize=7)
+    pts = cv2.goodFeaturesToTrack(gl, max_corners, CORNER_QUALITY, 5, blockSize=5)
     if pts is None or len(pts) < MIN_TRACKS:
         return None
     lk = dict(winSize=(21, 21), maxLevel=5, criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
@@ -67,7 +74,17 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     spread = float(np.median(np.abs(dy - med)))
     if spread > MAX_SPREAD:
         return None
-    return RowOffset(med, int(dy.size), spread)
+    # The median's standard error: 1.4826 MAD estimates sigma; the median is 1.25x noisier than a mean.
+    stderr = 1.25 * 1.4826 * spread / np.sqrt(dy.size)
+    return RowOffset(med, int(dy.size), spread, float(stderr))
+
+
+def row_correction(offset: RowOffset | None) -> float:
+    """The vertical shift that undoes ``offset`` (for :func:`shift_rows`), or 0.0 when there is no
+    estimate, or it is under ``FIX_DY``, or it is within ``FIX_SIGMAS`` standard errors of zero."""
+    if offset is None or abs(offset.dy) <= FIX_DY or abs(offset.dy) <= FIX_SIGMAS * offset.stderr:
+        return 0.0
+    return -offset.dy
 
 
 def shift_rows(img: np.ndarray, dy: float, nearest: bool = False) -> np.ndarray:

@@ -40,6 +40,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", default="1", metavar="FACTOR|auto",
                         help="resize each pair by FACTOR for the network, or 'auto' (see lightstereo predict "
                              "--help); default 1, the benchmarks' protocol")
+    parser.add_argument("--rows", choices=("off", "fix"), default="off",
+                        help="off (default: the benchmarks' pairs are rectified), or fix: measure each pair's "
+                             "vertical offset and move the right view back first, as predict --rows fix")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")
@@ -91,6 +94,8 @@ def _check_args(args: argparse.Namespace) -> None:
         raise CLIError(f"--scale: {exc}") from None
     if args.method is not None and scale != 1.0:
         raise CLIError("--scale applies to the network; --method runs another method at the pair's own size")
+    if args.method is not None and args.rows != "off":
+        raise CLIError("--rows applies to the network; --method runs another method on the pair as given")
     if args.max_disp is not None and args.max_disp < 1:
         raise CLIError(f"--max-disp must be positive, got {args.max_disp}")
     if args.report_images < 0:
@@ -145,7 +150,8 @@ def run(args: argparse.Namespace) -> int:
             device = args.device
             if use_cuda and dist_info.world_size > 1:
                 device = f"cuda:{dist_info.local_rank}"
-            predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp, scale=args.scale)
+            predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp, scale=args.scale,
+                                          rows=args.rows)
             method = predict_fn.label
 
         on_sample = _make_on_sample(args)
