@@ -98,20 +98,24 @@ def test_predictor_fix_moves_the_right_view_and_off_does_nothing():
         _predictor("auto")
 
 
-def test_cli_warns_on_misaligned_rows_and_fixes_them(tmp_path, capsys):
+def test_cli_fixes_misaligned_rows_by_default_and_check_warns(tmp_path, capsys):
     s = _pair(1.5)
     write_image(tmp_path / "l.png", s["left"])
     write_image(tmp_path / "r.png", s["right"])
     base = [str(tmp_path / "l.png"), str(tmp_path / "r.png"), "--device", "cpu", "--backend", "torch", "--scale", "1"]
-    assert main(["predict", *base, "-o", str(tmp_path / "a")]) == 0
+    assert main(["predict", *base, "-o", str(tmp_path / "a"), "--rows", "check"]) == 0
     captured = capsys.readouterr()
     warning = [line for line in captured.err.splitlines() if "rows are" in line]
     assert len(warning) == 1 and "--rows fix" in warning[0]
     assert abs(float(re.search(r"rows are ([-+.\d]+) px off", warning[0]).group(1)) - 1.5) < 0.1, warning
-    assert main(["predict", *base, "-o", str(tmp_path / "b"), "--rows", "fix"]) == 0
+    for extra in ([], ["--rows", "fix"]):  # fix is the default
+        assert main(["predict", *base, "-o", str(tmp_path / "b"), *extra]) == 0
+        captured = capsys.readouterr()
+        moved = re.search(r"right view moved ([-+.\d]+)", captured.out)
+        assert "rows are" not in captured.err and moved and abs(float(moved.group(1)) + 1.5) < 0.1, captured.out
+    assert main(["predict", *base, "-o", str(tmp_path / "d"), "--rows", "off"]) == 0
     captured = capsys.readouterr()
-    moved = re.search(r"right view moved ([-+.\d]+)", captured.out)
-    assert "rows are" not in captured.err and moved and abs(float(moved.group(1)) + 1.5) < 0.1, captured.out
+    assert "rows are" not in captured.err and "moved" not in captured.out
     aligned = _pair(0.0)
     write_image(tmp_path / "l0.png", aligned["left"])
     write_image(tmp_path / "r0.png", aligned["right"])

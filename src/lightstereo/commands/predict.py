@@ -86,11 +86,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--ply", action="store_true", help="also write a coloured point cloud (needs calibration)")
     parser.add_argument("--ply-format", choices=("binary", "ascii"), default="binary", help="PLY encoding")
     parser.add_argument("--max-depth", type=float, default=None, help="leave points farther than this out of the PLY")
-    parser.add_argument("--rows", choices=("check", "fix", "off"), default="check",
-                        help="check: measure how far the right view's rows are off the left's (tracked corners) "
-                             "and warn from 0.5 px on; fix: also move the right view back when it is off by more "
-                             "than 0.25 px (a constant offset of an imperfect rectification); off: neither "
-                             "(default: %(default)s)")
+    parser.add_argument("--rows", choices=("fix", "check", "off"), default="fix",
+                        help="fix: measure how far the right view's rows are off the left's (tracked corners) and "
+                             "move it back when the offset is over 0.25 px and clear of the estimate's noise (a "
+                             "constant offset of an imperfect rectification); check: measure and warn from 0.5 px "
+                             "on, move nothing; off: neither (default: %(default)s)")
     parser.add_argument("--lr-check", action="store_true",
                         help="left-right consistency check: inconsistent pixels become invalid")
     parser.add_argument("--color-range", type=float, nargs=2, default=None, metavar=("MIN", "MAX"),
