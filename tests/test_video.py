@@ -3,6 +3,7 @@ early, the stages overlap, and bad input is refused with one line."""
 from __future__ import annotations
 
 import importlib.util
+import re
 import threading
 import time
 import warnings
@@ -547,3 +548,33 @@ def test_save_frames_removes_an_earlier_runs_extra_frames(tmp_path, capsys):
     capsys.readouterr()
     assert sorted(p.name for p in (out / "frames").iterdir()) == sorted(
         ["000000_disp.png", "000001_disp.png", "000009_disp.png.bak", "12_disp.png", "notes.txt"])
+
+
+def test_rows_fix_measures_the_rig_once_and_moves_every_frame(tmp_path, capsys):
+    """Right views 1.5 px lower in every frame: --rows fix (the default) measures it on the first frame,
+    moves every right frame back, and the disparities come closer to the truth than with --rows off."""
+    ds = SyntheticStereo(num_samples=2, height=240, width=320, max_disp=48, seed=7, layout="room", right_dy=1.5)
+    samples = [ds[i] for i in range(2)]
+    for i, s in enumerate(samples):
+        write_image(tmp_path / "cam" / f"left_{i:03d}.png", s["left"])
+        write_image(tmp_path / "cam" / f"right_{i:03d}.png", s["right"])
+    src = [str(tmp_path / "cam" / "left_*.png"), str(tmp_path / "cam" / "right_*.png")]
+    err = {}
+    for rows in ("fix", "off", "check"):
+        out = tmp_path / rows
+        assert main(["video", *src, "-o", str(out), "--save-frames", "--device", "cpu", "--backend", "torch",
+                     "--rows", rows]) == 0
+        text = capsys.readouterr().out
+        line = [ln for ln in text.splitlines() if ln.startswith("rows:")]
+        if rows == "off":
+            assert not line
+        else:
+            m = re.search(r"right view is ([-+.\d]+) px off \(frame 0", line[0])
+            assert m and abs(float(m.group(1)) - 1.5) < 0.1, line
+            moved = re.search(r"every frame's right view moved ([-+.\d]+) px", line[0])
+            assert (moved is not None) == (rows == "fix"), line
+            assert moved is None or abs(float(moved.group(1)) + float(m.group(1))) < 1e-9, line
+        if rows != "check":
+            err[rows] = np.mean([np.abs(read_kitti_disparity(out / "frames" / f"{i:06d}_disp.png")[0] - s["disp"])
+                                 [s["valid"] & ~s["occluded"]].mean() for i, s in enumerate(samples)])
+    assert err["fix"] < 0.8 * err["off"], err

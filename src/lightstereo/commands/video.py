@@ -21,6 +21,11 @@ per frame in flight): more frames per second on several cores, each frame a litt
 default for video files and image sequences on the openvino backend (auto picks it on the CPU); live
 cameras default to latency, where each frame should be shown as soon as possible; other backends run
 one frame at a time (latency only). Both modes give the same disparities.
+
+--rows fix (the default) measures how far the right view's rows are off the left's, as predict does, on
+the first frame that gives an estimate (at most the first 10), and moves every later right frame back
+by it: a rig's offset is its own, and one measurement keeps the frames consistent. check only reports
+it; off skips it.
 """
 from __future__ import annotations
 
@@ -60,6 +65,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="throughput: several frames in flight (OpenVINO only), latency: one at a time "
                              "(default: throughput for files and image sequences on the openvino backend, "
                              "auto included where it picks OpenVINO; latency for camera:N and other backends)")
+    parser.add_argument("--rows", choices=("fix", "check", "off"), default="fix",
+                        help="fix: measure the right view's vertical offset on the first frames and move every "
+                             "frame back by it when it is over 0.25 px and clear of the estimate's noise; check: "
+                             "measure and report only; off: neither (default: %(default)s)")
     add_model_arguments(parser)
     # One factor for every frame keeps one input shape: compiled backends (OpenVINO, ONNX Runtime) build
     # once, and the colours do not jump with a per-frame factor. auto still works, frame by frame as in predict.
@@ -83,8 +92,47 @@ def _check_size(left: np.ndarray, right: np.ndarray, expected_size) -> None:
         raise ValueError(f"frames too small: {w}x{h}, each side must be at least {MIN_SIDE} px")
 
 
-def _frames(first, rest, rectifier, max_frames, expected_size):
-    """The pairs the network sees: raw frames checked, then rectified; runs in the pipeline's reader thread."""
+ROW_FRAMES = 10  # --rows: frames tried for an estimate of the vertical offset before giving up
+
+
+class RowFixer:
+    """The rig's vertical offset, measured once (:func:`lightstereo.rows.row_offset` on the first frame
+    that gives one, of at most ``ROW_FRAMES``), and with ``fix`` every later right frame moved back by it."""
+
+    def __init__(self, mode: str) -> None:
+        self.mode = mode
+        self.offset = None       # RowOffset once measured
+        self.frame = None        # index of the frame it was measured on
+        self.shift = 0.0         # what shift_rows applies to each right frame
+        self.tried = 0
+
+    def __call__(self, index: int, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+        from ..rows import row_correction, row_offset, shift_rows
+
+        if self.mode != "off" and self.offset is None and self.tried < ROW_FRAMES:
+            self.tried += 1
+            self.offset = row_offset(left, right)
+            if self.offset is not None:
+                self.frame = index
+                if self.mode == "fix":
+                    self.shift = row_correction(self.offset)
+        return shift_rows(right, self.shift) if self.shift else right
+
+    def summary(self) -> str | None:
+        """One line on what was measured and done, or None with ``off``."""
+        if self.mode == "off":
+            return None
+        if self.offset is None:
+            return f"rows: no estimate of the vertical offset in the first {self.tried} frame(s) (too few corners)"
+        line = f"rows: the right view is {self.offset.dy:+.2f} px off (frame {self.frame}, {self.offset.tracks} corners)"
+        if self.shift:
+            return line + f"; every frame's right view moved {self.shift:+.2f} px vertically"
+        return line + ("; left alone" if self.mode == "fix" else "")
+
+
+def _frames(first, rest, rectifier, max_frames, expected_size, rows: RowFixer | None = None):
+    """The pairs the network sees: raw frames checked, then rectified, then (``rows``) moved back into
+    line; runs in the pipeline's reader thread."""
     pairs = itertools.chain([first], rest)
     for i, (left, right) in enumerate(pairs):
         if max_frames is not None and i >= max_frames:
@@ -92,6 +140,8 @@ def _frames(first, rest, rectifier, max_frames, expected_size):
         _check_size(left, right, expected_size)
         if rectifier is not None:
             left, right = rectifier(left, right)
+        if rows is not None:
+            right = rows(i, left, right)
         yield left, right
 
 
@@ -206,13 +256,14 @@ def run(args: argparse.Namespace) -> int:
         bar = tqdm(total=None if stream.live else total, desc="video", unit="frame", file=sys.stderr,
                    disable=total is not None and total < 2)
         written_indices: set[int] = set()
+        rows = RowFixer(args.rows)
 
         def on_written(index: int) -> None:
             written_indices.add(index)
             bar.update(1)
 
         try:
-            stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size),
+            stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size, rows),
                                  lambda pair: predictor(*pair), writer.write, queue_size=max(2, requests),
                                  requests=requests, live=stream.live, on_written=on_written)
         finally:
@@ -242,6 +293,8 @@ def run(args: argparse.Namespace) -> int:
     if stats.dropped:
         line += f", {stats.dropped} frames dropped while the network was busy"
     print(line)
+    if rows.summary() is not None:
+        print(rows.summary())
     print(f"outputs in {out_dir}: disparity.mp4 ({written} frames, {fps:g} fps, colour scale "
           f"{writer.color_range[0]:.2f}..{writer.color_range[1]:.2f} px)" + (", frames/" if args.save_frames else ""))
     return 0
