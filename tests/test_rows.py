@@ -12,6 +12,7 @@ import pytest
 from lightstereo.cli import main
 from lightstereo.data.io import write_image
 from lightstereo.data.synthetic import SyntheticStereo
+from lightstereo import rows
 from lightstereo.predict import StereoPredictor
 from lightstereo.rows import FIX_DY, RowOffset, row_correction, row_offset, shift_rows
 
@@ -47,6 +48,23 @@ def test_row_offset_on_a_plain_room_with_camera_noise():
     off = row_offset(*noisy)
     assert off is not None and abs(off.dy - 1.0) < 0.1 and off.stderr < 0.1, off
     assert abs(row_correction(off) + off.dy) < 1e-9
+
+
+def test_row_offset_when_the_views_differ_in_exposure():
+    # The right camera darker (gain 0.7, as two auto-exposures can differ): tracked as it is, few corners
+    # of this room get through the back check; brought to the left's brightness first, they do.
+    s = _pair(1.0)
+    dark = np.clip(s["right"] * 0.7, 0, 255).astype(np.uint8)
+    off = row_offset(s["left"], dark)
+    assert off is not None and abs(off.dy - 1.0) < 0.1, off
+    assert off.tracks > 2 * len(rows._tracked_dy(rows._grey8(s["left"]), rows._grey8(dark),
+                                                  _corners(s["left"]))), off
+
+
+def _corners(img):
+    import cv2
+
+    return cv2.goodFeaturesToTrack(rows._grey8(img), 800, rows.CORNER_QUALITY, 5, blockSize=5)
 
 
 def test_row_correction_leaves_small_or_uncertain_offsets_alone():

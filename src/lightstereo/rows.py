@@ -48,9 +48,33 @@ def _grey8(img: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(img)
 
 
+def _exposure_matched(grey: np.ndarray, to: np.ndarray) -> np.ndarray:
+    """``grey`` (uint8) brought to the median and 5th-95th percentile range of ``to``."""
+    p5, p50, p95 = np.percentile(grey, (5, 50, 95))
+    q5, q50, q95 = np.percentile(to, (5, 50, 95))
+    gain = (q95 - q5) / max(p95 - p5, 1.0)
+    return np.clip(np.rint((grey.astype(np.float32) - p50) * gain + q50), 0, 255).astype(np.uint8)
+
+
+def _tracked_dy(gl: np.ndarray, gr: np.ndarray, pts: np.ndarray) -> np.ndarray:
+    """The vertical displacement of the corners ``pts`` of ``gl`` that track into ``gr`` and back."""
+    lk = dict(winSize=(21, 21), maxLevel=5, criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
+    fwd, st1, _ = cv2.calcOpticalFlowPyrLK(gl, gr, pts, None, **lk)
+    back, st2, _ = cv2.calcOpticalFlowPyrLK(gr, gl, fwd, None, **lk)
+    moved = (fwd - pts)[:, 0]
+    ok = ((st1[:, 0] == 1) & (st2[:, 0] == 1) & (np.linalg.norm((back - pts)[:, 0], axis=1) < 0.5)
+          & (np.abs(moved[:, 1]) < MAX_DY) & (moved[:, 0] <= 1.0))  # a match lies left of its point, or on it
+    return moved[ok, 1]
+
+
 def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> RowOffset | None:
     """The vertical offset of ``right`` against ``left`` (arrays, RGB or grey; uint8, uint16, or float in
     [0, 1] or [0, 255]).
+
+    The views of a real rig often differ in exposure, and Lucas-Kanade assumes the same brightness in
+    both: the corners are tracked into the right view as it is and into the right view brought to
+    the left's brightness and contrast, and the run where more of them track both ways is used
+    (views that differ only in content keep theirs: requantising costs plain walls their faint texture).
 
     Returns None when fewer than ``MIN_TRACKS`` corners track there and back, or when they disagree
     by more than ``MAX_SPREAD`` px (a pair that is not rectified at all, or too plain to tell).
@@ -61,13 +85,7 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     pts = cv2.goodFeaturesToTrack(gl, max_corners, CORNER_QUALITY, 5, blockSize=5)
     if pts is None or len(pts) < MIN_TRACKS:
         return None
-    lk = dict(winSize=(21, 21), maxLevel=5, criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
-    fwd, st1, _ = cv2.calcOpticalFlowPyrLK(gl, gr, pts, None, **lk)
-    back, st2, _ = cv2.calcOpticalFlowPyrLK(gr, gl, fwd, None, **lk)
-    moved = (fwd - pts)[:, 0]
-    ok = ((st1[:, 0] == 1) & (st2[:, 0] == 1) & (np.linalg.norm((back - pts)[:, 0], axis=1) < 0.5)
-          & (np.abs(moved[:, 1]) < MAX_DY) & (moved[:, 0] <= 1.0))  # a match lies left of its point, or on it
-    dy = moved[ok, 1]
+    dy = max((_tracked_dy(gl, g, pts) for g in (gr, _exposure_matched(gr, gl))), key=len)
     if dy.size < MIN_TRACKS:
         return None
     med = float(np.median(dy))
