@@ -31,6 +31,9 @@
 #               is out unless all are. Cones is used for no choice: measured after it, for reporting.
 #   half-way    candidate 4 is scored on clutter_18 when it is written. If it does not improve on
 #               candidate 1 (bad-3 51.599 %) by at least 1.0 point, the run stops there.
+#               (Written when it was scored: candidate 4, step 300, scored clutter_18 bad-3 51.240 %,
+#               EPE 10.965 px, against 51.599 % and 11.857 px; 0.36 point, so the run was stopped, at
+#               step 362, the step it had reached while candidate 4 was exported and scored.)
 model:
   name: lightstereo_s
   max_disp: 192
