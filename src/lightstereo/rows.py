@@ -1,7 +1,7 @@
 """How well a rectified pair's rows line up: the vertical offset between the views, from tracked corners.
 
 A stereo network matches along rows. Off by a pixel, the shipped weights lose much of their accuracy
-(see the model card: D1 6.2 -> 18.8 % on KITTI-geometry renders), and ``auto`` upsampling doubles
+(see the model card: D1 6.5 -> 17.8 % on KITTI-geometry renders), and ``auto`` upsampling doubles
 what the network sees. Rigs calibrated by hand, or cheap cameras whose calibration has drifted, are
 often off by that much, mostly as a constant offset. :func:`row_offset` measures it without any
 network: corners of the left view tracked into the right one (pyramidal Lucas-Kanade, checked back
