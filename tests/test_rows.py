@@ -57,14 +57,8 @@ def test_row_offset_when_the_views_differ_in_exposure():
     dark = np.clip(s["right"] * 0.7, 0, 255).astype(np.uint8)
     off = row_offset(s["left"], dark)
     assert off is not None and abs(off.dy - 1.0) < 0.1, off
-    assert off.tracks > 2 * len(rows._tracked_dy(rows._grey8(s["left"]), rows._grey8(dark),
-                                                  _corners(s["left"]))), off
-
-
-def _corners(img):
-    import cv2
-
-    return cv2.goodFeaturesToTrack(rows._grey8(img), 800, rows.CORNER_QUALITY, 5, blockSize=5)
+    grey = rows._grey8(s["left"])
+    assert off.tracks > 2 * len(rows._tracked_dy(grey, rows._grey8(dark), rows._corners(grey))), off
 
 
 def test_row_correction_leaves_small_or_uncertain_offsets_alone():

@@ -39,8 +39,8 @@ class RowOffset:
 
 def _grey8(img: np.ndarray) -> np.ndarray:
     img = np.asarray(img)
-    if img.dtype == np.uint16:
-        img = (img.astype(np.float32) * (255.0 / 65535.0))
+    if img.dtype == np.uint16:  # straight to 8 bits: a dark 16-bit frame is not a float in [0, 1]
+        img = np.rint(img / 257.0).astype(np.uint8)
     if img.dtype != np.uint8:
         img = np.clip(np.rint(img.astype(np.float32) * (255.0 if img.max() <= 1.0 else 1.0)), 0, 255).astype(np.uint8)
     if img.ndim == 3:
@@ -54,6 +54,11 @@ def _exposure_matched(grey: np.ndarray, to: np.ndarray) -> np.ndarray:
     q5, q50, q95 = np.percentile(to, (5, 50, 95))
     gain = (q95 - q5) / max(p95 - p5, 1.0)
     return np.clip(np.rint((grey.astype(np.float32) - p50) * gain + q50), 0, 255).astype(np.uint8)
+
+
+def _corners(grey: np.ndarray, max_corners: int = 800) -> np.ndarray | None:
+    """Corners of ``grey`` (uint8) to track, weak ones included."""
+    return cv2.goodFeaturesToTrack(grey, max_corners, CORNER_QUALITY, 5, blockSize=5)
 
 
 def _tracked_dy(gl: np.ndarray, gr: np.ndarray, pts: np.ndarray) -> np.ndarray:
@@ -82,7 +87,7 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     gl, gr = _grey8(left), _grey8(right)
     if gl.shape != gr.shape:
         raise ValueError(f"left and right differ in size: {gl.shape[1]}x{gl.shape[0]} and {gr.shape[1]}x{gr.shape[0]}")
-    pts = cv2.goodFeaturesToTrack(gl, max_corners, CORNER_QUALITY, 5, blockSize=5)
+    pts = _corners(gl, max_corners)
     if pts is None or len(pts) < MIN_TRACKS:
         return None
     dy = max((_tracked_dy(gl, g, pts) for g in (gr, _exposure_matched(gr, gl))), key=len)
