@@ -361,3 +361,78 @@ def test_right_dy_must_be_a_small_finite_shift():
     for bad in (float("nan"), 20.0):
         with pytest.raises(ValueError, match="right_dy"):
             SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, right_dy=bad)
+
+
+# ------------------------------------------------------------------------------ a folder of photographs
+
+def _photo_folder(tmp_path, n=3):
+    """``n`` photographs of one saturated colour each (pure red, green, blue), so their pixels are
+    recognisable in a render; plus a file that is not an image, which is skipped."""
+    folder = tmp_path / "photos"
+    (folder / "sub").mkdir(parents=True)
+    for i in range(n):
+        img = np.zeros((40, 60, 3), np.uint8)
+        img[..., i % 3] = 255  # BGR on disk
+        img[::7] = 0  # a little structure, so that a crop is not flat
+        cv2.imwrite(str(folder / ("sub" if i else "") / f"p{i}.png"), img)
+    (folder / "notes.txt").write_text("not an image")
+    return folder
+
+
+def test_photo_folder_is_read_recursively_as_rgb(tmp_path):
+    from lightstereo.data.synthetic import folder_photos
+
+    photos = folder_photos(str(_photo_folder(tmp_path)))
+    assert len(photos) == 3
+    assert all(p.dtype == np.uint8 and p.shape == (40, 60, 3) for p in photos)
+    # p0.png has channel 0 set on disk, which is blue in OpenCV's BGR order: RGB (0, 0, 255) once read.
+    assert photos[0][1, 0].tolist() == [0, 0, 255]
+
+
+def _primary_share(ds):
+    """Share of pixels of a pure primary colour (one channel bright, the others near 0): rare in
+    scikit-image's photographs, common in the test folder's."""
+    shares = []
+    for i in range(len(ds)):
+        img = ds[i]["left"].astype(int)
+        top, middle = img.max(-1), np.sort(img, -1)[..., 1]
+        shares.append(float(((top > 150) & (middle < 15)).mean()))
+    return float(np.mean(shares))
+
+
+def test_photo_dir_paints_surfaces_with_its_photographs_and_keeps_the_geometry(tmp_path):
+    folder = _photo_folder(tmp_path)
+    plain = SyntheticStereo(4, 64, 96, 32, seed=11)
+    photo = SyntheticStereo(4, 64, 96, 32, seed=11, photo_dir=str(folder), photo_share=1.0)
+    b = photo[0]
+    assert _primary_share(photo) > _primary_share(plain) + 0.02
+    # The geometry still comes from the same rendering: disparity in range, exact occlusion mask kept.
+    assert np.isfinite(b["disp"]).all() and b["disp"].min() >= 0.25 and b["disp"].max() <= 31
+    assert b["occluded"].dtype == bool and b["valid"].dtype == bool
+    # A dataset without a folder is unchanged after one with a folder has rendered (nothing leaks).
+    assert _sample_digest(plain[0]) == _sample_digest(SyntheticStereo(4, 64, 96, 32, seed=11)[0])
+
+
+def test_photo_dir_renders_are_deterministic_and_share_zero_uses_none_of_them(tmp_path):
+    folder = str(_photo_folder(tmp_path))
+    one = SyntheticStereo(2, 64, 96, 32, seed=5, layout="room", photo_dir=folder)
+    two = SyntheticStereo(2, 64, 96, 32, seed=5, layout="room", photo_dir=folder)
+    assert _sample_digest(one[1]) == _sample_digest(two[1])
+    full = SyntheticStereo(6, 64, 96, 32, seed=5, photo_dir=folder, photo_share=1.0)
+    none = SyntheticStereo(6, 64, 96, 32, seed=5, photo_dir=folder, photo_share=0.0)
+    plain = SyntheticStereo(6, 64, 96, 32, seed=5)
+    assert _primary_share(none) < _primary_share(plain) + 0.01 < _primary_share(full)
+
+
+@pytest.mark.parametrize("bad, match", [({"photo_share": 1.5}, "photo_share"),
+                                        ({"photo_dir": "/nonexistent/photos"}, "is not a folder")])
+def test_photo_dir_bad_options(bad, match):
+    with pytest.raises(ValueError, match=match):
+        SyntheticStereo(2, 64, 96, 32, **bad)
+
+
+def test_photo_dir_without_images_is_refused(tmp_path):
+    (tmp_path / "empty").mkdir()
+    (tmp_path / "empty" / "a.txt").write_text("x")
+    with pytest.raises(ValueError, match="holds no readable image"):
+        SyntheticStereo(2, 64, 96, 32, photo_dir=str(tmp_path / "empty"))

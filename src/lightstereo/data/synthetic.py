@@ -18,9 +18,12 @@ Scenes are deterministic by ``(seed, index)``.
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import functools
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -49,6 +52,50 @@ def photo_textures() -> tuple[np.ndarray, ...]:
             img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
         photos.append(img)
     return tuple(photos)
+
+
+PHOTO_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp")
+PHOTO_MAX_SIDE = 640
+
+
+@functools.lru_cache(maxsize=2)
+def folder_photos(folder: str) -> tuple[np.ndarray, ...]:
+    """The images of a folder (searched recursively, in sorted path order) as uint8 RGB, longest side at
+    most ``PHOTO_MAX_SIDE`` px: the extra photographs of ``SyntheticStereo(photo_dir=...)``.
+
+    Raises:
+        ValueError: the folder does not exist, or holds no readable image.
+    """
+    root = Path(folder)
+    if not root.is_dir():
+        raise ValueError(f"photo_dir {folder!r} is not a folder")
+    photos = []
+    for path in sorted(p for p in root.rglob("*") if p.suffix.lower() in PHOTO_SUFFIXES):
+        img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+        if img is None or min(img.shape[:2]) < 8:
+            continue
+        scale = PHOTO_MAX_SIDE / max(img.shape[:2])
+        if scale < 1:
+            img = cv2.resize(img, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+        photos.append(np.ascontiguousarray(img[..., ::-1]))
+    if not photos:
+        raise ValueError(f"photo_dir {folder!r} holds no readable image ({', '.join(PHOTO_SUFFIXES)})")
+    return tuple(photos)
+
+
+# The extra photographs and the share of photo textures drawn from them, while one sample is generated
+# (SyntheticStereo.__getitem__ sets it); None: scikit-image's photographs only, as in earlier releases.
+_EXTRA_PHOTOS: contextvars.ContextVar[tuple[tuple[np.ndarray, ...], float] | None] = \
+    contextvars.ContextVar("lightstereo_extra_photos", default=None)
+
+
+@contextlib.contextmanager
+def _extra_photos(photos: tuple[np.ndarray, ...] | None, share: float):
+    token = _EXTRA_PHOTOS.set(None if photos is None else (photos, share))
+    try:
+        yield
+    finally:
+        _EXTRA_PHOTOS.reset(token)
 
 
 # ------------------------------------------------------------------------------------------ shapes
@@ -194,10 +241,14 @@ def _random_colour(rng: np.random.Generator) -> np.ndarray:
 
 def make_texture(rng: np.random.Generator, h: int, w: int, allow_flat: bool = True) -> np.ndarray:
     """A float32 RGB texture in [0, 255] of size h x w."""
+    extra = _EXTRA_PHOTOS.get()
     kinds = ["photo", "photo", "photo", "photo", "noise", "noise", "stripes", "checks", "gradient"]
+    if extra is not None:  # with a folder of photographs, they are twice as common against the patterns
+        kinds = ["photo"] * 4 + kinds
     kind = rng.choice(kinds + (["flat"] if allow_flat else []))
     if kind == "photo":
-        photo = photo_textures()[rng.integers(len(photo_textures()))]
+        pool = extra[0] if extra is not None and rng.random() < extra[1] else photo_textures()
+        photo = pool[rng.integers(len(pool))]
         scale = rng.uniform(0.4, 2.5)
         ph, pw = photo.shape[:2]
         ch, cw = min(ph, max(2, int(h / scale))), min(pw, max(2, int(w / scale)))
@@ -207,7 +258,7 @@ def make_texture(rng: np.random.Generator, h: int, w: int, allow_flat: bool = Tr
         if rng.random() < 0.5:
             crop = crop[:, ::-1]
         interp = cv2.INTER_AREA if ch > h else cv2.INTER_LINEAR
-        tex = cv2.resize(np.ascontiguousarray(crop), (w, h), interpolation=interp)
+        tex = cv2.resize(np.ascontiguousarray(crop), (w, h), interpolation=interp).astype(np.float32)
         if rng.random() < 0.3:  # recolour, so that grey scans also give colour
             tex = tex * rng.uniform(0.5, 1.3, 3).astype(np.float32)
     elif kind == "noise":
@@ -1108,6 +1159,13 @@ class SyntheticStereo:
         right_dy: the right view moved down by this many pixels (bilinear; negative: up), as by an
             imperfect rectification: the left view and its ground truth are unchanged, ``disp_right``
             moves with the view. The default 0 renders exactly the pairs of earlier releases.
+        photo_dir: a folder of photographs of surfaces (any tree of PNG / JPEG / BMP / TIFF / WebP;
+            ``scripts/prepare_textures.py`` makes one from game or PBR texture sets) that the photo
+            textures of every family are also drawn from, in ``photo_share`` of the draws (and photo
+            textures are then twice as common against the procedural patterns); None, the
+            default, uses scikit-image's 17 photographs only and renders exactly the pairs of earlier
+            releases. Never put a view of an evaluation scene in it.
+        photo_share: the share of photo textures taken from ``photo_dir``.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
     ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``
@@ -1118,7 +1176,7 @@ class SyntheticStereo:
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
                  far_background: float = 0.0, layout: str | dict[str, float] = "default",
                  road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0,
-                 right_dy: float = 0.0) -> None:
+                 right_dy: float = 0.0, photo_dir: str | None = None, photo_share: float = 0.5) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
@@ -1144,6 +1202,12 @@ class SyntheticStereo:
         self.road_disp = (float(road_disp[0]), float(road_disp[1]))
         self.weak_facades = float(weak_facades)
         self.right_dy = float(right_dy)
+        if not 0.0 <= photo_share <= 1.0:
+            raise ValueError(f"photo_share must be a probability in [0, 1], got {photo_share}")
+        self.photo_dir = None if photo_dir is None else str(photo_dir)
+        self.photo_share = float(photo_share)
+        if self.photo_dir is not None:
+            folder_photos(self.photo_dir)  # fail now, with the folder's name, not in a loader worker
 
     def __len__(self) -> int:
         return self.num_samples
@@ -1166,14 +1230,16 @@ class SyntheticStereo:
             raise IndexError(f"index {index} out of range for {self.num_samples} samples")
         family = self.family(index)
         rng = np.random.default_rng([self.seed, index])
-        if family == "default":
-            layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects,
-                                  self.far_background)
-        elif family == "driving":
-            layers, _ = driving_scene(rng, self.height, self.width, float(self.max_disp), self.road_disp,
-                                      self.weak_facades)
-        else:
-            layers, _ = room_scene(rng, self.height, self.width, float(self.max_disp))
+        photos = None if self.photo_dir is None else folder_photos(self.photo_dir)
+        with _extra_photos(photos, self.photo_share):
+            if family == "default":
+                layers = random_scene(rng, self.height, self.width, float(self.max_disp), self.num_objects,
+                                      self.far_background)
+            elif family == "driving":
+                layers, _ = driving_scene(rng, self.height, self.width, float(self.max_disp), self.road_disp,
+                                          self.weak_facades)
+            else:
+                layers, _ = room_scene(rng, self.height, self.width, float(self.max_disp))
         out = render(layers, self.height, self.width)
         if family == "driving":
             out["left"], out["right"] = _exposure_and_glare(rng, out["left"], out["right"])
