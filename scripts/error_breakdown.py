@@ -15,6 +15,12 @@ at what the network gets wrong, so it runs on the validation scenes, never on th
     python scripts/error_breakdown.py --seed 2800022 --samples 6 --height 352 --width 640 --max-disp 192 \
         --data-option "num_objects=[40, 90]" --data-option far_background=0.2   # the clutter set
 
+The last line is the roughness of plain surfaces: over the non-occluded, low-texture pixels away from
+depth edges (walls, floors, road), the mean of |e - local mean of e| for the error e = prediction -
+truth, the local mean over a ``ROUGHNESS_WINDOW`` square of those pixels. A smooth surface read a little
+too near or too far scores 0; blotches that follow the image texture score their size. It stands in
+for "smooth walls and floors" on a camera's frames, which no bad-2 figure measures.
+
 ``--fine-bins`` adds a second table over the non-occluded pixels away from depth edges, in the given
 bins of true disparity, with the signed error (prediction minus truth): its mean and median show a
 one-sided bias, such as answers pulled up near 0 px, that EPE alone does not.
@@ -35,6 +41,8 @@ TEXTURE_WINDOW = 9       # box filter over the image gradient magnitude
 LOW_TEXTURE_PERCENTILE = 20
 DISPARITY_BINS = 4       # equal bins of true disparity over 0..max_disp
 SLOPE_BINS = (0.0, 0.01, 0.05, 0.2)  # |d gt / dx| in px per px, away from edges; the last bin is open
+ROUGHNESS_WINDOW = 15    # pixels: the square over which an error's local mean is taken
+PLAIN = "noc, away from edges, low texture"
 
 
 def _gradient(x: np.ndarray) -> np.ndarray:
@@ -66,6 +74,7 @@ def region_masks(sample: dict, max_disp: float) -> dict[str, np.ndarray]:
         "noc, away from edges": noc & ~edge,
         f"noc, low texture (bottom {LOW_TEXTURE_PERCENTILE} %)": noc & low,
         "noc, textured": noc & ~low,
+        PLAIN: noc & ~edge & low,
     }
     edges = np.linspace(0.0, max_disp, DISPARITY_BINS + 1)
     edges[-1] = np.inf  # the last bin takes everything above, so the bins always cover ``noc``
@@ -92,6 +101,21 @@ def accumulate(totals: dict, pred: np.ndarray, sample: dict, max_disp: float, ma
         for key, value in sums.items():
             row[key] += value
     return totals
+
+
+def roughness_sums(pred: np.ndarray, sample: dict, region: np.ndarray) -> tuple[float, int]:
+    """Sum over ``region`` of |e - local mean of e| (e = pred - gt; the mean over the region's pixels in a
+    ``ROUGHNESS_WINDOW`` square around each), and the number of pixels: pooled, their ratio is the
+    roughness in pixels."""
+    region = region.astype(bool)
+    if not region.any():
+        return 0.0, 0
+    error = np.where(region, pred.astype(np.float64) - sample["disp"].astype(np.float64), 0.0)
+    weight = region.astype(np.float64)
+    size = (ROUGHNESS_WINDOW, ROUGHNESS_WINDOW)
+    local = cv2.boxFilter(error, -1, size, normalize=False) / np.maximum(cv2.boxFilter(weight, -1, size,
+                                                                                          normalize=False), 1.0)
+    return float(np.abs(error - local)[region].sum()), int(region.sum())
 
 
 def table(totals: dict) -> str:
@@ -177,16 +201,22 @@ def main(argv=None) -> int:
         return 2
     totals: dict = {}
     fine: dict = {}
+    rough = [0.0, 0]
     for i in range(len(scenes)):
         sample = scenes[i]
         pred = predictor(sample["left"], sample["right"]).disparity
         masks = region_masks(sample, args.max_disp)
         accumulate(totals, pred, sample, args.max_disp, masks)
+        total, n = roughness_sums(pred, sample, masks[PLAIN])
+        rough[0] += total
+        rough[1] += n
         if args.fine_bins:
             signed_errors(fine, pred, sample, masks["noc, away from edges"], args.fine_bins)
     print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic {args.layout} pairs, "
           f"seed {args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
     print(table(totals))
+    roughness = f"{rough[0] / rough[1]:.3f} px" if rough[1] else "- (no such pixels)"
+    print(f"roughness of plain surfaces ({PLAIN}, {ROUGHNESS_WINDOW} px window): {roughness}")
     if args.fine_bins:
         print()
         print(signed_table(fine))

@@ -108,3 +108,26 @@ def test_fine_bins_must_increase(eb, capsys):
     with pytest.raises(SystemExit) as e:
         eb.main(["--fine-bins", "0,8,4", "--samples", "1"])
     assert e.value.code == 2 and "increasing" in capsys.readouterr().err
+
+
+def test_roughness_is_zero_for_a_smooth_bias_and_the_blotch_size_for_blotches(eb):
+    sample = SyntheticStereo(num_samples=1, height=96, width=160, max_disp=48, seed=2, layout="room")[0]
+    region = eb.region_masks(sample, 48)[eb.PLAIN]
+    assert region.mean() > 0.05, "no plain pixels: the room generator changed?"
+    gt = sample["disp"]
+    h, w = gt.shape
+    # A constant offset leaves nothing after the local mean is taken off, wherever the window sits.
+    total, n = eb.roughness_sums(gt + 1.5, sample, region)
+    assert n == int(region.sum()) and total / n == pytest.approx(0.0, abs=1e-5)
+    # Checkerboard blotches of +-1 px, 2 px squares (well inside the window): about 1 px of roughness.
+    yy, xx = np.mgrid[0:h, 0:w]
+    blotches = np.where((yy // 2 + xx // 2) % 2 == 0, 1.0, -1.0).astype(np.float32)
+    total, n = eb.roughness_sums(gt + blotches, sample, region)
+    assert 0.8 < total / n <= 1.0
+    assert eb.roughness_sums(gt, sample, np.zeros_like(region)) == (0.0, 0)
+
+
+def test_main_prints_the_roughness_line(eb, capsys):
+    assert eb.main(["--samples", "1", "--height", "64", "--width", "96", "--max-disp", "32", "--layout", "room"]) == 0
+    out = capsys.readouterr().out
+    assert "roughness of plain surfaces" in out and out.strip().splitlines()[-1].endswith(" px")
