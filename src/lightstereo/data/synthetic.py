@@ -68,7 +68,8 @@ def folder_photos(folder: str) -> tuple[np.ndarray, ...]:
     """
     root = Path(folder)
     if not root.is_dir():
-        raise ValueError(f"photo_dir {folder!r} is not a folder (scripts/prepare_textures.py makes one from a texture set)")
+        raise ValueError(f"photo_dir {folder!r} is not a folder "
+                         "(scripts/prepare_textures.py makes one from a texture set)")
     photos = []
     for path in sorted(p for p in root.rglob("*") if p.suffix.lower() in PHOTO_SUFFIXES):
         img = cv2.imread(str(path), cv2.IMREAD_COLOR)
