@@ -36,6 +36,7 @@
 #               is out unless all are. Cones is used for no choice: measured after it, for reporting.
 #   half-way    candidate 4 is scored on the eight when it is written (training paused meanwhile). If
 #               its score is not below candidate 1's (21.254), the run stops there.
+#               (Written when it was scored: candidate 4, step 200, scored 21.037, so the run went on.)
 model:
   name: lightstereo_s
   max_disp: 192
