@@ -37,6 +37,8 @@
 #   half-way    candidate 4 is scored on the eight when it is written (training paused meanwhile). If
 #               its score is not below candidate 1's (21.254), the run stops there.
 #               (Written when it was scored: candidate 4, step 200, scored 21.037, so the run went on.)
+#   outcome     (written after the scores) 1: 21.254, 2: 20.654, 3: 20.747, 4: 21.037; candidate 2,
+#               the last step, is shipped (Motorcycle 10.08 %).
 model:
   name: lightstereo_s
   max_disp: 192
