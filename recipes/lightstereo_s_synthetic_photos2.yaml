@@ -26,6 +26,8 @@
 #   score       the mean of the eight; lowest wins. A candidate whose Motorcycle figure is above 14.0 %
 #               is out unless all are. Cones is used for no choice: measured after it, for reporting.
 #   half-way    none: the run is short.
+#   outcome     (written after the scores) 1: 20.654, 2: 20.990, 3: 20.670; candidate 1, stage 32's
+#               file, stays shipped.
 model:
   name: lightstereo_s
   max_disp: 192
