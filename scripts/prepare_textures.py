@@ -6,8 +6,9 @@ scikit-image ships. ``photo_dir`` adds a folder of your own. This script fills o
 images (PNG, JPEG, TGA, BMP, TIFF, WebP, and DDS game textures through Pillow): it drops the files
 that are not colour photographs of a surface (normal, specular, ambient-occlusion and mask maps, by
 name, with ``--exclude``), and the nearly uniform ones, and writes the rest as JPEG with the longest
-side at most ``--max-side`` pixels, named by a hash of their source path so that a re-run gives the
-same folder.
+side at most ``--max-side`` pixels, named by a hash of their path below the source folder given, so
+that a re-run, from wherever the set was unpacked, gives the same names (and so the same order, in
+which the generator indexes them).
 
 The textures of stage 32 (see the model card) were made from 0 A.D.'s terrain and building textures
 (Debian package ``0ad-data``, CC-BY-SA 3.0, by Wildfire Games), without installing the game::
@@ -54,21 +55,22 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("sources", nargs="+", type=Path, help="folders searched recursively, or image files")
     ap.add_argument("out", type=Path, help="output folder (created; existing files of the same name are replaced)")
     ap.add_argument("--max-side", type=int, default=512)
-    ap.add_argument("--exclude", default=EXCLUDE, help="regular expression on the lower-case path (default: maps "
-                                                       "that are not colour)")
+    ap.add_argument("--exclude", default=EXCLUDE, help="regular expression on the lower-case path below the source "
+                                                       "(default: maps that are not colour)")
     ap.add_argument("--quality", type=int, default=92, help="JPEG quality")
     args = ap.parse_args(argv)
-    files = []
+    files = []  # (path, its name below the source given)
     for src in args.sources:
         if not src.exists():
             print(f"error: {src} does not exist", file=sys.stderr)
             return 2
-        files += [src] if src.is_file() else sorted(p for p in src.rglob("*") if p.suffix.lower() in SUFFIXES)
+        found = [src] if src.is_file() else sorted(p for p in src.rglob("*") if p.suffix.lower() in SUFFIXES)
+        files += [(p, p.name if p == src else p.relative_to(src).as_posix()) for p in found]
     exclude = re.compile(args.exclude)
     args.out.mkdir(parents=True, exist_ok=True)
     counts = {"written": 0, "excluded by name": 0, "unreadable": 0, "too small": 0, "nearly uniform": 0}
-    for path in files:
-        if exclude.search(str(path).lower()):
+    for path, rel in files:
+        if exclude.search(rel.lower()):
             counts["excluded by name"] += 1
             continue
         rgb = read_rgb(path)
@@ -84,7 +86,7 @@ def main(argv: list[str] | None = None) -> int:
         scale = args.max_side / max(rgb.shape[:2])
         if scale < 1:
             rgb = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-        name = hashlib.sha1(str(path).encode()).hexdigest()[:16] + ".jpg"
+        name = hashlib.sha1(rel.encode()).hexdigest()[:16] + ".jpg"
         tmp = args.out / (name + ".part")
         ok, buf = cv2.imencode(".jpg", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, args.quality])
         if not ok:

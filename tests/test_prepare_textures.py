@@ -1,4 +1,5 @@
 """scripts/prepare_textures.py: a tree of texture files as a folder that SyntheticStereo(photo_dir=) reads."""
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -36,6 +37,10 @@ def test_keeps_colour_photographs_only_and_shrinks_them(tmp_path):
     assert len(folder_photos(str(out))) == 1
     assert SyntheticStereo(1, 64, 96, 32, photo_dir=str(out))[0]["left"].shape == (64, 96, 3)
     assert _run(tmp_path / "src", out).returncode == 0 and [p.name for p in out.iterdir()] == [files[0].name]
+    # The names come from the path below the source folder, so the set unpacked elsewhere gives them too.
+    shutil.copytree(tmp_path / "src", tmp_path / "elsewhere" / "unpacked")
+    assert _run(tmp_path / "elsewhere" / "unpacked", tmp_path / "out2").returncode == 0
+    assert [p.name for p in (tmp_path / "out2").iterdir()] == [files[0].name]
 
 
 def test_missing_source_and_nothing_written_fail(tmp_path):

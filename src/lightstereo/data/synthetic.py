@@ -259,7 +259,7 @@ def make_texture(rng: np.random.Generator, h: int, w: int, allow_flat: bool = Tr
         if rng.random() < 0.5:
             crop = crop[:, ::-1]
         interp = cv2.INTER_AREA if ch > h else cv2.INTER_LINEAR
-        tex = cv2.resize(np.ascontiguousarray(crop), (w, h), interpolation=interp).astype(np.float32)
+        tex = cv2.resize(np.ascontiguousarray(crop), (w, h), interpolation=interp).astype(np.float32, copy=False)
         if rng.random() < 0.3:  # recolour, so that grey scans also give colour
             tex = tex * rng.uniform(0.5, 1.3, 3).astype(np.float32)
     elif kind == "noise":
