@@ -5,7 +5,7 @@
 #   apt-get download 0ad-data && dpkg-deb -x 0ad-data_*.deb /tmp/0ad
 #   unzip -q /tmp/0ad/usr/share/games/0ad/mods/public/public.zip \
 #       'art/textures/terrain/types/*' 'art/textures/skins/structural/*' -d /tmp/0ad/public
-#   python scripts/prepare_textures.py /tmp/0ad/public data/textures_0ad      # 768 written
+#   python scripts/prepare_textures.py /tmp/0ad/public data/textures_0ad --keep-duplicates  # 768 written
 #   lightstereo train --config recipes/lightstereo_s_synthetic_photos2.yaml --out runs/s_photos2
 #   (it checkpoints; stop any time and continue with --resume auto; train.max_minutes caps one session)
 #

@@ -3,9 +3,9 @@
 
 The synthetic scenes paint their surfaces with crops of photographs; by default only the 17 that
 scikit-image ships. ``photo_dir`` adds a folder of your own. This script fills one from any tree of
-images (PNG, JPEG, TGA, BMP, TIFF, WebP, and DDS game textures through Pillow): it drops the files
-that are not colour photographs of a surface (normal, specular, ambient-occlusion and mask maps, by
-name, with ``--exclude``), and the nearly uniform ones, and writes the rest as JPEG with the longest
+images (PNG, JPEG, TGA, BMP, TIFF, WebP, SGI, and DDS game textures through Pillow): it drops the
+files that are not colour photographs of a surface (normal, specular, ambient-occlusion and mask maps,
+by name, with ``--exclude``), the nearly uniform ones and exact repeats, and writes the rest as JPEG with the longest
 side at most ``--max-side`` pixels, named by a hash of their path below the source folder given, so
 that a re-run, from wherever the set was unpacked, gives the same names (and so the same order, in
 which the generator indexes them).
@@ -31,7 +31,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-SUFFIXES = {".png", ".jpg", ".jpeg", ".tga", ".bmp", ".tif", ".tiff", ".webp", ".dds"}
+SUFFIXES = {".png", ".jpg", ".jpeg", ".tga", ".bmp", ".tif", ".tiff", ".webp", ".dds", ".rgb", ".sgi"}
 # Maps that are not a surface's colour, as game and PBR texture sets name them.
 EXCLUDE = r"(norm|spec|gloss|rough|metal|height|bump|disp|emis|mask|alpha|decal|player|icon|cursor|" \
           r"(^|[/_])ao([/_.]|$)|_[nsea]\.[a-z]+$)"
@@ -58,6 +58,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--exclude", default=EXCLUDE, help="regular expression on the lower-case path below the source "
                                                        "(default: maps that are not colour)")
     ap.add_argument("--quality", type=int, default=92, help="JPEG quality")
+    ap.add_argument("--keep-duplicates", action="store_true",
+                    help="also write images whose pixels equal an earlier one's (game trees repeat a texture "
+                         "under several names; by default only the first, in path order, is kept)")
     args = ap.parse_args(argv)
     files = []  # (path, its name below the source given)
     for src in args.sources:
@@ -68,7 +71,9 @@ def main(argv: list[str] | None = None) -> int:
         files += [(p, p.name if p == src else p.relative_to(src).as_posix()) for p in found]
     exclude = re.compile(args.exclude)
     args.out.mkdir(parents=True, exist_ok=True)
-    counts = {"written": 0, "excluded by name": 0, "unreadable": 0, "too small": 0, "nearly uniform": 0}
+    counts = {"written": 0, "excluded by name": 0, "unreadable": 0, "too small": 0, "nearly uniform": 0,
+              "duplicate": 0}
+    seen = set()  # digests of the pixels written
     for path, rel in files:
         if exclude.search(rel.lower()):
             counts["excluded by name"] += 1
@@ -83,6 +88,11 @@ def main(argv: list[str] | None = None) -> int:
         if float(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).std()) < MIN_STD:
             counts["nearly uniform"] += 1
             continue
+        digest = hashlib.sha1(np.ascontiguousarray(rgb).tobytes() + str(rgb.shape).encode()).digest()
+        if digest in seen and not args.keep_duplicates:
+            counts["duplicate"] += 1
+            continue
+        seen.add(digest)
         scale = args.max_side / max(rgb.shape[:2])
         if scale < 1:
             rgb = cv2.resize(rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)

@@ -1,4 +1,5 @@
 """scripts/prepare_textures.py: a tree of texture files as a folder that SyntheticStereo(photo_dir=) reads."""
+import hashlib
 import shutil
 import subprocess
 import sys
@@ -49,3 +50,24 @@ def test_missing_source_and_nothing_written_fail(tmp_path):
     (tmp_path / "empty").mkdir()
     done = _run(tmp_path / "empty", tmp_path / "out")
     assert done.returncode == 1 and "0 written" in done.stdout
+
+
+def test_exact_repeats_are_written_once_unless_asked(tmp_path):
+    from PIL import Image
+
+    src = tmp_path / "tracks"
+    for track in ("alpine", "city"):
+        (src / track).mkdir(parents=True)
+    rng = np.random.default_rng(1)
+    wall = rng.integers(0, 255, (96, 128, 3), dtype=np.uint8)
+    Image.fromarray(wall).save(src / "alpine" / "wall.rgb", format="SGI")   # TORCS's SGI textures
+    cv2.imwrite(str(src / "city" / "wall.png"), wall[..., ::-1])               # the same pixels again
+    cv2.imwrite(str(src / "city" / "road.png"), rng.integers(0, 255, (96, 128, 3), dtype=np.uint8))
+    done = _run(src, tmp_path / "out")
+    assert done.returncode == 0, done.stderr
+    assert "3 images: 2 written" in done.stdout and "1 duplicate" in done.stdout
+    kept = {p.name for p in (tmp_path / "out").iterdir()}
+    # The first in path order is the one kept: alpine/wall.rgb, not city/wall.png.
+    assert hashlib.sha1(b"alpine/wall.rgb").hexdigest()[:16] + ".jpg" in kept
+    done = _run(src, tmp_path / "all", "--keep-duplicates")
+    assert "3 written" in done.stdout and len(list((tmp_path / "all").iterdir())) == 3
