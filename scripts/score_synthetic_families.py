@@ -44,6 +44,12 @@ right view moved down by 1 px (``right_dy=1.0``: a rig whose rectification is of
 * ``room_vga_dy1``: ``room_vga`` so misaligned, at ``--scale auto`` (where it becomes 2 px when upsampled 2x);
 * ``driving_kitti_24_dy1``: ``driving_kitti_24`` so misaligned.
 
+Sets of the rule on fusing ``auto``'s two passes (docs/model_card_lineage.md), always at ``--scale auto``,
+with ``--auto-fuse`` choosing the candidate:
+
+* ``room_vga_2``: as ``room_vga``, seed 2800045, 16 pairs, bad-2 %;
+* ``default_16``: the default family as ``default``, seed 2800046, 16 pairs, bad-2 %.
+
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
 The Cones pair is deliberately absent: it is a test, never a criterion.
@@ -91,6 +97,12 @@ SETS = {
     "room_vga": (["--dataset", "synthetic", "--data-option", "seed=2800044", "--data-option", "layout=room",
                   "--data-option", "num_samples=16", "--data-option", "height=480", "--data-option", "width=640",
                   "--data-option", "max_disp=128", "--max-samples", "16"], [], "bad2"),
+    # The sets of the rule on fusing auto's two passes (model_card_lineage.md), always at auto.
+    "room_vga_2": (["--dataset", "synthetic", "--data-option", "seed=2800045", "--data-option", "layout=room",
+                    "--data-option", "num_samples=16", "--data-option", "height=480", "--data-option", "width=640",
+                    "--data-option", "max_disp=128", "--max-samples", "16"], [], "bad2"),
+    "default_16": (["--dataset", "synthetic", "--data-option", "seed=2800046", "--data-option", "num_samples=16",
+                    *SYNTHETIC_SIZE, "--max-samples", "16"], [], "bad2"),
 }
 # The same frames with the right view 1 px lower, as a rig whose rectification is off by a pixel.
 SETS["room_vga_dy1"] = ([*SETS["room_vga"][0], "--data-option", "right_dy=1.0"], [], "bad2")
@@ -98,15 +110,18 @@ SETS["driving_kitti_24_dy1"] = ([*SETS["driving_kitti_24"][0], "--data-option", 
                                 ["--protocol", "kitti2015"], "d1")
 # Sets always run at one scale, whatever --synthetic-scale says: a 640 x 480 camera's frames are run the
 # way a user runs them, at the default scale (``auto`` upsamples most of them up to 2x).
-FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto"}
+FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto", "room_vga_2": "auto", "default_16": "auto"}
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
 REPO = Path(__file__).resolve().parent.parent  # paths below are the repository's, wherever this runs from
 
 
-def run_eval(args: list[str]) -> dict:
+def run_eval(args: list[str], auto_fuse: str = "none") -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "eval.json"
         cmd = [sys.executable, "-m", "lightstereo", "eval", *args, "--json", str(out), "--no-progress"]
+        if auto_fuse != "none":  # lightstereo.predict.AUTO_FUSE set in the eval process
+            cmd[1:3] = ["-c", "import sys, lightstereo.predict as p; p.AUTO_FUSE = sys.argv.pop(1); "
+                              "from lightstereo.cli import main; sys.exit(main(sys.argv[1:]))", auto_fuse]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise SystemExit(f"eval failed ({' '.join(cmd)}): {proc.stderr.strip().splitlines()[-1:]}")
@@ -124,6 +139,8 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--motorcycle-root", default=str(REPO / "data" / "motorcycle"))
     parser.add_argument("--rows", choices=("off", "fix"), default="off",
                         help="the network's rows mode (lightstereo eval --rows; the stages' rules: off)")
+    parser.add_argument("--auto-fuse", choices=("none", "confidence", "disagreement"), default="none",
+                        help="lightstereo.predict.AUTO_FUSE for the evals (the rule on fusing auto's passes)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
     if args.method and args.rows != "off":
@@ -152,7 +169,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             scale = args.motorcycle_scale if name == "motorcycle" else FIXED_SCALE.get(name, args.synthetic_scale)
             who_args += ["--scale", scale, "--rows", args.rows]
-        result = run_eval([*data, *protocol, *who_args])
+        result = run_eval([*data, *protocol, *who_args], args.auto_fuse)
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
         figures[name] = float(region[metric])
         extra = ""
@@ -165,7 +182,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
-                  "rows": args.rows}
+                  "rows": args.rows, "auto_fuse": args.auto_fuse}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0
 

@@ -505,3 +505,48 @@ def test_auto_scale_stays_within_memory_and_a_fixed_one_says_so(predictor, monke
     with pytest.raises(MemoryError, match="^at scale 2, .*downscale both images"):
         fixed.check_memory(h, w)
     assert p.auto_scale(np.full((4, 4), np.nan)) == 1.0
+
+
+def _two_pass_network(first: float, up: float, calls: list):
+    """A stand-in whose first pass (64 x 96) says ``first`` px, confident (0.9) on the left half only,
+    and whose upsampled pass says ``up`` px of its own pixels with confidence 0.5 everywhere."""
+    def infer(left, right):
+        calls.append(tuple(left.shape[-2:]))
+        b, _, h, w = left.shape
+        if (h, w) == (64, 96):
+            conf = torch.full((b, 1, h, w), 0.2)
+            conf[..., : w // 2] = 0.9
+            return torch.full((b, 1, h, w), float(first)), conf
+        return torch.full((b, 1, h, w), float(up)), torch.full((b, 1, h, w), 0.5)
+    return infer
+
+
+@pytest.mark.parametrize("how, up, expected_left, expected_right", [
+    (None, 20.0, 10.0, 10.0),               # the upsampled pass (20 px at 2x are 10 input px), as ever
+    ("confidence", 20.0, 6.0, 10.0),        # the first pass where it is the more confident one
+    ("disagreement", 20.0, 10.0, 10.0),     # 10 against 6: not more than 4 px apart
+    ("disagreement", 24.0, 6.0, 6.0),       # 12 against 6: the first pass
+])
+def test_auto_fuses_its_two_passes_as_configured(predictor, monkeypatch, how, up, expected_left, expected_right):
+    monkeypatch.setattr(predict_mod, "AUTO_FUSE", how)
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _two_pass_network(6.0, up, calls))
+    r = p(*_pair(64, 96))
+    assert r.scale == pytest.approx(2.0) and calls == [(64, 96), (128, 192)]
+    np.testing.assert_allclose(r.disparity[:, :40], expected_left, rtol=1e-5)
+    np.testing.assert_allclose(r.disparity[:, 56:], expected_right, rtol=1e-5)
+    if how == "confidence":  # the confidence of the pass taken
+        np.testing.assert_allclose(r.confidence[:, :40], 0.9, atol=1e-6)
+        np.testing.assert_allclose(r.confidence[:, 56:], 0.5, atol=1e-6)
+    # A fixed scale never fuses: one pass.
+    calls.clear()
+    q = StereoPredictor(predictor.model, device="cpu", scale=2.0)
+    monkeypatch.setattr(q, "_infer_tensors", _two_pass_network(6.0, up, calls))
+    np.testing.assert_allclose(q(*_pair(64, 96)).disparity, up / 2, rtol=1e-5)
+    assert calls == [(128, 192)]
+
+
+def test_fuse_passes_rejects_an_unknown_rule():
+    with pytest.raises(ValueError, match="unknown fusion"):
+        predict_mod.fuse_passes(np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), np.zeros((2, 2)), "mean")
