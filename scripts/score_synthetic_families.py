@@ -63,6 +63,7 @@ import sys
 import tempfile
 from pathlib import Path
 
+REPO = Path(__file__).resolve().parent.parent  # paths below are the repository's, wherever this runs from
 SYNTHETIC_SIZE = ["--data-option", "height=256", "--data-option", "width=448", "--data-option", "max_disp=128"]
 SYNTHETIC = [*SYNTHETIC_SIZE, "--max-samples", "8"]
 SETS = {
@@ -108,11 +109,19 @@ SETS = {
 SETS["room_vga_dy1"] = ([*SETS["room_vga"][0], "--data-option", "right_dy=1.0"], [], "bad2")
 SETS["driving_kitti_24_dy1"] = ([*SETS["driving_kitti_24"][0], "--data-option", "right_dy=1.0"],
                                 ["--protocol", "kitti2015"], "d1")
+# The same kinds of frames painted only with photographs that stage 32's file never saw (TORCS's race
+# track textures; the folder is made as recipes/lightstereo_s_synthetic_textures.yaml's header shows,
+# from the torcs tree alone): how real surfaces it has not met come out.
+TORCS = ["--data-option", f"photo_dir={REPO / 'data' / 'textures_torcs'}", "--data-option", "photo_share=1.0"]
+SETS["room_vga_torcs"] = ([a.replace("seed=2800044", "seed=2800047") for a in SETS["room_vga"][0]] + TORCS,
+                          [], "bad2")
+SETS["driving_kitti_24_torcs"] = ([a.replace("seed=2800027", "seed=2800048") for a in SETS["driving_kitti_24"][0]]
+                                  + TORCS, ["--protocol", "kitti2015"], "d1")
 # Sets always run at one scale, whatever --synthetic-scale says: a 640 x 480 camera's frames are run the
 # way a user runs them, at the default scale (``auto`` upsamples most of them up to 2x).
-FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto", "room_vga_2": "auto", "default_16": "auto"}
+FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto", "room_vga_2": "auto", "default_16": "auto",
+               "room_vga_torcs": "auto"}
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
-REPO = Path(__file__).resolve().parent.parent  # paths below are the repository's, wherever this runs from
 
 
 def run_eval(args: list[str], auto_fuse: str = "none") -> dict:

@@ -88,3 +88,17 @@ def test_auto_fuse_sets_the_constant_in_the_eval_process(load_script, monkeypatc
     assert done.returncode == 0, done.stderr
     # The sets of that rule are always run at auto.
     assert score.FIXED_SCALE["room_vga_2"] == score.FIXED_SCALE["default_16"] == "auto"
+
+
+def test_the_torcs_sets_are_their_base_sets_painted_from_the_folder_on_new_seeds(load_script):
+    score = load_script("score_synthetic_families")
+    for name, base, seed in (("room_vga_torcs", "room_vga", "2800047"),
+                             ("driving_kitti_24_torcs", "driving_kitti_24", "2800048")):
+        args, base_args = score.SETS[name][0], score.SETS[base][0]
+        assert f"seed={seed}" in args and not any(a.startswith("seed=28000") and a != f"seed={seed}" for a in args)
+        assert [a for a in args if not a.startswith(("seed=", "photo_"))] == \
+            [a for a in base_args if not a.startswith("seed=")] + ["--data-option", "--data-option"]
+        folder = next(a.split("=", 1)[1] for a in args if a.startswith("photo_dir="))
+        assert folder.endswith("data/textures_torcs") and "photo_share=1.0" in args
+        assert score.SETS[name][1:] == score.SETS[base][1:]
+    assert score.FIXED_SCALE["room_vga_torcs"] == "auto"
