@@ -44,8 +44,8 @@ right view moved down by 1 px (``right_dy=1.0``: a rig whose rectification is of
 * ``room_vga_dy1``: ``room_vga`` so misaligned, at ``--scale auto`` (where it becomes 2 px when upsampled 2x);
 * ``driving_kitti_24_dy1``: ``driving_kitti_24`` so misaligned.
 
-Sets of the rule on fusing ``auto``'s two passes (docs/model_card_lineage.md), always at ``--scale auto``,
-with ``--auto-fuse`` choosing the candidate:
+Sets of the rule on fusing ``auto``'s two passes (docs/model_card_lineage.md), always at ``--scale auto``
+(its candidates' ``--auto-fuse`` was removed after the choice, with the fusion):
 
 * ``room_vga_2``: as ``room_vga``, seed 2800045, 16 pairs, bad-2 %;
 * ``default_16``: the default family as ``default``, seed 2800046, 16 pairs, bad-2 %.
@@ -124,13 +124,10 @@ FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto", "room_vga_2": "auto",
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
 
 
-def run_eval(args: list[str], auto_fuse: str = "none") -> dict:
+def run_eval(args: list[str]) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "eval.json"
         cmd = [sys.executable, "-m", "lightstereo", "eval", *args, "--json", str(out), "--no-progress"]
-        if auto_fuse != "none":  # lightstereo.predict.AUTO_FUSE set in the eval process
-            cmd[1:3] = ["-c", "import sys, lightstereo.predict as p; p.AUTO_FUSE = sys.argv.pop(1); "
-                              "from lightstereo.cli import main; sys.exit(main(sys.argv[1:]))", auto_fuse]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             raise SystemExit(f"eval failed ({' '.join(cmd)}): {proc.stderr.strip().splitlines()[-1:]}")
@@ -148,8 +145,6 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--motorcycle-root", default=str(REPO / "data" / "motorcycle"))
     parser.add_argument("--rows", choices=("off", "fix"), default="off",
                         help="the network's rows mode (lightstereo eval --rows; the stages' rules: off)")
-    parser.add_argument("--auto-fuse", choices=("none", "confidence", "disagreement"), default="none",
-                        help="lightstereo.predict.AUTO_FUSE for the evals (the rule on fusing auto's passes)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
     if args.method and args.rows != "off":
@@ -178,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
         else:
             scale = args.motorcycle_scale if name == "motorcycle" else FIXED_SCALE.get(name, args.synthetic_scale)
             who_args += ["--scale", scale, "--rows", args.rows]
-        result = run_eval([*data, *protocol, *who_args], args.auto_fuse)
+        result = run_eval([*data, *protocol, *who_args])
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
         figures[name] = float(region[metric])
         extra = ""
@@ -191,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
-                  "rows": args.rows, "auto_fuse": args.auto_fuse}
+                  "rows": args.rows}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0
 

@@ -3,8 +3,6 @@ import subprocess
 import sys
 from pathlib import Path
 
-import pytest
-
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "score_synthetic_families.py"
 
 
@@ -39,10 +37,9 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
     score = load_script("score_synthetic_families")
     calls = {}
 
-    def fake_eval(args, auto_fuse="none"):
+    def fake_eval(args):
         name = next(a.split("=", 1)[1] for a in args if a.startswith("seed="))
         calls[name] = args
-        assert auto_fuse == "none"
         return {"regions": {"all": {"pooled": {"d1": 1.0, "epe": 1.0}, "per_image_mean": {"bad2": 2.0, "bad3": 3.0,
                                                                                             "epe": 4.0}}}}
 
@@ -66,30 +63,6 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
     assert record["reported"] == {"clutter_18_epe": 4.0}
 
 
-def test_auto_fuse_sets_the_constant_in_the_eval_process(load_script, monkeypatch):
-    score = load_script("score_synthetic_families")
-    seen = []
-
-    class Done:
-        returncode, stderr = 1, "stop"
-
-    monkeypatch.setattr(score.subprocess, "run", lambda cmd, **kw: seen.append(cmd) or Done())
-    for fuse in ("none", "confidence"):
-        with pytest.raises(SystemExit):
-            score.run_eval(["--dataset", "synthetic"], fuse)
-    plain, fused = seen
-    assert plain[1:4] == ["-m", "lightstereo", "eval"]
-    assert fused[1] == "-c" and fused[3:5] == ["confidence", "eval"] and fused[5:7] == ["--dataset", "synthetic"]
-    # The snippet runs: it sets lightstereo.predict.AUTO_FUSE, then the CLI sees only its own arguments.
-    probe = fused[2].replace("from lightstereo.cli import main; sys.exit(main(sys.argv[1:]))",
-                             "assert p.AUTO_FUSE == 'confidence' and sys.argv[1:3] == ['eval', '--dataset']")
-    monkeypatch.undo()
-    done = subprocess.run([sys.executable, "-c", probe, *fused[3:]], capture_output=True, text=True)
-    assert done.returncode == 0, done.stderr
-    # The sets of that rule are always run at auto.
-    assert score.FIXED_SCALE["room_vga_2"] == score.FIXED_SCALE["default_16"] == "auto"
-
-
 def test_the_torcs_sets_are_their_base_sets_painted_from_the_folder_on_new_seeds(load_script):
     score = load_script("score_synthetic_families")
     for name, base, seed in (("room_vga_torcs", "room_vga", "2800047"),
@@ -101,4 +74,5 @@ def test_the_torcs_sets_are_their_base_sets_painted_from_the_folder_on_new_seeds
         folder = next(a.split("=", 1)[1] for a in args if a.startswith("photo_dir="))
         assert folder.endswith("data/textures_torcs") and "photo_share=1.0" in args
         assert score.SETS[name][1:] == score.SETS[base][1:]
-    assert score.FIXED_SCALE["room_vga_torcs"] == "auto"
+    assert score.FIXED_SCALE["room_vga_torcs"] == score.FIXED_SCALE["room_vga_2"] == "auto"
+    assert score.FIXED_SCALE["default_16"] == "auto"

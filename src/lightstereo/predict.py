@@ -65,12 +65,6 @@ AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
 AUTO_SCALE_MIN = 1.1
-# When auto upsamples, how its first pass (scale 1) and the upsampled pass are combined: None keeps
-# the upsampled pass; "confidence" takes, per pixel, the pass with the higher confidence;
-# "disagreement" takes the first pass where the two differ by more than AUTO_FUSE_DISAGREE input px.
-# Under test by a rule declared before its figures (model_card_lineage.md, "Fusing auto's two passes").
-AUTO_FUSE: str | None = None
-AUTO_FUSE_DISAGREE = 4.0
 # Pairs at least this wide are not upsampled (None: no limit). KITTI-size frames (1242 px) lost when
 # upsampled (a 1.6-2x upsampling of 24 held-out KITTI-geometry renders: D1 9.12 %, 7.25 % without);
 # chosen over no limit and a 1600 px cap on the upsampled width by a rule declared before their
@@ -296,22 +290,6 @@ def lr_consistency(disp_left: np.ndarray, disp_right: np.ndarray, threshold: flo
     rows = np.arange(h)[:, None]
     warped = (1.0 - frac) * dr[rows, x0] + frac * dr[rows, x1]
     return inside & (np.abs(dl - warped) <= threshold)
-
-
-def fuse_passes(disp_first: np.ndarray, conf_first: np.ndarray, disp_up: np.ndarray, conf_up: np.ndarray,
-                how: str) -> tuple[np.ndarray, np.ndarray]:
-    """One disparity map from ``auto``'s first pass (scale 1) and its upsampled pass, both in input
-    pixels at the input size: ``how`` is ``"confidence"`` (per pixel, the more confident pass) or
-    ``"disagreement"`` (the upsampled pass, but the first where they differ by more than
-    ``AUTO_FUSE_DISAGREE`` px). Returns (disparity, confidence) of the pass taken at each pixel."""
-    if how == "confidence":
-        take_first = conf_first > conf_up
-    elif how == "disagreement":
-        take_first = np.abs(disp_up - disp_first) > AUTO_FUSE_DISAGREE
-    else:
-        raise ValueError(f"unknown fusion {how!r} (known: confidence, disagreement)")
-    return (np.where(take_first, disp_first, disp_up).astype(np.float32),
-            np.where(take_first, conf_first, conf_up).astype(np.float32))
 
 
 @dataclass
@@ -637,10 +615,7 @@ class StereoPredictor:
         if scale == 1.0 and self.scale == "auto":
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if self.lr_check else None
         else:
-            first = (disp, conf) if self.scale == "auto" else None
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=self.lr_check)
-            if first is not None and scale > 1.0 and AUTO_FUSE is not None:
-                disp, conf = fuse_passes(*first, disp, conf, AUTO_FUSE)
         valid = np.ones((h, w), dtype=bool)
         if disp_right is not None:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
