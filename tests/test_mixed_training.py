@@ -211,3 +211,38 @@ def test_a_weight_on_some_datasets_only_or_a_stray_epoch_size_is_refused():
     mix = build_datasets(spec, 8, epoch_size=10)
     assert isinstance(mix, WeightedMixture) and mix.names == ["synthetic", "more"] and mix.epoch_size == 10
     assert mix.weights.tolist() == [0.25, 0.75] and len(mix) == 5
+
+
+def test_a_dataset_spec_can_add_its_own_augmentation_stages():
+    from lightstereo.train.config import build_config
+    from lightstereo.train.data import AugmentedDataset, build_datasets, build_transform, part_transforms
+
+    opts = {"num_samples": 4, "height": 64, "width": 96, "max_disp": 16, "seed": 7}
+    recipe = {"data": {"train": [{"name": "synthetic", "options": opts, "weight": 1.0},
+                                 {"name": "synthetic", "options": opts, "weight": 1.0, "label": "up",
+                                  "augment": {"upsample": {"factor": [2.0, 2.0]}}}],
+                       "augment": {"crop": [32, 64]}}}
+    cfg = build_config({**recipe, "train": {"steps": 1}})
+    ds = build_datasets(cfg["data"]["train"], 16)
+    parts = part_transforms(cfg, ds)
+    assert [type(s).__name__ for s in parts[0].transforms] == ["RandomCrop", "ToTensor", "PadToMultiple"]
+    assert [type(s).__name__ for s in parts[1].transforms] == ["RandomCrop", "Upsample", "ToTensor", "PadToMultiple"]
+    wrapped = AugmentedDataset(ds, build_transform(cfg), parts)
+    plain, upsampled = wrapped[(2, 123)], wrapped[(4 + 2, 123)]  # the same scene (same options), each source
+    assert plain["left"].shape == upsampled["left"].shape == (3, 32, 64)
+    # The same crop seed, then 2x: the second source's disparities are twice the first's, in distribution.
+    d0, d1 = plain["disp"][plain["valid"]], upsampled["disp"][upsampled["valid"]]
+    assert 1.6 < float(d1.median()) / float(d0.median()) < 2.4
+    # Without any spec's own stages nothing changes; a crop of its own, or a concatenated train set, is refused.
+    def config(train):
+        return build_config({"data": {"train": train}, "train": {"steps": 1}})
+
+    assert part_transforms(config(recipe["data"]["train"][:1]), ds) is None
+    with pytest.raises(ValueError, match="cannot change the crop"):
+        config([recipe["data"]["train"][0], {**recipe["data"]["train"][1], "augment": {"crop": [64, 64]}}])
+    with pytest.raises(ValueError, match=r"data.train\[0\].augment"):
+        config([{**recipe["data"]["train"][1], "augment": {"zoom": True}}])
+    concat = [{k: v for k, v in s.items() if k != "weight"} for s in recipe["data"]["train"]]
+    cfg = config(concat)
+    with pytest.raises(ValueError, match="needs a weighted data.train"):
+        part_transforms(cfg, build_datasets(cfg["data"]["train"], 16))

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from lightstereo.data.transforms import (CameraEffects, Compose, PadToMultiple, PhotometricJitter, RandomCrop, RandomErase,
-                                         RandomScale, ToTensor, VerticalJitter, build_transforms,
+                                         RandomScale, ToTensor, Upsample, VerticalJitter, build_transforms,
                                          sample_seed)
 from lightstereo.models.lightstereo import IMAGENET_MEAN, IMAGENET_STD
 from lightstereo.padding import Padding
@@ -282,6 +282,52 @@ def test_build_transforms_places_camera_effects_on_the_crop_before_normalising()
     t = build_transforms((32, 64), camera={"noise": 1.0, "jpeg_prob": 0.0})
     cam = t.transforms[1]
     assert cam.noise == 1.0 and cam.jpeg_prob == 0.0 and cam.blur == 1.0
+
+
+@pytest.mark.parametrize("seed", [0, 5])
+def test_upsample_keeps_the_size_scales_disparity_and_keeps_the_identity(seed):
+    from lightstereo.predict import _resize
+
+    for pair in (slanted_pair(), slanted_pair(b=0.0, c=0.0)):
+        out = Upsample((1.5, 2.0))(pair, np.random.default_rng(seed))
+        for key in ("left", "right", "disp", "disp_right", "valid"):
+            assert out[key].shape[:2] == (96, 160), key
+        assert out["left"].dtype == np.uint8 and out["valid"].all()
+        assert warp_error(out) < 2.0 and warp_error_right(out) < 2.0
+    # On the fronto-parallel plane (12 px everywhere) the factor can be read off: 12 f everywhere.
+    fx = float(out["disp"][0, 0]) / 12.0
+    assert 1.5 <= fx <= 2.0 and np.allclose(out["disp"], 12.0 * fx)
+    assert warp_error(out, disp_scale=1 / fx) > 2 * warp_error(out)  # unscaled, the identity breaks
+    # The images are the predictor's cubic upsampling of the input, cropped back to the input's size.
+    ow = int(round(160 * fx))
+    assert ow / 160 == pytest.approx(fx, abs=1e-6)
+    found = False
+    for oh in range(int(96 * fx) - 1, int(96 * fx) + 3):  # the height is rounded from the drawn factor
+        big = np.clip(np.rint(_resize(pair["left"].astype(np.float32), oh, ow)), 0, 255)
+        found |= any(np.abs(big[y:y + 96, x:x + 160] - out["left"]).max() <= 1
+                     for y in range(oh - 96 + 1) for x in range(ow - 160 + 1))
+    assert found
+    # Seeded, and off with prob 0.
+    np.testing.assert_array_equal(Upsample((1.5, 2.0))(pair, np.random.default_rng(seed))["left"], out["left"])
+    assert Upsample(prob=0.0)(pair, np.random.default_rng(seed)) is pair
+
+
+def test_upsample_marks_disparities_beyond_max_disp_invalid():
+    pair = slanted_pair()  # 12-21 px, 2x: 24-42 px
+    out = Upsample((2.0, 2.0), max_disp=30.0)(pair, np.random.default_rng(0))
+    assert out["disp"].min() >= 23.9 and out["disp"].max() > 30.0
+    np.testing.assert_array_equal(out["valid"], out["disp"] <= 30.0)
+    with pytest.raises(ValueError, match="upsample factor"):
+        Upsample((0.5, 2.0))
+    with pytest.raises(ValueError, match="upsample prob"):
+        Upsample(prob=1.5)
+
+
+def test_build_transforms_upsamples_after_the_camera_effects():
+    t = build_transforms((32, 64), camera=True, upsample={"factor": [1.4, 2.0], "max_disp": 192})
+    names = [type(s).__name__ for s in t.transforms]
+    assert names == ["RandomCrop", "CameraEffects", "Upsample", "ToTensor", "PadToMultiple"]
+    assert t.transforms[2].factor == (1.4, 2.0) and t.transforms[2].max_disp == 192.0
 
 
 def test_to_tensor_normalises_with_imagenet_statistics():

@@ -546,14 +546,75 @@ class PadToMultiple:
         return f"PadToMultiple({self.multiple})"
 
 
+class Upsample:
+    """Upsample the crop the way ``scale="auto"`` upsamples a small frame before the network sees it.
+
+    With probability ``prob`` the pair is resized by ``2 ** u``, ``u`` uniform in
+    ``[log2 factor[0], log2 factor[1]]``, with the predictor's interpolation (cubic for the images;
+    disparities and masks by nearest pixel centre, disparities times the horizontal factor), then
+    cropped back to its size at a random position. Placed after the camera effects: a camera's noise,
+    blur and compression are at its own resolution, and upsampling smooths them as it does at
+    inference. Disparities above ``max_disp`` after the resize are marked invalid.
+
+    Args:
+        factor: ``(low, high)`` range of the factor, both >= 1.
+        prob: probability of upsampling at all.
+        max_disp: the largest valid disparity after upsampling (None: no limit).
+    """
+
+    def __init__(self, factor: Sequence[float] = (1.4, 2.0), prob: float = 1.0, max_disp: float | None = None) -> None:
+        lo, hi = (float(f) for f in factor)
+        if not 1.0 <= lo <= hi:
+            raise ValueError(f"upsample factor must be a range [low, high] with 1 <= low <= high, got {factor}")
+        if not 0.0 <= prob <= 1.0:
+            raise ValueError(f"upsample prob must be in [0, 1], got {prob}")
+        self.factor, self.prob = (lo, hi), float(prob)
+        self.max_disp = None if max_disp is None else float(max_disp)
+
+    def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
+        h, w = _check_pair(sample)
+        if rng.random() >= self.prob:
+            return sample
+        f = 2.0 ** rng.uniform(math.log2(self.factor[0]), math.log2(self.factor[1]))
+        oh, ow = max(int(round(h * f)), h), max(int(round(w * f)), w)
+        if (oh, ow) == (h, w):
+            return sample
+        fx = np.float32(ow / w)
+        y0, x0 = int(rng.integers(0, oh - h + 1)), int(rng.integers(0, ow - w + 1))
+        if "valid" not in sample:
+            d = sample["disp"]
+            sample = dict(sample, valid=np.isfinite(d) & (d > 0))
+        out = {}
+        for key, value in sample.items():
+            if not _is_spatial(value, (h, w)):
+                if key != "calib":
+                    out[key] = value
+                continue
+            if key in IMAGE_KEYS:
+                big = cv2.resize(value.astype(np.float32), (ow, oh), interpolation=cv2.INTER_CUBIC)
+                big = np.clip(np.rint(big), 0, 255).astype(value.dtype) if value.dtype == np.uint8 else big
+            elif _is_disparity(key) and value.dtype != bool:
+                big = _resample_nearest(value, (oh, ow)) * fx
+            else:
+                big = _resample_nearest(value, (oh, ow))
+            out[key] = np.ascontiguousarray(big[y0:y0 + h, x0:x0 + w])
+        if self.max_disp is not None:
+            out["valid"] = out["valid"] & (out["disp"] <= self.max_disp)
+        return out
+
+    def __repr__(self) -> str:
+        return f"Upsample(factor={self.factor}, prob={self.prob}, max_disp={self.max_disp})"
+
+
 def build_transforms(crop: tuple[int, int] | None = (320, 736), *, color_jitter: dict | bool | None = None,
                      erase: dict | bool | None = None, scale: dict | bool | None = None,
                      vertical_jitter: dict | bool | None = None, camera: dict | bool | None = None,
-                     pad_multiple: int = 32) -> Compose:
+                     upsample: dict | bool | None = None, pad_multiple: int = 32) -> Compose:
     """The training pipeline from a recipe's ``augment`` section.
 
     Order: photometric jitter and erasing on the full image, then scaling, then cropping, vertical
-    jitter, camera effects (on the crop, as a sensor sees it), normalisation, padding. Each optional stage is off when None/False, on with its defaults
+    jitter, camera effects (on the crop, as a sensor sees it), upsampling (as ``scale="auto"`` does),
+    normalisation, padding. Each optional stage is off when None/False, on with its defaults
     when True, or configured by a dict of its keyword arguments.
     """
     def kwargs(spec):
@@ -575,6 +636,8 @@ def build_transforms(crop: tuple[int, int] | None = (320, 736), *, color_jitter:
         stages.append(VerticalJitter(**kwargs(vertical_jitter)))
     if camera:
         stages.append(CameraEffects(**kwargs(camera)))
+    if upsample:
+        stages.append(Upsample(**kwargs(upsample)))
     stages.append(ToTensor())
     if pad_multiple:
         stages.append(PadToMultiple(pad_multiple))

@@ -197,6 +197,13 @@ def check_config(cfg: dict) -> None:
         build_transform(cfg)
     except TypeError as exc:
         raise ValueError(f"data.augment: {exc}") from None
+    specs = cfg["data"]["train"] if isinstance(cfg["data"]["train"], list) else [cfg["data"]["train"]]
+    for i, spec in enumerate(specs):
+        if isinstance(spec, dict) and spec.get("augment"):
+            try:
+                build_transform(cfg, spec["augment"])
+            except TypeError as exc:
+                raise ValueError(f"data.train[{i}].augment: {exc}") from None
 
 
 def dump_config(cfg: dict, path: str | os.PathLike) -> None:

@@ -98,9 +98,11 @@ class AugmentedDataset(torch.utils.data.Dataset):
     process renders it. Only the tensors a training batch needs are kept (plus ``name``).
     """
 
-    def __init__(self, dataset, transform) -> None:
+    def __init__(self, dataset, transform, part_transforms: list | None = None) -> None:
         self.dataset = dataset
         self.transform = transform
+        # One transform per dataset of a weighted mixture (a spec's own ``augment``), else None.
+        self.part_transforms = part_transforms
 
     def __len__(self) -> int:
         return len(self.dataset)
@@ -108,7 +110,10 @@ class AugmentedDataset(torch.utils.data.Dataset):
     def __getitem__(self, item: tuple[int, int]) -> dict:
         index, seed = item
         sample = self.dataset[int(index)]
-        sample = self.transform(sample, np.random.default_rng(int(seed)))
+        transform = self.transform
+        if self.part_transforms is not None:
+            transform = self.part_transforms[self.dataset.locate(int(index))[0]]
+        sample = transform(sample, np.random.default_rng(int(seed)))
         out = {k: sample[k] for k in _BATCH_KEYS}
         out["name"] = str(sample.get("name", index))
         return out
@@ -174,13 +179,30 @@ def _worker_init(_worker_id: int) -> None:
     torch.set_num_threads(1)
 
 
-def build_transform(cfg: dict):
-    """The training augmentation that ``cfg["data"]["augment"]`` describes (crop first, then the stages)."""
+def build_transform(cfg: dict, override: Mapping | None = None):
+    """The training augmentation that ``cfg["data"]["augment"]`` describes (crop first, then the stages),
+    with ``override`` (a dataset spec's own ``augment``) replacing its stages by name."""
     from ..data.transforms import build_transforms
 
     aug = dict(cfg["data"]["augment"])
+    if override:
+        if not isinstance(override, Mapping):
+            raise ValueError(f"a dataset spec's augment must be a mapping of stages, got {override!r}")
+        if "crop" in override:
+            raise ValueError("a dataset spec's augment cannot change the crop: one batch holds one size")
+        aug.update(override)
     crop = aug.pop("crop", None)
     return build_transforms(tuple(crop) if crop is not None else None, **aug)
+
+
+def part_transforms(cfg: dict, train_ds) -> list | None:
+    """One transform per dataset when some spec of a weighted ``data.train`` has its own ``augment``."""
+    specs = _dataset_specs(cfg["data"]["train"])
+    if not any(s.get("augment") for s in specs):
+        return None
+    if not isinstance(train_ds, WeightedMixture) or len(train_ds.datasets) != len(specs):
+        raise ValueError("a dataset spec's own augment needs a weighted data.train (every dataset with a weight)")
+    return [build_transform(cfg, s.get("augment")) for s in specs]
 
 
 @dataclass
@@ -227,12 +249,13 @@ def build_training_data(cfg: dict, dist: DistInfo, device: torch.device, train_d
         val_ds = build_datasets({k: v for k, v in val_spec.items() if k != "max_samples"}, max_disp)
     val_max = (val_spec or {}).get("max_samples") if isinstance(val_spec, Mapping) else None
 
+    parts = part_transforms(cfg, train_ds) if train_dataset is None else None
     sampler = _sampler_for(train_ds, int(t_cfg["batch_size"]), int(t_cfg["seed"]), dist.rank, dist.world_size)
     steps_per_epoch = sampler.batches_per_epoch
     total_steps = int(t_cfg["steps"]) if t_cfg["steps"] is not None else int(t_cfg["epochs"]) * steps_per_epoch
     workers = int(cfg["data"]["num_workers"])
     loader = torch.utils.data.DataLoader(
-        AugmentedDataset(train_ds, build_transform(cfg)), batch_sampler=sampler, num_workers=workers,
+        AugmentedDataset(train_ds, build_transform(cfg), parts), batch_sampler=sampler, num_workers=workers,
         persistent_workers=workers > 0, worker_init_fn=_worker_init if workers > 0 else None,
         pin_memory=device.type == "cuda", prefetch_factor=2 if workers > 0 else None)
     mixture = train_ds if isinstance(train_ds, WeightedMixture) else None
@@ -258,7 +281,8 @@ def training_batches(cfg: dict, count: int, seed: int = 0):
         raise ValueError("the config has no training dataset (data.train)")
     sampler = _sampler_for(ds, int(cfg["train"]["batch_size"]), seed)
     workers = int(cfg["data"]["num_workers"])
-    loader = torch.utils.data.DataLoader(AugmentedDataset(ds, build_transform(cfg)), batch_sampler=sampler,
+    loader = torch.utils.data.DataLoader(AugmentedDataset(ds, build_transform(cfg), part_transforms(cfg, ds)),
+                                         batch_sampler=sampler,
                                          num_workers=workers, worker_init_fn=_worker_init if workers else None)
     previous_sigchld = current_sigchld_handler()
     iterator = iter(loader)
