@@ -38,6 +38,10 @@
 #   half-way    candidate 4 is scored on the eight when it is written (training paused meanwhile). If
 #               its score is not below candidate 1's (20.654), the run stops there, and candidates 2
 #               and 3 are made from that checkpoint.
+#               (Written when it was scored: candidate 4, step 200, scored 21.109, so the run was stopped,
+#               at step 243; candidates 2 and 3 are step 200's checkpoint.)
+#   outcome     (written after the scores) 1: 20.654, 2 = 4: 21.109, 3: 20.692; candidate 1, stage 32's
+#               file, stays shipped.
 model:
   name: lightstereo_s
   max_disp: 192
