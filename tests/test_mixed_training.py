@@ -243,6 +243,7 @@ def test_a_dataset_spec_can_add_its_own_augmentation_stages():
     with pytest.raises(ValueError, match=r"data.train\[0\].augment"):
         config([{**recipe["data"]["train"][1], "augment": {"zoom": True}}])
     concat = [{k: v for k, v in s.items() if k != "weight"} for s in recipe["data"]["train"]]
-    cfg = config(concat)
     with pytest.raises(ValueError, match="needs a weighted data.train"):
-        part_transforms(cfg, build_datasets(cfg["data"]["train"], 16))
+        config(concat)  # refused with the config, before any data is built
+    with pytest.raises(ValueError, match="needs a weighted data.train"):
+        part_transforms({"data": {"train": recipe["data"]["train"]}}, build_datasets(concat, 16))

@@ -198,6 +198,9 @@ def check_config(cfg: dict) -> None:
     except TypeError as exc:
         raise ValueError(f"data.augment: {exc}") from None
     specs = cfg["data"]["train"] if isinstance(cfg["data"]["train"], list) else [cfg["data"]["train"]]
+    if any(isinstance(s, dict) and s.get("augment") for s in specs) and \
+            not all(isinstance(s, dict) and s.get("weight") is not None for s in specs):
+        raise ValueError("a data.train entry's own augment needs a weighted data.train (every dataset with a weight)")
     for i, spec in enumerate(specs):
         if isinstance(spec, dict) and spec.get("augment"):
             try:
