@@ -360,6 +360,35 @@ def _resample_masked_linear(disp: np.ndarray, valid: np.ndarray, out_size: tuple
     return out, full | near_v
 
 
+def _resize_sample(sample: dict, out_size: tuple[int, int], resize_image, disp_mode: str = "nearest") -> dict:
+    """Every spatial key of ``sample`` at ``out_size``: the views with ``resize_image``, disparities by
+    nearest pixel centre (or ``"masked_linear"``) times the horizontal factor, masks by nearest."""
+    h, w = _spatial_size(sample)
+    oh, ow = out_size
+    fx = np.float32(ow / w)  # the factor actually applied to x coordinates, after rounding the width
+    out = {}
+    valid = sample.get("valid")
+    for key, value in sample.items():
+        if not _is_spatial(value, (h, w)):
+            if key != "calib":
+                out[key] = value
+            continue
+        if key in IMAGE_KEYS:
+            out[key] = resize_image(value)
+        elif _is_disparity(key) and value.dtype != bool:
+            if disp_mode == "masked_linear" and key == "disp" and valid is not None:
+                d, v = _resample_masked_linear(value, valid, (oh, ow))
+                out[key] = d * fx
+                out["_valid_scaled"] = v
+            else:
+                out[key] = _resample_nearest(value, (oh, ow)) * fx
+        else:
+            out[key] = _resample_nearest(value, (oh, ow))
+    if "_valid_scaled" in out:
+        out["valid"] = out.pop("_valid_scaled")
+    return out
+
+
 class RandomScale:
     """Resize the pair by a random factor; disparities are multiplied by the horizontal factor.
 
@@ -398,31 +427,10 @@ class RandomScale:
             sy = max(sy, (self.min_size[0] + 0.5) / h)
             sx = max(sx, (self.min_size[1] + 0.5) / w)
         oh, ow = max(int(round(h * sy)), 1), max(int(round(w * sx)), 1)
-        # The factor actually applied to x coordinates, after rounding the width.
-        fx = ow / w
         if (oh, ow) == (h, w):
             return sample
-        out = {}
-        valid = sample.get("valid")
-        for key, value in sample.items():
-            if not _is_spatial(value, (h, w)):
-                if key != "calib":
-                    out[key] = value
-                continue
-            if key in IMAGE_KEYS:
-                out[key] = cv2.resize(value, (ow, oh), interpolation=cv2.INTER_LINEAR)
-            elif _is_disparity(key) and value.dtype != bool:
-                if self.disp_mode == "masked_linear" and key == "disp" and valid is not None:
-                    d, v = _resample_masked_linear(value, valid, (oh, ow))
-                    out[key] = d * np.float32(fx)
-                    out["_valid_scaled"] = v
-                else:
-                    out[key] = _resample_nearest(value, (oh, ow)) * np.float32(fx)
-            else:
-                out[key] = _resample_nearest(value, (oh, ow))
-        if "_valid_scaled" in out:
-            out["valid"] = out.pop("_valid_scaled")
-        return out
+        return _resize_sample(sample, (oh, ow), lambda v: cv2.resize(v, (ow, oh), interpolation=cv2.INTER_LINEAR),
+                              self.disp_mode)
 
     def __repr__(self) -> str:
         return (f"RandomScale(min_log2={self.min_log2}, max_log2={self.max_log2}, stretch={self.stretch}, "
@@ -579,25 +587,15 @@ class Upsample:
         oh, ow = max(int(round(h * f)), h), max(int(round(w * f)), w)
         if (oh, ow) == (h, w):
             return sample
-        fx = np.float32(ow / w)
-        y0, x0 = int(rng.integers(0, oh - h + 1)), int(rng.integers(0, ow - w + 1))
         if "valid" not in sample:
             d = sample["disp"]
             sample = dict(sample, valid=np.isfinite(d) & (d > 0))
-        out = {}
-        for key, value in sample.items():
-            if not _is_spatial(value, (h, w)):
-                if key != "calib":
-                    out[key] = value
-                continue
-            if key in IMAGE_KEYS:
-                big = cv2.resize(value.astype(np.float32), (ow, oh), interpolation=cv2.INTER_CUBIC)
-                big = np.clip(np.rint(big), 0, 255).astype(value.dtype) if value.dtype == np.uint8 else big
-            elif _is_disparity(key) and value.dtype != bool:
-                big = _resample_nearest(value, (oh, ow)) * fx
-            else:
-                big = _resample_nearest(value, (oh, ow))
-            out[key] = np.ascontiguousarray(big[y0:y0 + h, x0:x0 + w])
+
+        def cubic(v: np.ndarray) -> np.ndarray:  # as the predictor resizes (lightstereo.predict._resize)
+            big = cv2.resize(v.astype(np.float32), (ow, oh), interpolation=cv2.INTER_CUBIC)
+            return np.clip(np.rint(big), 0, 255).astype(np.uint8) if v.dtype == np.uint8 else big
+
+        out = RandomCrop((h, w))(_resize_sample(sample, (oh, ow), cubic), rng)
         if self.max_disp is not None:
             out["valid"] = out["valid"] & (out["disp"] <= self.max_disp)
         return out
