@@ -50,6 +50,10 @@ Sets of the rule on fusing ``auto``'s two passes (docs/model_card_lineage.md), a
 * ``room_vga_2``: as ``room_vga``, seed 2800045, 16 pairs, bad-2 %;
 * ``default_16``: the default family as ``default``, seed 2800046, 16 pairs, bad-2 %.
 
+For reporting (no rule has used them): ``room_vga_torcs`` (seed 2800047, at ``auto``) and
+``driving_kitti_24_torcs`` (seed 2800048), ``room_vga`` and ``driving_kitti_24`` painted only with the
+788 TORCS textures of ``data/textures_torcs`` (made as the comment at their definition shows).
+
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
 The Cones pair is deliberately absent: it is a test, never a criterion.
@@ -98,20 +102,19 @@ SETS = {
     "room_vga": (["--dataset", "synthetic", "--data-option", "seed=2800044", "--data-option", "layout=room",
                   "--data-option", "num_samples=16", "--data-option", "height=480", "--data-option", "width=640",
                   "--data-option", "max_disp=128", "--max-samples", "16"], [], "bad2"),
-    # The sets of the rule on fusing auto's two passes (model_card_lineage.md), always at auto.
-    "room_vga_2": (["--dataset", "synthetic", "--data-option", "seed=2800045", "--data-option", "layout=room",
-                    "--data-option", "num_samples=16", "--data-option", "height=480", "--data-option", "width=640",
-                    "--data-option", "max_disp=128", "--max-samples", "16"], [], "bad2"),
+    # A set of the rule on fusing auto's two passes (model_card_lineage.md), always at auto; room_vga_2 below.
     "default_16": (["--dataset", "synthetic", "--data-option", "seed=2800046", "--data-option", "num_samples=16",
                     *SYNTHETIC_SIZE, "--max-samples", "16"], [], "bad2"),
 }
+SETS["room_vga_2"] = ([a.replace("seed=2800044", "seed=2800045") for a in SETS["room_vga"][0]], [], "bad2")
 # The same frames with the right view 1 px lower, as a rig whose rectification is off by a pixel.
 SETS["room_vga_dy1"] = ([*SETS["room_vga"][0], "--data-option", "right_dy=1.0"], [], "bad2")
 SETS["driving_kitti_24_dy1"] = ([*SETS["driving_kitti_24"][0], "--data-option", "right_dy=1.0"],
                                 ["--protocol", "kitti2015"], "d1")
 # The same kinds of frames painted only with photographs that stage 32's file never saw (TORCS's race
-# track textures; the folder is made as recipes/lightstereo_s_synthetic_textures.yaml's header shows,
-# from the torcs tree alone): how real surfaces it has not met come out.
+# track textures): how real surfaces it has not met come out. The folder, with torcs-data unpacked as
+# recipes/lightstereo_s_synthetic_textures.yaml's header shows:
+#   python scripts/prepare_textures.py /tmp/torcs/usr/share/games/torcs/tracks data/textures_torcs  # 788
 TORCS = ["--data-option", f"photo_dir={REPO / 'data' / 'textures_torcs'}", "--data-option", "photo_share=1.0"]
 SETS["room_vga_torcs"] = ([a.replace("seed=2800044", "seed=2800047") for a in SETS["room_vga"][0]] + TORCS,
                           [], "bad2")
