@@ -8,7 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from ..utils import atomic_path
-from .data import build_transform
+from .data import _dataset_specs, build_transform
 
 PRECISIONS = ("auto", "fp32", "bf16", "fp16")
 
@@ -197,12 +197,11 @@ def check_config(cfg: dict) -> None:
         build_transform(cfg)
     except TypeError as exc:
         raise ValueError(f"data.augment: {exc}") from None
-    specs = cfg["data"]["train"] if isinstance(cfg["data"]["train"], list) else [cfg["data"]["train"]]
-    if any(isinstance(s, dict) and s.get("augment") for s in specs) and \
-            not all(isinstance(s, dict) and s.get("weight") is not None for s in specs):
+    specs = _dataset_specs(cfg["data"]["train"])
+    if any(s.get("augment") for s in specs) and not all(s.get("weight") is not None for s in specs):
         raise ValueError("a data.train entry's own augment needs a weighted data.train (every dataset with a weight)")
     for i, spec in enumerate(specs):
-        if isinstance(spec, dict) and spec.get("augment"):
+        if spec.get("augment"):
             try:
                 build_transform(cfg, spec["augment"])
             except TypeError as exc:
