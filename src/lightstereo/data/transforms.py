@@ -256,7 +256,10 @@ class CameraEffects:
        view-dependent reflections);
     3. sensor noise: Poisson-Gaussian, standard deviation ``sqrt(read^2 + shot * I)`` in 8-bit levels
        for intensity ``I``, ``read`` uniform in ``[0, noise]`` and ``shot`` in ``[0, shot]``, shared by
-       both views but with independent realisations per view and channel;
+       both views but with independent realisations per view; ``luma_share`` of its variance is one
+       draw common to the three channels (a grey sensor's noise is all common; a colour camera's,
+       after demosaicing, mostly), the rest independent per channel. A view whose channels are equal
+       (a grey render) gets the common draw only when ``luma_share`` > 0, so it stays grey;
     4. JPEG: both views re-encoded at one quality drawn from ``jpeg_quality``.
 
     The geometry (disparities, masks) is untouched.
@@ -266,17 +269,19 @@ class CameraEffects:
         shading: largest vignetting strength; ``shading_prob`` the probability of shading.
         noise: largest read-noise standard deviation in 8-bit levels; ``shot``: largest shot-noise gain
             (variance per level of intensity); ``noise_prob`` the probability of adding noise.
+        luma_share: the share of the noise variance common to the three channels, in [0, 1]; 0 (the
+            default, as every recipe before stage 36) draws each channel independently.
         jpeg_quality: ``(low, high)`` JPEG quality range; ``jpeg_prob`` the probability of re-encoding.
     """
 
     def __init__(self, blur: float = 1.0, blur_prob: float = 0.5, shading: float = 0.15, shading_prob: float = 0.5,
                  noise: float = 3.0, shot: float = 0.05, noise_prob: float = 0.8,
-                 jpeg_quality: tuple[int, int] = (60, 95), jpeg_prob: float = 0.2) -> None:
+                 jpeg_quality: tuple[int, int] = (60, 95), jpeg_prob: float = 0.2, luma_share: float = 0.0) -> None:
         for name, value in (("blur", blur), ("shading", shading), ("noise", noise), ("shot", shot)):
             if not math.isfinite(value) or value < 0:
                 raise ValueError(f"camera effect {name} must be a non-negative number, got {value}")
         for name, value in (("blur_prob", blur_prob), ("shading_prob", shading_prob), ("noise_prob", noise_prob),
-                            ("jpeg_prob", jpeg_prob)):
+                            ("jpeg_prob", jpeg_prob), ("luma_share", luma_share)):
             if not 0.0 <= value <= 1.0:
                 raise ValueError(f"camera effect {name} must be a probability in [0, 1], got {value}")
         if shading >= 1:
@@ -288,6 +293,7 @@ class CameraEffects:
         self.shading, self.shading_prob = float(shading), float(shading_prob)
         self.noise, self.shot, self.noise_prob = float(noise), float(shot), float(noise_prob)
         self.jpeg_quality, self.jpeg_prob = q, float(jpeg_prob)
+        self.luma_share = float(luma_share)
 
     @staticmethod
     def _gain(h: int, w: int, vignette: float, tilt: tuple[float, float]) -> np.ndarray:
@@ -313,7 +319,16 @@ class CameraEffects:
             read, shot = rng.uniform(0, self.noise), rng.uniform(0, self.shot)
             for i in range(2):
                 std = np.sqrt(read ** 2 + shot * np.clip(views[i], 0, 255))
-                views[i] = views[i] + std * rng.standard_normal(views[i].shape, dtype=np.float32)
+                if self.luma_share == 0.0:
+                    views[i] = views[i] + std * rng.standard_normal(views[i].shape, dtype=np.float32)
+                    continue
+                common = rng.standard_normal(views[i].shape[:2] + (1,), dtype=np.float32)
+                if (views[i] == views[i][..., :1]).all():  # a grey view: its noise is grey too
+                    noise = common
+                else:
+                    noise = (math.sqrt(self.luma_share) * common + math.sqrt(1.0 - self.luma_share)
+                             * rng.standard_normal(views[i].shape, dtype=np.float32))
+                views[i] = views[i] + std * noise
         out = dict(sample)
         images = [np.clip(np.rint(v), 0, 255).astype(np.uint8) for v in views]
         if rng.random() < self.jpeg_prob:
@@ -330,7 +345,8 @@ class CameraEffects:
     def __repr__(self) -> str:
         return (f"CameraEffects(blur={self.blur}, blur_prob={self.blur_prob}, shading={self.shading}, "
                 f"shading_prob={self.shading_prob}, noise={self.noise}, shot={self.shot}, "
-                f"noise_prob={self.noise_prob}, jpeg_quality={self.jpeg_quality}, jpeg_prob={self.jpeg_prob})")
+                f"noise_prob={self.noise_prob}, jpeg_quality={self.jpeg_quality}, jpeg_prob={self.jpeg_prob}, "
+                f"luma_share={self.luma_share})")
 
 
 def _resample_nearest(value: np.ndarray, out_size: tuple[int, int]) -> np.ndarray:
