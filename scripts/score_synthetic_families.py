@@ -50,6 +50,12 @@ Sets of the rule on fusing ``auto``'s two passes (docs/model_card_lineage.md), a
 * ``room_vga_2``: as ``room_vga``, seed 2800045, 16 pairs, bad-2 %;
 * ``default_16``: the default family as ``default``, seed 2800046, 16 pairs, bad-2 %.
 
+Sets of the rule of stage 36 (recipes/lightstereo_s_synthetic_noise.yaml), the same frames with a
+sensor's noise, 2 grey levels per pixel common to the three channels (``sensor_noise=2.0``):
+
+* ``room_vga_n2``: ``room_vga`` so, at ``--scale auto``;
+* ``driving_kitti_24_n2``: ``driving_kitti_24`` so.
+
 For reporting (no rule has used them): ``room_vga_torcs`` (seed 2800047, at ``auto``) and
 ``driving_kitti_24_torcs`` (seed 2800048), ``room_vga`` and ``driving_kitti_24`` painted only with the
 788 TORCS textures of ``data/textures_torcs`` (made as the comment at their definition shows).
@@ -111,6 +117,10 @@ SETS["room_vga_2"] = ([a.replace("seed=2800044", "seed=2800045") for a in SETS["
 SETS["room_vga_dy1"] = ([*SETS["room_vga"][0], "--data-option", "right_dy=1.0"], [], "bad2")
 SETS["driving_kitti_24_dy1"] = ([*SETS["driving_kitti_24"][0], "--data-option", "right_dy=1.0"],
                                 ["--protocol", "kitti2015"], "d1")
+# The same frames as a camera sees them, with 2 grey levels of sensor noise (stage 36's rule).
+SETS["room_vga_n2"] = ([*SETS["room_vga"][0], "--data-option", "sensor_noise=2.0"], [], "bad2")
+SETS["driving_kitti_24_n2"] = ([*SETS["driving_kitti_24"][0], "--data-option", "sensor_noise=2.0"],
+                               ["--protocol", "kitti2015"], "d1")
 # The same kinds of frames painted only with photographs that stage 32's file never saw (TORCS's race
 # track textures): how real surfaces it has not met come out. The folder, with torcs-data unpacked as
 # recipes/lightstereo_s_synthetic_textures.yaml's header shows:
@@ -123,7 +133,7 @@ SETS["driving_kitti_24_torcs"] = ([a.replace("seed=2800027", "seed=2800048") for
 # Sets always run at one scale, whatever --synthetic-scale says: a 640 x 480 camera's frames are run the
 # way a user runs them, at the default scale (``auto`` upsamples most of them up to 2x).
 FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto", "room_vga_2": "auto", "default_16": "auto",
-               "room_vga_torcs": "auto"}
+               "room_vga_torcs": "auto", "room_vga_n2": "auto"}
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
 
 

@@ -76,3 +76,12 @@ def test_the_torcs_sets_are_their_base_sets_painted_from_the_folder_on_new_seeds
         assert score.SETS[name][1:] == score.SETS[base][1:]
     assert score.FIXED_SCALE["room_vga_torcs"] == score.FIXED_SCALE["room_vga_2"] == "auto"
     assert score.FIXED_SCALE["default_16"] == "auto"
+
+
+def test_the_noisy_sets_are_their_base_frames_with_sensor_noise_at_the_base_sets_scale(load_script):
+    score = load_script("score_synthetic_families")
+    for name, base in (("room_vga_n2", "room_vga"), ("driving_kitti_24_n2", "driving_kitti_24")):
+        args, base_args = score.SETS[name][0], score.SETS[base][0]
+        assert args == [*base_args, "--data-option", "sensor_noise=2.0"]  # the same seed: the same frames
+        assert score.SETS[name][1:] == score.SETS[base][1:]
+        assert score.FIXED_SCALE.get(name) == score.FIXED_SCALE.get(base)

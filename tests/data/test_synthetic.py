@@ -363,6 +363,31 @@ def test_right_dy_must_be_a_small_finite_shift():
             SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, right_dy=bad)
 
 
+
+def test_sensor_noise_is_grey_independent_between_views_and_leaves_the_scene():
+    kw = dict(num_samples=2, height=96, width=128, max_disp=32, seed=3, layout="room")
+    clean, noisy = SyntheticStereo(**kw)[1], SyntheticStereo(**kw, sensor_noise=3.0)[1]
+    again = SyntheticStereo(**kw, sensor_noise=3.0)[1]
+    for key in ("disp", "disp_right", "occluded", "valid"):
+        assert np.array_equal(clean[key], noisy[key]), key
+    residual = {}
+    for view in ("left", "right"):
+        assert np.array_equal(noisy[view], again[view])  # seeded by (seed, index)
+        # Away from clipping, the noise is one draw per pixel in all three channels.
+        inside = ((clean[view] > 12) & (clean[view] < 243)).all(axis=-1)
+        r = noisy[view].astype(np.float64) - clean[view]
+        assert np.abs(r[..., 0] - r[..., 1])[inside].max() <= 1 and np.abs(r[..., 0] - r[..., 2])[inside].max() <= 1
+        residual[view] = r[..., 0][inside]
+        assert 2.6 < residual[view].std() < 3.4 and abs(residual[view].mean()) < 0.15
+    n = min(residual["left"].size, residual["right"].size)
+    assert abs(np.corrcoef(residual["left"][:n], residual["right"][:n])[0, 1]) < 0.05
+
+
+def test_sensor_noise_must_be_a_finite_standard_deviation():
+    for bad in (float("nan"), -1.0, 100.0):
+        with pytest.raises(ValueError, match="sensor_noise"):
+            SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, sensor_noise=bad)
+
 # ------------------------------------------------------------------------------ a folder of photographs
 
 def _photo_folder(tmp_path, n=3):

@@ -235,6 +235,24 @@ def test_camera_noise_is_independent_between_views_and_grows_with_intensity():
     assert 2.5 < res[:, 64:].std() / res[:, :64].std() < 4.2
 
 
+
+def test_camera_luma_share_correlates_the_channels_and_keeps_grey_views_grey():
+    colour = np.dstack([np.full((128, 128), v, np.uint8) for v in (100, 150, 60)])
+    grey = np.full((128, 128, 3), 120, np.uint8)
+    sample = {"left": colour, "right": grey, "disp": np.ones((128, 128), np.float32)}
+    channel_corr = {}
+    for share in (0.0, 0.8):
+        out = _camera(noise_prob=1.0, noise=4.0, shot=0.0, luma_share=share)(sample, np.random.default_rng(1))
+        r = out["left"].astype(float) - colour
+        channel_corr[share] = np.corrcoef(r[..., 0].ravel(), r[..., 1].ravel())[0, 1]
+        assert 0.5 < r.std() < 4.5
+        right_is_grey = (out["right"] == out["right"][..., :1]).all()
+        assert right_is_grey == (share > 0)  # the default keeps the old per-channel draws
+    assert abs(channel_corr[0.0]) < 0.05
+    assert 0.7 < channel_corr[0.8] < 0.9  # the common share of the variance
+    with pytest.raises(ValueError, match="luma_share"):
+        CameraEffects(luma_share=1.5)
+
 def test_camera_blur_differs_between_views_and_smooths_both():
     pair = slanted_pair(64, 96)
     pair["left"] = pair["right"] = np.random.default_rng(0).integers(0, 256, (64, 96, 3), dtype=np.uint8)

@@ -1085,6 +1085,7 @@ def room_scene(rng: np.random.Generator, height: int, width: int, max_disp: floa
 
 ROOM_GREY_SHARE = 0.35  # room samples rendered in grey levels (both views), as a monochrome camera sees
 _FAMILY_STREAM = 0x1A4007  # third seed word of the stream that picks each sample's family
+_NOISE_STREAM = 0x5E4501  # third seed word of the stream that draws sensor_noise
 
 
 def _layout_weights(layout) -> dict[str, float]:
@@ -1167,6 +1168,11 @@ class SyntheticStereo:
             default, uses scikit-image's 17 photographs only and renders exactly the pairs of earlier
             releases. Never put a view of an evaluation scene in it.
         photo_share: the share of photo textures taken from ``photo_dir``.
+        sensor_noise: the standard deviation, in grey levels, of Gaussian noise added to both views
+            after rendering: one draw per pixel common to the three channels (a grey-level sensor's
+            noise, and most of a colour camera's after demosaicing), independent between the views,
+            from its own random stream (the scene is the one rendered without it). The default 0
+            renders exactly the pairs of earlier releases.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
     ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``
@@ -1177,7 +1183,8 @@ class SyntheticStereo:
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
                  far_background: float = 0.0, layout: str | dict[str, float] = "default",
                  road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0,
-                 right_dy: float = 0.0, photo_dir: str | None = None, photo_share: float = 0.5) -> None:
+                 right_dy: float = 0.0, photo_dir: str | None = None, photo_share: float = 0.5,
+                 sensor_noise: float = 0.0) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
@@ -1189,6 +1196,8 @@ class SyntheticStereo:
             raise ValueError(f"weak_facades must be a probability in [0, 1], got {weak_facades}")
         if not (math.isfinite(right_dy) and abs(right_dy) < height / 4):
             raise ValueError(f"right_dy must be a finite shift of less than a quarter of the height, got {right_dy}")
+        if not (math.isfinite(sensor_noise) and 0.0 <= sensor_noise <= 64.0):
+            raise ValueError(f"sensor_noise must be a standard deviation in [0, 64] grey levels, got {sensor_noise}")
         self.num_samples = num_samples
         self.height = height
         self.width = width
@@ -1203,6 +1212,7 @@ class SyntheticStereo:
         self.road_disp = (float(road_disp[0]), float(road_disp[1]))
         self.weak_facades = float(weak_facades)
         self.right_dy = float(right_dy)
+        self.sensor_noise = float(sensor_noise)
         if not 0.0 <= photo_share <= 1.0:
             raise ValueError(f"photo_share must be a probability in [0, 1], got {photo_share}")
         self.photo_dir = None if photo_dir is None else str(photo_dir)
@@ -1251,6 +1261,11 @@ class SyntheticStereo:
 
             out["right"] = shift_rows(out["right"], self.right_dy)
             out["disp_right"] = shift_rows(out["disp_right"], self.right_dy, nearest=True)
+        if self.sensor_noise:
+            noise_rng = np.random.default_rng([self.seed, index, _NOISE_STREAM])
+            for view in ("left", "right"):
+                draw = noise_rng.standard_normal(out[view].shape[:2] + (1,), dtype=np.float32)
+                out[view] = out[view] + np.float32(self.sensor_noise) * draw
         valid = np.isfinite(out["disp"]) & (out["disp"] > 0)
         if self.nonocc:
             valid &= ~out["occluded"]
