@@ -48,6 +48,10 @@
 #               4's mean of the eight at most 1.0 point above 20.654 (mid-schedule checkpoints of the
 #               last stages were 0.4-0.9 point above their stage's end). Otherwise the run stops
 #               there, and candidates 2 and 3 are made from that checkpoint.
+#               (Written when it was scored: candidate 1's noisy figures 52.976 and 9.771 (mean 31.373);
+#               candidate 4, step 200: 48.214 and 10.441 (mean 29.328, 2.05 below), its eight 22.460,
+#               1.81 above 20.654; so the run was stopped, at step 235; candidates 2 and 3 are step
+#               200's checkpoint.)
 model:
   name: lightstereo_s
   max_disp: 192
