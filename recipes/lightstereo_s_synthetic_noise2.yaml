@@ -20,6 +20,8 @@
 #               noisy figures is at least 2.0 points below 31.373 and its mean of the eight at most 1.0
 #               point above 20.654. Otherwise the run stops there, and candidates 2 and 3 are made from
 #               that checkpoint.
+#               (Written when it was scored: candidate 4, step 150: noisy 48.632 and 9.238 (mean 28.935,
+#               2.44 below), its eight 21.565 (0.91 above); the run went on.)
 model:
   name: lightstereo_s
   max_disp: 192
