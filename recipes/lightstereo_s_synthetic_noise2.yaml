@@ -22,6 +22,8 @@
 #               that checkpoint.
 #               (Written when it was scored: candidate 4, step 150: noisy 48.632 and 9.238 (mean 28.935,
 #               2.44 below), its eight 21.565 (0.91 above); the run went on.)
+#   outcome     (written after the scores) 1: 22.800, 2: 22.866, 3: 22.779; candidate 3, the mean of
+#               stage 32's file and the last step, is shipped (Motorcycle 10.49 %).
 model:
   name: lightstereo_s
   max_disp: 192
