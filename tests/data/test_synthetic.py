@@ -363,7 +363,6 @@ def test_right_dy_must_be_a_small_finite_shift():
             SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, right_dy=bad)
 
 
-
 def test_sensor_noise_is_grey_independent_between_views_and_leaves_the_scene():
     kw = dict(num_samples=2, height=96, width=128, max_disp=32, seed=3, layout="room")
     clean, noisy = SyntheticStereo(**kw)[1], SyntheticStereo(**kw, sensor_noise=3.0)[1]
@@ -387,6 +386,7 @@ def test_sensor_noise_must_be_a_finite_standard_deviation():
     for bad in (float("nan"), -1.0, 100.0):
         with pytest.raises(ValueError, match="sensor_noise"):
             SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, sensor_noise=bad)
+
 
 # ------------------------------------------------------------------------------ a folder of photographs
 

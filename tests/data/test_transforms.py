@@ -235,7 +235,6 @@ def test_camera_noise_is_independent_between_views_and_grows_with_intensity():
     assert 2.5 < res[:, 64:].std() / res[:, :64].std() < 4.2
 
 
-
 def test_camera_luma_share_correlates_the_channels_and_keeps_grey_views_grey():
     colour = np.dstack([np.full((128, 128), v, np.uint8) for v in (100, 150, 60)])
     grey = np.full((128, 128, 3), 120, np.uint8)
@@ -252,6 +251,7 @@ def test_camera_luma_share_correlates_the_channels_and_keeps_grey_views_grey():
     assert 0.7 < channel_corr[0.8] < 0.9  # the common share of the variance
     with pytest.raises(ValueError, match="luma_share"):
         CameraEffects(luma_share=1.5)
+
 
 def test_camera_blur_differs_between_views_and_smooths_both():
     pair = slanted_pair(64, 96)
