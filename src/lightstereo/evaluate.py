@@ -141,7 +141,8 @@ def sgbm_predict_fn(max_disp: int = 192, **overrides) -> PredictFn:
 
 
 def model_predict_fn(model: str | None = None, weights: str | None = None, device: str = "auto",
-                     max_disp: int | None = None, scale: float | str = 1.0, rows: str = "off") -> PredictFn:
+                     max_disp: int | None = None, scale: float | str = 1.0, rows: str = "off",
+                     refine: str = "off") -> PredictFn:
     """A LightStereo network as a method, through :class:`lightstereo.predict.StereoPredictor`.
 
     The predictor pads each pair to a multiple of 32 (top and right, as the authors do) and crops the
@@ -158,6 +159,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             ``"auto"``; see :class:`lightstereo.predict.StereoPredictor`).
         rows: the predictor's rows mode (``off``, the benchmarks' protocol: their pairs are rectified;
             ``fix`` moves a misaligned right view back first; see :mod:`lightstereo.rows`).
+        refine: the predictor's refinement (``off``, the network's answer, or ``on``; see
+            :mod:`lightstereo.refine`).
 
     Returns:
         ``predict_fn`` with a ``label`` attribute naming the network and weights.
@@ -174,10 +177,11 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         if max_disp is not None and max_disp != net.config.max_disp:
             raise ValueError(f"{weights} was trained with max_disp {net.config.max_disp}, not {max_disp}: "
                              f"leave --max-disp out")
-        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows)
+        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows, refine=refine)
     else:
         predictor = StereoPredictor(model=model or "lightstereo_s", weights=weights, device=device,
-                                    max_disp=192 if max_disp is None else max_disp, scale=scale, rows=rows)
+                                    max_disp=192 if max_disp is None else max_disp, scale=scale, rows=rows,
+                                    refine=refine)
 
     def predict(left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return np.asarray(predictor(left, right).disparity, dtype=np.float32)
@@ -188,6 +192,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         predict.label += f", scale {predictor.scale}"
     if rows == "fix":
         predict.label += ", rows fixed"
+    if refine == "on":
+        predict.label += ", refined"
     return predict
 
 

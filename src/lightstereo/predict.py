@@ -61,6 +61,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 # their figures (docs/model_card_lineage.md, "Inference scale"), on the tuning sets, not on Cones.
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
+REFINE_MODES = ("off", "on")  # StereoPredictor(refine=...): see lightstereo.refine
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
@@ -410,6 +411,9 @@ class StereoPredictor:
             right view back by :func:`lightstereo.rows.row_correction`: offsets over
             ``lightstereo.rows.FIX_DY`` that are clear of the estimate's noise): the network matches
             along rows, and a pixel of misalignment costs it much of its accuracy.
+        refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
+            confidence-weighted disparity of their surface (:func:`lightstereo.refine.refine_disparity`,
+            a few hundred milliseconds per 640x480 map on a CPU); confident pixels stay as they are.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -427,7 +431,7 @@ class StereoPredictor:
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
                  scale: float | str = "auto", precision: str | None = None, mode: str = "latency",
-                 rows: str = "off") -> None:
+                 rows: str = "off", refine: str = "off") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -442,6 +446,9 @@ class StereoPredictor:
         if rows not in ROW_MODES:
             raise ValueError(f"unknown rows mode {rows!r}; choose from {', '.join(ROW_MODES)}")
         self.rows = rows
+        if refine not in REFINE_MODES:
+            raise ValueError(f"unknown refine mode {refine!r}; choose from {', '.join(REFINE_MODES)}")
+        self.refine = refine
         backends_module = None
         if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
             # Other backends (ONNX Runtime, OpenVINO ...) and reduced precision live in lightstereo.backends.
@@ -616,6 +623,10 @@ class StereoPredictor:
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if self.lr_check else None
         else:
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=self.lr_check)
+        if self.refine == "on":
+            from .refine import refine_disparity
+
+            disp = refine_disparity(disp, conf, left_rgb)
         valid = np.ones((h, w), dtype=bool)
         if disp_right is not None:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)

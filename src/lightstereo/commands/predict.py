@@ -44,6 +44,9 @@ _SIDE_PATTERNS = (
 )
 
 
+CLI_REFINE = "on"  # chosen by the rule in docs/model_card_lineage.md, "Refinement"
+
+
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     """The options that pick the network and where it runs (shared with ``lightstereo demo``)."""
     parser.add_argument("--model", default="lightstereo_s", help="variant: lightstereo_s|m|l|h (default: %(default)s)")
@@ -64,6 +67,10 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "network's range and shrinks those that fill it, after a first pass at the input "
                              "size; 1 runs the pair as given "
                              "(default: %(default)s)")
+    parser.add_argument("--refine", choices=("on", "off"), default=CLI_REFINE,
+                        help="on: pixels the network is unsure of take the confidence-weighted disparity of their "
+                             "surface, within the left image's edges (smooth walls and floors; a few hundred ms per "
+                             "640x480 map); off: the network's answer (default: %(default)s)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -370,7 +377,7 @@ def build_predictor(args: argparse.Namespace, lr_check: bool, mode: str = "laten
         predictor = StereoPredictor(args.model, weights=args.weights, device=args.device, max_disp=args.max_disp,
                                     backend=args.backend, lr_check=lr_check, scale=args.scale,
                                     precision=getattr(args, "precision", None), mode=mode,
-                                    rows=getattr(args, "rows", "off"))
+                                    rows=getattr(args, "rows", "off"), refine=getattr(args, "refine", "off"))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return predictor

@@ -1,0 +1,130 @@
+"""Edge-aware refinement: confident disparities spread into the unsure pixels of the same surface.
+
+On a plain wall, or under a camera's noise, the network's matches are unsure, and its answer there
+follows the image's grain in blotches. Its confidence (the matching distribution's mass around the
+answer) says where: bad-2 is 14 % on pixels above 0.8 and 79 % on those below 0.4 (640x480 rooms with
+2 grey levels of noise, exploration seeds). :func:`refine_disparity` replaces each unsure pixel by the
+confidence-weighted mean of the disparities around it, with weights that stop at the left image's
+edges, and leaves confident pixels as they are:
+
+    weight = confidence ** power
+    smooth = F(weight * disparity) / F(weight)           # normalised convolution (Knutsson & Westin)
+    out    = a * disparity + (1 - a) * smooth,   a = clip((confidence - keep_low) / (1 - keep_low), 0, 1)
+
+``F`` is the domain transform's recursive filter (Gastal & Oliveira, SIGGRAPH 2011): a first-order
+recursion along rows and then columns, both ways, whose feedback ``exp(-sqrt(2) / sigma) ** (1 +
+sigma_s / sigma_r * |dI|)`` falls at the guide's edges, repeated three times with shrinking sigmas.
+The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products, so a
+640x480 map takes a few hundred milliseconds in NumPy.
+
+The defaults were chosen on exploration seeds and kept by a rule on the validation sets
+(docs/model_card_lineage.md, "Refinement"); ``lightstereo predict --refine off`` turns it off.
+"""
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+
+__all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
+           "REFINE_KEEP_LOW"]
+
+REFINE_SIGMA_S = 20.0   # spatial extent, pixels of the map
+REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
+REFINE_POWER = 4.0      # weight = confidence ** power
+REFINE_KEEP_LOW = 0.8   # confidence from which the network's own answer is blended back in, fully at 1
+_GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
+_ITERATIONS = 3
+_BLOCK = 8              # pixels per block of the recursion
+_W_MIN = 1e-4           # floor of the feedback weights: a block's product stays above 1e-32 (float32)
+
+
+def _scan(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """``y[x] = (1 - w[x]) v[x] + w[x] y[x - 1]`` along the last axis, starting at ``y[0] = v[0]``.
+
+    ``values`` ``[K, H, W]`` and ``weights`` ``[H, W]`` float32, W a multiple of ``_BLOCK``. Within a
+    block, with ``c`` the running product of the weights, ``y = c * (y_start + cumsum((1 - w) v / c))``;
+    the blocks are then chained by their last value.
+    """
+    k, h, w = values.shape
+    nb = w // _BLOCK
+    wb = np.maximum(weights, _W_MIN).reshape(h, nb, _BLOCK).transpose(1, 0, 2)  # [nb, H, B]
+    c = np.cumprod(wb, axis=-1)
+    vb = values.reshape(k, h, nb, _BLOCK).transpose(2, 0, 1, 3)                 # [nb, K, H, B]
+    local = c[:, None] * np.cumsum((1.0 - wb)[:, None] * vb / c[:, None], axis=-1)
+    carry = values[:, :, 0]
+    for b in range(nb):
+        local[b] += c[b] * carry[..., None]
+        carry = local[b, :, :, -1]
+    return np.ascontiguousarray(local.transpose(1, 2, 0, 3)).reshape(k, h, w)
+
+
+def _scan_padded(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """:func:`_scan` of any width: padded at the end to whole blocks (the padding follows the map and
+    never feeds it), then cut back."""
+    w = values.shape[-1]
+    pad = (-w) % _BLOCK
+    y = _scan(np.pad(values, ((0, 0), (0, 0), (0, pad)), mode="edge"), np.pad(weights, ((0, 0), (0, pad))))
+    return y[:, :, :w]
+
+
+def _pass(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+    """One left-to-right and one right-to-left recursion along the last axis; ``weights[:, x]`` links
+    pixel ``x - 1`` to pixel ``x`` (column 0 is unused)."""
+    h = values.shape[1]
+    y = _scan_padded(values, weights)
+    # Right to left, pixel x is linked to x + 1 by weights[:, x + 1].
+    back = np.concatenate([weights[:, 1:], np.zeros((h, 1), weights.dtype)], axis=1)[:, ::-1]
+    back = np.ascontiguousarray(back)
+    y = _scan_padded(np.ascontiguousarray(y[:, :, ::-1]), back)
+    return y[:, :, ::-1]
+
+
+def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float,
+                     iterations: int = _ITERATIONS) -> np.ndarray:
+    """The domain transform's recursive edge-aware filter of ``values`` ``[K, H, W]`` guided by
+    ``guide`` ``[H, W]`` or ``[H, W, C]`` (floats, edges of size ~``sigma_r``), in float32 (values up
+    to ~1e4 keep float32's precision through the block products)."""
+    g = np.asarray(guide, dtype=np.float64)
+    g = g[..., None] if g.ndim == 2 else g
+    h, w = g.shape[:2]
+    ratio = sigma_s / sigma_r
+    dx = np.concatenate([np.zeros((h, 1)), 1.0 + ratio * np.abs(np.diff(g, axis=1)).sum(-1)], axis=1)
+    dy = np.concatenate([np.zeros((1, w)), 1.0 + ratio * np.abs(np.diff(g, axis=0)).sum(-1)], axis=0).T.copy()
+    out = np.asarray(values, dtype=np.float32)
+    for i in range(iterations):
+        sigma = sigma_s * math.sqrt(3.0) * 2.0 ** (iterations - i - 1) / math.sqrt(4.0 ** iterations - 1.0)
+        a = math.exp(-math.sqrt(2.0) / sigma)
+        out = _pass(out, (a ** dx).astype(np.float32))
+        out = _pass(np.ascontiguousarray(out.transpose(0, 2, 1)), (a ** dy).astype(np.float32)).transpose(0, 2, 1)
+    return np.ascontiguousarray(out)
+
+
+def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
+                     sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
+                     power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW) -> np.ndarray:
+    """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
+    ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, uint8 or floats in [0, 1]), as the module
+    says. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are and weigh
+    nothing."""
+    d = np.asarray(disparity, dtype=np.float32)
+    c = np.asarray(confidence, dtype=np.float32)
+    img = np.asarray(image)
+    if d.ndim != 2 or c.shape != d.shape or img.shape[:2] != d.shape:
+        raise ValueError(f"refine_disparity needs a disparity, a confidence and an image of one size, got "
+                         f"{d.shape}, {c.shape} and {img.shape[:2]}")
+    if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0):
+        raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
+                         f"keep_low={keep_low}")
+    guide = img.astype(np.float32) / (255.0 if img.dtype == np.uint8 else 1.0)
+    if _GUIDE_BLUR:
+        guide = cv2.GaussianBlur(guide, (0, 0), _GUIDE_BLUR)
+    finite = np.isfinite(d)
+    d0 = np.where(finite, d, 0.0).astype(np.float64)
+    weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), 0.0).astype(np.float64) ** power
+    num, den = domain_transform(np.stack([weight * d0, weight]), guide, sigma_s, sigma_r)
+    smooth = np.where(den > 1e-12, num / np.maximum(den, 1e-12), d0)
+    a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
+    out = a * d0 + (1.0 - a) * smooth
+    return np.where(finite, out, d).astype(np.float32)

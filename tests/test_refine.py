@@ -1,0 +1,126 @@
+"""lightstereo.refine: the blocked recursion against a plain loop, edge stopping, what stays untouched."""
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from lightstereo import refine as refine_mod
+from lightstereo.predict import StereoPredictor
+from lightstereo.refine import domain_transform, refine_disparity
+
+
+def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """The recursion one pixel at a time: left to right with w[:, x] linking x-1 and x, then back,
+    with the module's floor on the weights."""
+    w = np.maximum(w, refine_mod._W_MIN)
+    y = v.astype(np.float64).copy()
+    for x in range(1, y.shape[-1]):
+        y[..., x] += w[:, x] * (y[..., x - 1] - y[..., x])
+    for x in range(y.shape[-1] - 2, -1, -1):
+        y[..., x] += w[:, x + 1] * (y[..., x + 1] - y[..., x])
+    return y
+
+
+def _loop_domain_transform(values, guide, sigma_s, sigma_r, iterations=3):
+    g = guide[..., None] if guide.ndim == 2 else guide
+    h, w = g.shape[:2]
+    dx = np.concatenate([np.zeros((h, 1)), 1 + sigma_s / sigma_r * np.abs(np.diff(g, axis=1)).sum(-1)], 1)
+    dy = np.concatenate([np.zeros((1, w)), 1 + sigma_s / sigma_r * np.abs(np.diff(g, axis=0)).sum(-1)], 0)
+    out = values.astype(np.float64)
+    for i in range(iterations):
+        sigma = sigma_s * math.sqrt(3) * 2 ** (iterations - i - 1) / math.sqrt(4 ** iterations - 1)
+        a = math.exp(-math.sqrt(2) / sigma)
+        out = _loop_pass(out, a ** dx)
+        out = _loop_pass(out.transpose(0, 2, 1), (a ** dy).T).transpose(0, 2, 1)
+    return out
+
+
+@pytest.mark.parametrize("shape", [(7, 5), (20, 33), (16, 48)])  # narrower than, not a multiple of, one block
+def test_blocked_recursion_matches_the_pixel_loop(shape):
+    rng = np.random.default_rng(1)
+    values = rng.random((2, *shape)) * 50
+    guide = rng.random((*shape, 3))
+    fast = domain_transform(values, guide, sigma_s=8.0, sigma_r=0.5)
+    slow = _loop_domain_transform(values, guide, sigma_s=8.0, sigma_r=0.5)
+    np.testing.assert_allclose(fast, slow, rtol=1e-5, atol=1e-4)  # float32 against float64
+    assert not np.allclose(fast, values)  # it did filter
+
+
+def test_a_constant_map_stays_constant_and_confident_pixels_are_kept():
+    rng = np.random.default_rng(2)
+    image = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
+    conf = rng.random((40, 60)).astype(np.float32)
+    flat = np.full((40, 60), 12.5, np.float32)
+    np.testing.assert_allclose(refine_disparity(flat, conf, image), 12.5, rtol=0, atol=1e-4)
+    disp = rng.random((40, 60)).astype(np.float32) * 30
+    conf[::3, ::3] = 1.0
+    out = refine_disparity(disp, conf, image)
+    np.testing.assert_array_equal(out[::3, ::3], disp[::3, ::3])
+    assert out.dtype == np.float32 and out.shape == disp.shape
+
+
+def test_unsure_pixels_take_their_surface_and_not_the_one_across_an_edge():
+    # Two plain surfaces split by an image edge at column 40: near (30 px) on the left, far (5 px) on
+    # the right. The network is sure along each surface's rim and unsure, and wrong, inside it.
+    h, w = 48, 80
+    image = np.zeros((h, w), np.uint8)
+    image[:, 40:] = 200
+    truth = np.where(np.arange(w) < 40, 30.0, 5.0)[None].repeat(h, 0).astype(np.float32)
+    rng = np.random.default_rng(3)
+    disp = truth + rng.uniform(-12, 12, (h, w)).astype(np.float32)
+    conf = np.full((h, w), 0.2, np.float32)
+    sure = np.zeros((h, w), bool)
+    sure[:4], sure[-4:], sure[:, :3], sure[:, -3:], sure[:, 37:43] = True, True, True, True, True
+    disp[sure], conf[sure] = truth[sure], 0.95
+    out = refine_disparity(disp, conf, image)
+    inside = ~sure
+    assert np.abs(out - truth)[inside].max() < 1.0
+    assert np.abs(disp - truth)[inside].mean() > 5.0
+    # Without the edge in the guide the surfaces bleed into each other near it.
+    blind = refine_disparity(disp, conf, np.zeros_like(image))
+    assert np.abs(blind - truth)[inside].max() > 3.0
+
+
+def test_non_finite_disparities_stay_and_weigh_nothing():
+    image = np.full((16, 24), 90, np.uint8)
+    disp = np.full((16, 24), 8.0, np.float32)
+    disp[5, 7] = np.nan
+    disp[2, 2] = np.inf
+    conf = np.full((16, 24), 0.3, np.float32)
+    out = refine_disparity(disp, conf, image)
+    assert np.isnan(out[5, 7]) and np.isinf(out[2, 2])
+    finite = np.isfinite(disp)
+    np.testing.assert_allclose(out[finite], 8.0, atol=1e-4)
+
+
+def test_bad_arguments_are_refused():
+    image = np.zeros((8, 8), np.uint8)
+    with pytest.raises(ValueError, match="one size"):
+        refine_disparity(np.zeros((8, 8)), np.zeros((8, 9)), image)
+    with pytest.raises(ValueError, match="invalid refinement"):
+        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, keep_low=1.0)
+    with pytest.raises(ValueError, match="refine mode"):
+        StereoPredictor("lightstereo_s", device="cpu", max_disp=48, refine="yes")
+
+
+def test_the_predictor_refines_only_when_asked(monkeypatch):
+    torch.manual_seed(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = StereoPredictor("lightstereo_s", device="cpu", max_disp=48, scale=1.0)
+    refined = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="on")
+    rng = np.random.default_rng(4)
+    left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    right = np.roll(left, -4, axis=1)
+    a, b = plain(left, right), refined(left, right)
+    expected = refine_disparity(a.disparity, a.confidence, left.astype(np.float32) / 255.0)
+    np.testing.assert_allclose(b.disparity, expected, rtol=0, atol=1e-4)
+    np.testing.assert_array_equal(b.confidence, a.confidence)
+    calls = []
+    monkeypatch.setattr(refine_mod, "refine_disparity", lambda *args, **kw: calls.append(1))
+    plain(left, right)
+    assert not calls
