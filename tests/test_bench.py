@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import importlib.util
 import json
+import re
 
 import pytest
 import torch
@@ -57,6 +58,16 @@ class _Tiny(nn.Module):
         x = self.bn(self.up(self.dw(self.conv(left))))  # [B, 4, 16, 16]
         y = torch.matmul(x, x.transpose(-1, -2))  # [B, 4, 16, 16] = 16 x 16 @ 16 x 16
         return self.fc(y)
+
+
+def test_bench_times_the_refinement_beside_the_network(capsys):
+    rc = main(["bench", "--weights", "random", "--max-disp", "96", "--height", "64", "--width", "96",
+               "--backends", "torch", "--repeat", "2", "--warmup", "0", "--refine"])
+    out = capsys.readouterr().out
+    assert rc == 0
+    line = next(x for x in out.splitlines() if x.startswith("refinement"))
+    median, ratio = re.search(r"median ([0-9.]+) ms.*, ([0-9.]+)x the eager", line).groups()
+    assert float(median) > 0 and float(ratio) > 0
 
 
 def test_count_macs_by_hand():

@@ -14,7 +14,7 @@ import torch
 
 import lightstereo
 from lightstereo.cli import main
-from lightstereo.commands.predict import match_pairs
+from lightstereo.commands.predict import CLI_REFINE, match_pairs
 from lightstereo.data.io import read_image, read_pfm, write_image
 from lightstereo.utils import seed_everything
 
@@ -34,6 +34,7 @@ def _write_pair(left_path: Path, right_path: Path, h: int = 64, w: int = 96, see
 
 def _reference(left_path: Path, right_path: Path, weights=None, lr_check=False, **kwargs):
     """What the CLI must have computed: the predictor built the way the CLI builds it (seed 0)."""
+    kwargs.setdefault("refine", CLI_REFINE)
     seed_everything(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -171,6 +172,26 @@ def test_scale_runs_the_resized_pair_and_says_so(tmp_path, capsys):
     ref = _reference(tmp_path / "l.png", tmp_path / "r.png", scale=1.5)
     assert ref.scale == 1.5 and ref.disparity.shape == (64, 96)
     np.testing.assert_array_equal(read_pfm(out / "l_disp.pfm"), ref.disparity)
+
+
+def test_refine_off_gives_the_network_answer_and_on_the_refined_one(tmp_path):
+    _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=6)
+    for mode in ("off", "on"):
+        out = tmp_path / mode
+        assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(out), *BASE,
+                     "--refine", mode]) == 0
+        ref = _reference(tmp_path / "l.png", tmp_path / "r.png", refine=mode)
+        np.testing.assert_array_equal(read_pfm(out / "l_disp.pfm"), ref.disparity)
+    assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "on" / "l_disp.pfm"))
+
+
+def test_bad_refine_mode_is_one_line(pair, capsys):
+    left, right, out = pair
+    with pytest.raises(SystemExit) as exc:
+        main(["predict", str(left), str(right), "-o", str(out), "--refine", "maybe"])
+    assert exc.value.code == 2 and not out.exists()
+    err = capsys.readouterr().err
+    assert "--refine" in err and "Traceback" not in err
 
 
 def test_weights_path_is_used_and_no_warning(tmp_path, capsys):

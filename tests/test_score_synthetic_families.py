@@ -17,6 +17,11 @@ def test_unknown_set_is_one_line_error():
     assert "Traceback" not in done.stderr
 
 
+def test_refine_is_refused_with_another_method():
+    done = _run("--method", "sgbm", "--sets", "room", "--refine", "on")
+    assert done.returncode == 2 and "apply to the network" in done.stderr.strip().splitlines()[-1]
+
+
 def test_weights_or_method_is_required():
     done = _run("--sets", "room")
     assert done.returncode == 2 and "one of the arguments --weights --method is required" in done.stderr
@@ -61,6 +66,10 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
     record = json.loads(out.read_text())
     assert record["figures"] == {"room_32": 2.0, "room_vga": 2.0, "clutter_18": 3.0}
     assert record["reported"] == {"clutter_18_epe": 4.0}
+    assert opt(room32, "--refine") == "off" and record["refine"] == "off"  # the stages' rules: the network
+    calls.clear()
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_vga", "--refine", "on"]) == 0
+    assert opt(calls["2800044"], "--refine") == "on"
 
 
 def test_the_torcs_sets_are_their_base_sets_painted_from_the_folder_on_new_seeds(load_script):

@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 from lightstereo.cli import main
+from lightstereo.commands.predict import CLI_REFINE
 from lightstereo.data.io import read_kitti_disparity, write_image
 from lightstereo.data.synthetic import SyntheticStereo
 from lightstereo.video import DisparityVideoWriter, PipelineStats, run_pipeline, split_side_by_side
@@ -118,7 +119,8 @@ def test_image_folders_max_frames_and_fps(tmp_path, capsys):
     video, fps = _read_video(tmp_path / "out" / "disparity.mp4")
     assert len(video) == 2 and fps == pytest.approx(5.0)
     assert sorted(p.name for p in (tmp_path / "out" / "frames").iterdir()) == ["000000_disp.png", "000001_disp.png"]
-    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1")
+    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1",
+                              refine=CLI_REFINE)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         predictor = build_predictor(args, lr_check=False)
@@ -436,7 +438,7 @@ def _predictor(mode: str, backend: str = "openvino"):
     from lightstereo.commands.predict import build_predictor
 
     args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend=backend,
-                              scale="1", precision="fp32")
+                              scale="1", precision="fp32", refine=CLI_REFINE)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         return build_predictor(args, lr_check=False, mode=mode)  # seeded: the same untrained network

@@ -43,6 +43,7 @@ import torch
 from torch import nn
 
 from .models.layers import DepthwiseConv2d
+from .models.lightstereo import IMAGENET_MEAN, IMAGENET_STD
 
 EAGER = "eager"  # the yardstick row: the network's own forward, fp32, no folding or layout change
 
@@ -464,7 +465,7 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
               batch: int = 1, backends: list[str] = ("torch",), precisions: list[str] | None = None,
               threads: int | None = None, repeat: int = 10, warmup: int = 2, device: str | torch.device = "cpu",
               stages: bool = False, cache_dir=None, modes: tuple[str, ...] = ("latency",),
-              profile: bool = False, log=print) -> dict:
+              profile: bool = False, refine: bool = False, log=print) -> dict:
     """Benchmark the rows of :func:`plan_rows`; returns the JSON-able report (``machine``, ``model``, ``rows``).
 
     Args:
@@ -484,6 +485,8 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
             optimal number of requests) and reports milliseconds per pair (wall time of a round / pairs)
             and ``pairs_per_s``; latency rows run one call at a time.
         profile: add OpenVINO's per-layer counters of each OpenVINO row (``profile`` key of the row).
+        refine: also time :func:`lightstereo.refine.refine_disparity` on the eager network's map of the
+            first pair (``refine`` key: its median and percentiles, and its ratio to the eager row's median).
         log: progress printer (None for silence).
     """
     from .export import check_size, real_pair
@@ -539,9 +542,31 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         if base and "median_ms" in r:
             r["speedup_vs_eager"] = base["median_ms"] / r["median_ms"]
     report["rows"] = rows
+    if refine:
+        report["refine"] = _time_refine(model_dev, lt[:1], rt[:1], pair, repeat, warmup)
+        if base:
+            report["refine"]["ratio_to_eager"] = report["refine"]["median_ms"] / base["median_ms"]
     if stages:
         report["stages"] = stage_times(model_dev, left.to(device), right.to(device), repeat, warmup, device)
     return report
+
+
+def _time_refine(model: nn.Module, left: torch.Tensor, right: torch.Tensor, pair, repeat: int, warmup: int) -> dict:
+    """Milliseconds of :func:`lightstereo.refine.refine_disparity` on the network's map of one pair."""
+    from .refine import refine_disparity
+
+    with torch.inference_mode():
+        disp, conf = model.infer(left, right)
+    disp, conf = disp[0, 0].float().cpu().numpy(), conf[0, 0].clamp(0, 1).float().cpu().numpy()
+    image = pair.left[0].permute(1, 2, 0).numpy() * np.asarray(IMAGENET_STD) + np.asarray(IMAGENET_MEAN)
+    image = image.clip(0.0, 1.0).astype(np.float32)  # the left view as the refinement's guide
+    ms = []
+    for i in range(warmup + repeat):
+        t0 = time.perf_counter()
+        refine_disparity(disp, conf, image)
+        if i >= warmup:
+            ms.append((time.perf_counter() - t0) * 1e3)
+    return summarize(ms)
 
 
 # ---------------------------------------------------------------------------------------- tables
@@ -583,6 +608,11 @@ def format_report(report: dict) -> str:
             top = ", ".join(f"{p['layer_type']} ({p['exec_type']}, {p['nodes']}) {p['ms']:.1f}" for p in r["profile"][:12])
             lines += ["", f"OpenVINO per-layer counters, {r['backend']} {r['precision']} {r['mode']} (ms per call, "
                           f"sum {total:.1f}): {top}"]
+    if "refine" in report:
+        r = report["refine"]
+        ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
+        lines += ["", f"refinement (--refine on; NumPy, one map): median {r['median_ms']:.1f} ms, p10 "
+                      f"{r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
     if "stages" in report:
         lines += ["", "eager fp32 per stage (median ms): " + ", ".join(
             f"{k} {v['median_ms']:.1f}" for k, v in report["stages"].items())]

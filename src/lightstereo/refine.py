@@ -86,18 +86,20 @@ def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigm
     """The domain transform's recursive edge-aware filter of ``values`` ``[K, H, W]`` guided by
     ``guide`` ``[H, W]`` or ``[H, W, C]`` (floats, edges of size ~``sigma_r``), in float32 (values up
     to ~1e4 keep float32's precision through the block products)."""
-    g = np.asarray(guide, dtype=np.float64)
+    g = np.asarray(guide, dtype=np.float32)
     g = g[..., None] if g.ndim == 2 else g
     h, w = g.shape[:2]
-    ratio = sigma_s / sigma_r
-    dx = np.concatenate([np.zeros((h, 1)), 1.0 + ratio * np.abs(np.diff(g, axis=1)).sum(-1)], axis=1)
-    dy = np.concatenate([np.zeros((1, w)), 1.0 + ratio * np.abs(np.diff(g, axis=0)).sum(-1)], axis=0).T.copy()
+    ratio = np.float32(sigma_s / sigma_r)
+    # Distances in the transformed domain between neighbours (column / row 0: unused).
+    dx = np.concatenate([np.zeros((h, 1), np.float32), 1.0 + ratio * np.abs(np.diff(g, axis=1)).sum(-1)], axis=1)
+    dy = np.concatenate([np.zeros((1, w), np.float32), 1.0 + ratio * np.abs(np.diff(g, axis=0)).sum(-1)], axis=0)
+    dy = np.ascontiguousarray(dy.T)
     out = np.asarray(values, dtype=np.float32)
     for i in range(iterations):
         sigma = sigma_s * math.sqrt(3.0) * 2.0 ** (iterations - i - 1) / math.sqrt(4.0 ** iterations - 1.0)
-        a = math.exp(-math.sqrt(2.0) / sigma)
-        out = _pass(out, (a ** dx).astype(np.float32))
-        out = _pass(np.ascontiguousarray(out.transpose(0, 2, 1)), (a ** dy).astype(np.float32)).transpose(0, 2, 1)
+        log_a = np.float32(-math.sqrt(2.0) / sigma)  # feedback a ** d = exp(d log a)
+        out = _pass(out, np.exp(log_a * dx))
+        out = _pass(np.ascontiguousarray(out.transpose(0, 2, 1)), np.exp(log_a * dy)).transpose(0, 2, 1)
     return np.ascontiguousarray(out)
 
 

@@ -32,6 +32,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "THROUGHPUT hint with several requests in flight, reported as ms per pair)")
     parser.add_argument("--profile", action="store_true",
                         help="also print OpenVINO's per-layer performance counters (PERF_COUNT) of each OpenVINO row")
+    parser.add_argument("--refine", action="store_true",
+                        help="also time the refinement of predict --refine on (NumPy, after the network) on one map")
     parser.add_argument("--json", default=None, help="write the report as JSON here")
     parser.add_argument("--cache-dir", default=None, help="backends' cache (default $LIGHTSTEREO_CACHE or "
                                                          "~/.cache/lightstereo)")
@@ -70,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
     report = run_bench(model, weights=weights, trained=trained, height=args.height, width=args.width,
                        batch=args.batch, backends=backends, precisions=precisions, threads=args.threads,
                        repeat=args.repeat, warmup=args.warmup, device=device, stages=args.stages,
-                       cache_dir=args.cache_dir, modes=tuple(modes), profile=args.profile)
+                       cache_dir=args.cache_dir, modes=tuple(modes), profile=args.profile,
+                       refine=args.refine)
     print(format_report(report))
     if args.json:
         with atomic_path(args.json) as tmp:
