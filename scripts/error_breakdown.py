@@ -10,6 +10,8 @@ at what the network gets wrong, so it runs on the validation scenes, never on th
     python scripts/error_breakdown.py --weights synthetic
     python scripts/error_breakdown.py --weights runs/x/model.safetensors --samples 16
     python scripts/error_breakdown.py --fine-bins 0,4,8,16,32,64,96,128   # plus signed errors by bin
+    python scripts/error_breakdown.py --layout room --seed 2800044 --height 480 --width 640 --scale auto \
+        --refine on                                   # the 640x480 rooms as predict runs them
     python scripts/error_breakdown.py --layout driving --road-disp 55,80 --seed 2800025 --samples 6 \
         --height 375 --width 1242 --max-disp 192 --fine-bins 0,10,20,40,80   # the driving_kitti set
     python scripts/error_breakdown.py --seed 2800022 --samples 6 --height 352 --width 640 --max-disp 192 \
@@ -175,6 +177,8 @@ def main(argv=None) -> int:
     ap.add_argument("--road-disp", type=_parse_bins, default=None, metavar="LO,HI",
                     help="driving family: bottom-row disparity range on a 1242-wide frame (55,80: KITTI's rig)")
     ap.add_argument("--scale", default="1", help="the predictor's inference scale (default 1: the network as is)")
+    ap.add_argument("--refine", choices=("off", "on"), default="off",
+                    help="the predictor's refinement (default off: the network as is; predict's default is on)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
                          "second table with signed errors")
@@ -195,7 +199,8 @@ def main(argv=None) -> int:
         extra.update(parse_data_options(args.data_option))
         scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
                                  max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
-        predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale)
+        predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale,
+                                    refine=args.refine)
     except (CLIError, FileNotFoundError, ValueError, KeyError, RuntimeError, TypeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -14,8 +14,8 @@ edges, and leaves confident pixels as they are:
 ``F`` is the domain transform's recursive filter (Gastal & Oliveira, SIGGRAPH 2011): a first-order
 recursion along rows and then columns, both ways, whose feedback ``exp(-sqrt(2) / sigma) ** (1 +
 sigma_s / sigma_r * |dI|)`` falls at the guide's edges, repeated three times with shrinking sigmas.
-The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products, so a
-640x480 map takes a few hundred milliseconds in NumPy.
+The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products (torch
+tensors on the CPU), so a 640x480 map takes about a tenth of a second on two cores.
 
 The defaults were chosen on exploration seeds and kept by a rule on the validation sets
 (docs/model_card_lineage.md, "Refinement"); ``lightstereo predict --refine off`` turns it off.
@@ -26,6 +26,7 @@ import math
 
 import cv2
 import numpy as np
+import torch
 
 __all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
            "REFINE_KEEP_LOW"]
@@ -40,7 +41,7 @@ _BLOCK = 8              # pixels per block of the recursion
 _W_MIN = 1e-4           # floor of the feedback weights: a block's product stays above 1e-32 (float32)
 
 
-def _scan(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def _scan(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """``y[x] = (1 - w[x]) v[x] + w[x] y[x - 1]`` along the last axis, starting at ``y[0] = v[0]``.
 
     ``values`` ``[K, H, W]`` and ``weights`` ``[H, W]`` float32, W a multiple of ``_BLOCK``. Within a
@@ -49,58 +50,59 @@ def _scan(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
     """
     k, h, w = values.shape
     nb = w // _BLOCK
-    wb = np.maximum(weights, _W_MIN).reshape(h, nb, _BLOCK).transpose(1, 0, 2)  # [nb, H, B]
-    c = np.cumprod(wb, axis=-1)
-    vb = values.reshape(k, h, nb, _BLOCK).transpose(2, 0, 1, 3)                 # [nb, K, H, B]
-    local = c[:, None] * np.cumsum((1.0 - wb)[:, None] * vb / c[:, None], axis=-1)
+    wb = weights.clamp_min(_W_MIN).reshape(h, nb, _BLOCK)
+    c = torch.cumprod(wb, dim=-1)
+    local = torch.cumsum((1.0 - wb) / c * values.reshape(k, h, nb, _BLOCK), dim=-1) * c
     carry = values[:, :, 0]
+    blocks = []
     for b in range(nb):
-        local[b] += c[b] * carry[..., None]
-        carry = local[b, :, :, -1]
-    return np.ascontiguousarray(local.transpose(1, 2, 0, 3)).reshape(k, h, w)
+        block = local[:, :, b] + c[:, b] * carry[..., None]
+        blocks.append(block)
+        carry = block[..., -1]
+    return torch.stack(blocks, dim=2).reshape(k, h, w)
 
 
-def _scan_padded(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def _scan_padded(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """:func:`_scan` of any width: padded at the end to whole blocks (the padding follows the map and
     never feeds it), then cut back."""
-    w = values.shape[-1]
+    k, h, w = values.shape
     pad = (-w) % _BLOCK
-    y = _scan(np.pad(values, ((0, 0), (0, 0), (0, pad)), mode="edge"), np.pad(weights, ((0, 0), (0, pad))))
-    return y[:, :, :w]
+    if pad:
+        values = torch.cat([values, values[:, :, -1:].expand(k, h, pad)], dim=-1)
+        weights = torch.cat([weights, weights.new_zeros(h, pad)], dim=-1)
+    return _scan(values, weights)[:, :, :w]
 
 
-def _pass(values: np.ndarray, weights: np.ndarray) -> np.ndarray:
+def _pass(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     """One left-to-right and one right-to-left recursion along the last axis; ``weights[:, x]`` links
     pixel ``x - 1`` to pixel ``x`` (column 0 is unused)."""
-    h = values.shape[1]
     y = _scan_padded(values, weights)
     # Right to left, pixel x is linked to x + 1 by weights[:, x + 1].
-    back = np.concatenate([weights[:, 1:], np.zeros((h, 1), weights.dtype)], axis=1)[:, ::-1]
-    back = np.ascontiguousarray(back)
-    y = _scan_padded(np.ascontiguousarray(y[:, :, ::-1]), back)
-    return y[:, :, ::-1]
+    back = torch.cat([weights[:, 1:], weights.new_zeros(weights.shape[0], 1)], dim=1).flip(-1).contiguous()
+    return _scan_padded(y.flip(-1).contiguous(), back).flip(-1)
 
 
 def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float,
                      iterations: int = _ITERATIONS) -> np.ndarray:
     """The domain transform's recursive edge-aware filter of ``values`` ``[K, H, W]`` guided by
     ``guide`` ``[H, W]`` or ``[H, W, C]`` (floats, edges of size ~``sigma_r``), in float32 (values up
-    to ~1e4 keep float32's precision through the block products)."""
-    g = np.asarray(guide, dtype=np.float32)
+    to ~1e4 keep float32's precision through the block products). Runs on the CPU with torch's
+    threads."""
+    g = torch.from_numpy(np.ascontiguousarray(guide, dtype=np.float32))
     g = g[..., None] if g.ndim == 2 else g
     h, w = g.shape[:2]
-    ratio = np.float32(sigma_s / sigma_r)
+    ratio = sigma_s / sigma_r
     # Distances in the transformed domain between neighbours (column / row 0: unused).
-    dx = np.concatenate([np.zeros((h, 1), np.float32), 1.0 + ratio * np.abs(np.diff(g, axis=1)).sum(-1)], axis=1)
-    dy = np.concatenate([np.zeros((1, w), np.float32), 1.0 + ratio * np.abs(np.diff(g, axis=0)).sum(-1)], axis=0)
-    dy = np.ascontiguousarray(dy.T)
-    out = np.asarray(values, dtype=np.float32)
-    for i in range(iterations):
-        sigma = sigma_s * math.sqrt(3.0) * 2.0 ** (iterations - i - 1) / math.sqrt(4.0 ** iterations - 1.0)
-        log_a = np.float32(-math.sqrt(2.0) / sigma)  # feedback a ** d = exp(d log a)
-        out = _pass(out, np.exp(log_a * dx))
-        out = _pass(np.ascontiguousarray(out.transpose(0, 2, 1)), np.exp(log_a * dy)).transpose(0, 2, 1)
-    return np.ascontiguousarray(out)
+    dx = torch.cat([g.new_zeros(h, 1), 1.0 + ratio * (g[:, 1:] - g[:, :-1]).abs().sum(-1)], dim=1)
+    dy = torch.cat([g.new_zeros(1, w), 1.0 + ratio * (g[1:] - g[:-1]).abs().sum(-1)], dim=0).T.contiguous()
+    out = torch.from_numpy(np.ascontiguousarray(values, dtype=np.float32))
+    with torch.inference_mode():
+        for i in range(iterations):
+            sigma = sigma_s * math.sqrt(3.0) * 2.0 ** (iterations - i - 1) / math.sqrt(4.0 ** iterations - 1.0)
+            log_a = -math.sqrt(2.0) / sigma  # feedback a ** d = exp(d log a)
+            out = _pass(out, torch.exp(log_a * dx))
+            out = _pass(out.transpose(1, 2).contiguous(), torch.exp(log_a * dy)).transpose(1, 2)
+        return out.contiguous().numpy()
 
 
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
