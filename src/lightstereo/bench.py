@@ -611,7 +611,7 @@ def format_report(report: dict) -> str:
     if "refine" in report:
         r = report["refine"]
         ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
-        lines += ["", f"refinement (--refine on; NumPy, one map): median {r['median_ms']:.1f} ms, p10 "
+        lines += ["", f"refinement (--refine on, after the network, one map): median {r['median_ms']:.1f} ms, p10 "
                       f"{r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
     if "stages" in report:
         lines += ["", "eager fp32 per stage (median ms): " + ", ".join(

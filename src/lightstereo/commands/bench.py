@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", action="store_true",
                         help="also print OpenVINO's per-layer performance counters (PERF_COUNT) of each OpenVINO row")
     parser.add_argument("--refine", action="store_true",
-                        help="also time the refinement of predict --refine on (NumPy, after the network) on one map")
+                        help="also time the refinement of predict --refine on (after the network) on one map")
     parser.add_argument("--json", default=None, help="write the report as JSON here")
     parser.add_argument("--cache-dir", default=None, help="backends' cache (default $LIGHTSTEREO_CACHE or "
                                                          "~/.cache/lightstereo)")
