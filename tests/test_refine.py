@@ -124,3 +124,22 @@ def test_the_predictor_refines_only_when_asked(monkeypatch):
     monkeypatch.setattr(refine_mod, "refine_disparity", lambda *args, **kw: calls.append(1))
     plain(left, right)
     assert not calls
+
+
+def test_refinement_lowers_the_shipped_weights_error_on_noisy_rooms():
+    # Three small rooms with 2 grey levels of sensor noise (a seed of no validation set): the network's
+    # blotches on plain walls are what the refinement is for. Measured at this size: bad-2 16.2 -> 13.3 %.
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    scenes = SyntheticStereo(num_samples=3, layout="room", height=192, width=256, max_disp=64, seed=4100001,
+                             sensor_noise=2.0)
+    plain = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", scale=1.0)
+    refined = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="on")
+    bad = {"off": [], "on": []}
+    for i in range(len(scenes)):
+        s = scenes[i]
+        for mode, predictor in (("off", plain), ("on", refined)):
+            err = np.abs(predictor(s["left"], s["right"]).disparity - s["disp"])[s["valid"]]
+            bad[mode].append(100.0 * float(np.mean(err > 2.0)))
+    assert np.mean(bad["on"]) < np.mean(bad["off"]) - 1.5, bad
+    assert all(on < off for on, off in zip(bad["on"], bad["off"])), bad
