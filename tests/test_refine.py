@@ -85,6 +85,15 @@ def test_unsure_pixels_take_their_surface_and_not_the_one_across_an_edge():
     assert np.abs(blind - truth)[inside].max() > 3.0
 
 
+def test_a_16_bit_guide_is_read_over_its_range():
+    rng = np.random.default_rng(5)
+    image = rng.integers(0, 256, (24, 40), dtype=np.uint8)
+    disp = rng.random((24, 40)).astype(np.float32) * 20
+    conf = rng.random((24, 40)).astype(np.float32)
+    wide = image.astype(np.uint16) * 257  # the same picture over 0..65535
+    np.testing.assert_allclose(refine_disparity(disp, conf, wide), refine_disparity(disp, conf, image), atol=1e-3)
+
+
 def test_non_finite_disparities_stay_and_weigh_nothing():
     image = np.full((16, 24), 90, np.uint8)
     disp = np.full((16, 24), 8.0, np.float32)

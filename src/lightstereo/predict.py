@@ -413,7 +413,7 @@ class StereoPredictor:
             along rows, and a pixel of misalignment costs it much of its accuracy.
         refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
             confidence-weighted disparity of their surface (:func:`lightstereo.refine.refine_disparity`,
-            a few hundred milliseconds per 640x480 map on a CPU); confident pixels stay as they are.
+            about 80 ms per 640x480 map on two CPU cores); confident pixels stay as they are.
 
     Attributes:
         model: the network (eval mode, on ``device``).

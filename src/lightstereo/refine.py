@@ -15,7 +15,7 @@ edges, and leaves confident pixels as they are:
 recursion along rows and then columns, both ways, whose feedback ``exp(-sqrt(2) / sigma) ** (1 +
 sigma_s / sigma_r * |dI|)`` falls at the guide's edges, repeated three times with shrinking sigmas.
 The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products (torch
-tensors on the CPU), so a 640x480 map takes about a tenth of a second on two cores.
+tensors on the CPU), so a 640x480 map takes about 80 ms on two cores.
 
 The defaults were chosen on exploration seeds and kept by a rule on the validation sets
 (docs/model_card_lineage.md, "Refinement"); ``lightstereo predict --refine off`` turns it off.
@@ -109,7 +109,8 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
                      power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
-    ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, uint8 or floats in [0, 1]), as the module
+    ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
+    [0, 1]), as the module
     says. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are and weigh
     nothing."""
     d = np.asarray(disparity, dtype=np.float32)
@@ -121,7 +122,8 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
                          f"keep_low={keep_low}")
-    guide = img.astype(np.float32) / (255.0 if img.dtype == np.uint8 else 1.0)
+    full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
+    guide = img.astype(np.float32) / np.float32(full)
     if _GUIDE_BLUR:
         guide = cv2.GaussianBlur(guide, (0, 0), _GUIDE_BLUR)
     finite = np.isfinite(d)

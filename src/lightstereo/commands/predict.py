@@ -48,7 +48,7 @@ CLI_REFINE = "on"  # chosen by the rule in docs/model_card_lineage.md, "Refineme
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options that pick the network and where it runs (shared with ``lightstereo demo``)."""
+    """The options that pick the network and where it runs (shared with ``lightstereo demo`` and ``video``)."""
     parser.add_argument("--model", default="lightstereo_s", help="variant: lightstereo_s|m|l|h (default: %(default)s)")
     parser.add_argument("--weights", default=None, metavar="PATH_OR_TAG",
                         help="checkpoint file or weights tag (default: the weights shipped for the model)")
@@ -69,8 +69,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: %(default)s)")
     parser.add_argument("--refine", choices=("on", "off"), default=CLI_REFINE,
                         help="on: pixels the network is unsure of take the confidence-weighted disparity of their "
-                             "surface, within the left image's edges (smooth walls and floors; a few hundred ms per "
-                             "640x480 map); off: the network's answer (default: %(default)s)")
+                             "surface, within the left image's edges (smooth walls and floors; about 80 ms per "
+                             "640x480 map on two cores); off: the network's answer (default: %(default)s)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
