@@ -177,7 +177,7 @@ def main(argv=None) -> int:
     ap.add_argument("--road-disp", type=_parse_bins, default=None, metavar="LO,HI",
                     help="driving family: bottom-row disparity range on a 1242-wide frame (55,80: KITTI's rig)")
     ap.add_argument("--scale", default="1", help="the predictor's inference scale (default 1: the network as is)")
-    ap.add_argument("--refine", choices=("off", "on"), default="off",
+    ap.add_argument("--refine", choices=("off", "on", "lr"), default="off",
                     help="the predictor's refinement (default off: the network as is; predict's default is on)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "

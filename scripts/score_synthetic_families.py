@@ -158,7 +158,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--motorcycle-root", default=str(REPO / "data" / "motorcycle"))
     parser.add_argument("--rows", choices=("off", "fix"), default="off",
                         help="the network's rows mode (lightstereo eval --rows; the stages' rules: off)")
-    parser.add_argument("--refine", choices=("off", "on"), default="off",
+    parser.add_argument("--refine", choices=("off", "on", "lr"), default="off",
                         help="the network's refinement (lightstereo eval --refine; the stages' rules: off)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)

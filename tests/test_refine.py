@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from lightstereo import refine as refine_mod
-from lightstereo.predict import StereoPredictor
+from lightstereo.predict import StereoPredictor, lr_consistency
 from lightstereo.refine import domain_transform, refine_disparity
 
 
@@ -152,3 +152,40 @@ def test_refinement_lowers_the_shipped_weights_error_on_noisy_rooms():
             bad[mode].append(100.0 * float(np.mean(err > 2.0)))
     assert np.mean(bad["on"]) < np.mean(bad["off"]) - 1.5, bad
     assert all(on < off for on, off in zip(bad["on"], bad["off"])), bad
+
+
+def test_a_failed_left_right_check_lowers_a_pixel_s_weight():
+    # One plain surface at 10 px; a strip the network got wrong (30 px) with high confidence. Marked as
+    # failing the left-right check, the strip is filled from its surface; unmarked, it mostly stays.
+    image = np.full((32, 48), 120, np.uint8)
+    disp = np.full((32, 48), 10.0, np.float32)
+    disp[:, 20:24] = 30.0
+    conf = np.full((32, 48), 0.95, np.float32)
+    consistent = np.ones((32, 48), bool)
+    consistent[:, 20:24] = False
+    marked = refine_disparity(disp, conf, image, consistent=consistent)
+    unmarked = refine_disparity(disp, conf, image)
+    assert np.abs(marked[:, 20:24] - 10.0).max() < 3.0
+    assert unmarked[:, 20:24].min() > 22.0
+    with pytest.raises(ValueError, match="left-right mask"):
+        refine_disparity(disp, conf, image, consistent=consistent[:, :40])
+
+
+def test_the_lr_mode_runs_the_mirrored_pass_and_masks_only_with_lr_check():
+    torch.manual_seed(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = StereoPredictor("lightstereo_s", device="cpu", max_disp=48, scale=1.0, lr_check=True)
+    lr = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="lr")
+    lr_checked = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="lr", lr_check=True)
+    rng = np.random.default_rng(8)
+    left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    right = np.roll(left, -4, axis=1)
+    raw = plain(left, right)
+    consistent = lr_consistency(raw.disparity, raw.disparity_right, refine_mod.REFINE_LR_THRESHOLD)
+    expected = refine_disparity(raw.disparity, raw.confidence, left.astype(np.float32) / 255.0, consistent=consistent)
+    a, b = lr(left, right), lr_checked(left, right)
+    np.testing.assert_allclose(a.disparity, expected, rtol=0, atol=1e-4)
+    np.testing.assert_array_equal(a.disparity, b.disparity)
+    assert a.valid.all()  # no check asked: every pixel stays valid
+    np.testing.assert_array_equal(b.valid, lr_consistency(b.disparity, b.disparity_right, lr_checked.lr_threshold))

@@ -159,7 +159,7 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             ``"auto"``; see :class:`lightstereo.predict.StereoPredictor`).
         rows: the predictor's rows mode (``off``, the benchmarks' protocol: their pairs are rectified;
             ``fix`` moves a misaligned right view back first; see :mod:`lightstereo.rows`).
-        refine: the predictor's refinement (``off``, the network's answer, or ``on``; see
+        refine: the predictor's refinement (``off``, the network's answer, ``on`` or ``lr``; see
             :mod:`lightstereo.refine`).
 
     Returns:
@@ -192,8 +192,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         predict.label += f", scale {predictor.scale}"
     if rows == "fix":
         predict.label += ", rows fixed"
-    if refine == "on":
-        predict.label += ", refined"
+    if refine != "off":
+        predict.label += ", refined" + (" (left-right)" if refine == "lr" else "")
     return predict
 
 

@@ -61,7 +61,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 # their figures (docs/model_card_lineage.md, "Inference scale"), on the tuning sets, not on Cones.
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
-REFINE_MODES = ("off", "on")  # StereoPredictor(refine=...): see lightstereo.refine
+REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
@@ -413,7 +413,9 @@ class StereoPredictor:
             along rows, and a pixel of misalignment costs it much of its accuracy.
         refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
             confidence-weighted disparity of their surface (:func:`lightstereo.refine.refine_disparity`,
-            about 80 ms per 640x480 map on two CPU cores); confident pixels stay as they are.
+            about 80 ms per 640x480 map on two CPU cores); confident pixels stay as they are. ``lr``:
+            also distrust the pixels that fail a left-right check, at the cost of the mirrored pass
+            (free with ``lr_check``).
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -613,6 +615,7 @@ class StereoPredictor:
                 row_shift = row_correction(offset)
                 if row_shift:
                     right_rgb = shift_rows(right_rgb, row_shift)
+        mirrored = self.lr_check or self.refine == "lr"  # the right view's disparity is needed
         scale = self.scale
         if scale == "auto":
             # The first pass decides; when it keeps scale 1 it is the answer, and only the mirrored pass
@@ -620,15 +623,16 @@ class StereoPredictor:
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             scale = self.auto_scale(disp)
         if scale == 1.0 and self.scale == "auto":
-            disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if self.lr_check else None
+            disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
         else:
-            disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=self.lr_check)
-        if self.refine == "on":
-            from .refine import refine_disparity
+            disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=mirrored)
+        if self.refine != "off":
+            from .refine import REFINE_LR_THRESHOLD, refine_disparity
 
-            disp = refine_disparity(disp, conf, left_rgb)
+            consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD) if self.refine == "lr" else None
+            disp = refine_disparity(disp, conf, left_rgb, consistent=consistent)
         valid = np.ones((h, w), dtype=bool)
-        if disp_right is not None:
+        if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
         left_u8 = np.rint(left_rgb * 255.0).astype(np.uint8)
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,

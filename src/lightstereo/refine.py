@@ -17,6 +17,10 @@ sigma_s / sigma_r * |dI|)`` falls at the guide's edges, repeated three times wit
 The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products (torch
 tensors on the CPU), so a 640x480 map takes about 80 ms on two cores.
 
+With a left-right mask (``StereoPredictor(refine="lr")``, which runs the mirrored pass), the pixels
+that fail the check (occluded background beside an object, most often) keep only a share of their
+confidence, so that their surface's consistent pixels fill them.
+
 The defaults were chosen on exploration seeds and kept by a rule on the validation sets
 (docs/model_card_lineage.md, "Refinement"); ``lightstereo predict --refine off`` turns it off.
 """
@@ -29,12 +33,14 @@ import numpy as np
 import torch
 
 __all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
-           "REFINE_KEEP_LOW"]
+           "REFINE_KEEP_LOW", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR"]
 
 REFINE_SIGMA_S = 20.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
 REFINE_POWER = 4.0      # weight = confidence ** power
 REFINE_KEEP_LOW = 0.8   # confidence from which the network's own answer is blended back in, fully at 1
+REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
+REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
@@ -107,18 +113,24 @@ def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigm
 
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
-                     power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW) -> np.ndarray:
+                     power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
+                     consistent: np.ndarray | None = None) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
     [0, 1]), as the module
-    says. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are and weigh
-    nothing."""
+    says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a left-right check; the
+    others keep ``REFINE_LR_FLOOR`` of their confidence. Returns float32 ``[H, W]``; pixels whose
+    disparity is not finite stay as they are and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
     img = np.asarray(image)
-    if d.ndim != 2 or c.shape != d.shape or img.shape[:2] != d.shape:
-        raise ValueError(f"refine_disparity needs a disparity, a confidence and an image of one size, got "
-                         f"{d.shape}, {c.shape} and {img.shape[:2]}")
+    mask = None if consistent is None else np.asarray(consistent, dtype=bool)
+    if d.ndim != 2 or c.shape != d.shape or img.shape[:2] != d.shape or (mask is not None and mask.shape != d.shape):
+        raise ValueError(f"refine_disparity needs a disparity, a confidence, an image (and a left-right mask) of one "
+                         f"size, got {d.shape}, {c.shape}, {img.shape[:2]}"
+                         + ("" if mask is None else f" and {mask.shape}"))
+    if mask is not None:
+        c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
     if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
                          f"keep_low={keep_low}")

@@ -43,9 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rows", choices=("off", "fix"), default="off",
                         help="off (default: the benchmarks' pairs are rectified), or fix: measure each pair's "
                              "vertical offset and move the right view back first, as predict --rows fix")
-    parser.add_argument("--refine", choices=("off", "on"), default="off",
-                        help="off (default: the network's answer, as the benchmarks score methods), or on: "
-                             "refine unsure pixels as predict --refine on does")
+    parser.add_argument("--refine", choices=("off", "on", "lr"), default="off",
+                        help="off (default: the network's answer, as the benchmarks score methods), or on / lr: "
+                             "refine unsure pixels as predict --refine on / lr does")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")

@@ -67,10 +67,12 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "network's range and shrinks those that fill it, after a first pass at the input "
                              "size; 1 runs the pair as given "
                              "(default: %(default)s)")
-    parser.add_argument("--refine", choices=("on", "off"), default=CLI_REFINE,
+    parser.add_argument("--refine", choices=("on", "lr", "off"), default=CLI_REFINE,
                         help="on: pixels the network is unsure of take the confidence-weighted disparity of their "
                              "surface, within the left image's edges (smooth walls and floors; about 80 ms per "
-                             "640x480 map on two cores); off: the network's answer (default: %(default)s)")
+                             "640x480 map on two cores); lr: also distrust pixels that fail a left-right check "
+                             "(a second network pass, free with --lr-check); off: the network's answer "
+                             "(default: %(default)s)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
