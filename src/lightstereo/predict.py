@@ -304,7 +304,8 @@ class StereoResult:
         valid: bool ``[H, W]``: False where the left-right check rejected the pixel; all True when the
             check was not run.
         left: uint8 ``[H, W, 3]`` RGB left image (for colouring points).
-        disparity_right: float32 ``[H, W]`` right-view disparity when the left-right check ran, else None.
+        disparity_right: float32 ``[H, W]`` right-view disparity when the mirrored pass ran (``lr_check``
+            or ``refine="lr"``), else None.
         scale: the factor the pair was resized by for the network (1.0: its own size); the maps above
             are always at the input resolution, in input pixels.
         row_offset: the pair's measured vertical offset (:class:`lightstereo.rows.RowOffset`) when the
