@@ -26,6 +26,9 @@ one frame at a time (latency only). Both modes give the same disparities.
 the first frame that gives an estimate (at most the first 10), and moves every later right frame back
 by it: a rig's offset is its own, and one measurement keeps the frames consistent. check only reports
 it; off skips it.
+
+--refine on (the default, as in predict) refines each frame's unsure pixels after the network (about
+80 ms per 640x480 frame on two cores); --refine off gives the network's own frame rate.
 """
 from __future__ import annotations
 
