@@ -117,8 +117,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
                      consistent: np.ndarray | None = None) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
-    [0, 1]), as the module
-    says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a left-right check; the
+    [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a left-right check; the
     others keep ``REFINE_LR_FLOOR`` of their confidence. Returns float32 ``[H, W]``; pixels whose
     disparity is not finite stay as they are and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
@@ -129,19 +128,19 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
         raise ValueError(f"refine_disparity needs a disparity, a confidence, an image (and a left-right mask) of one "
                          f"size, got {d.shape}, {c.shape}, {img.shape[:2]}"
                          + ("" if mask is None else f" and {mask.shape}"))
-    if mask is not None:
-        c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
     if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
                          f"keep_low={keep_low}")
+    if mask is not None:
+        c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
     full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
     guide = img.astype(np.float32) / np.float32(full)
     if _GUIDE_BLUR:
         guide = cv2.GaussianBlur(guide, (0, 0), _GUIDE_BLUR)
     finite = np.isfinite(d)
-    d0 = np.where(finite, d, 0.0).astype(np.float64)
-    weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), 0.0).astype(np.float64) ** power
-    num, den = domain_transform(np.stack([weight * d0, weight]), guide, sigma_s, sigma_r)
+    d0 = np.where(finite, d, np.float32(0.0))
+    weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
+    num, den = domain_transform(np.stack([weight * d0, weight]), guide, sigma_s, sigma_r)  # float32, as it runs
     smooth = np.where(den > 1e-12, num / np.maximum(den, 1e-12), d0)
     a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
     out = a * d0 + (1.0 - a) * smooth
