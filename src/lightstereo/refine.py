@@ -33,12 +33,14 @@ import numpy as np
 import torch
 
 __all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
-           "REFINE_KEEP_LOW", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR"]
+           "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR"]
 
-REFINE_SIGMA_S = 20.0   # spatial extent, pixels of the map
+REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
 REFINE_POWER = 4.0      # weight = confidence ** power
 REFINE_KEEP_LOW = 0.8   # confidence from which the network's own answer is blended back in, fully at 1
+REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope (a plane)
+REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
 REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
 REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
@@ -111,10 +113,44 @@ def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigm
         return out.contiguous().numpy()
 
 
+def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float, order: int,
+          ridge: float) -> np.ndarray:
+    """The weighted local fit of ``d0`` at every pixel: its kernel is the domain transform's (``F``),
+    its weights ``weight``. ``order`` 0: the weighted mean ``F(w d) / F(w)``. ``order`` 1: that mean
+    moved along the surface's slope from the support's centroid to the pixel, with the slope of the
+    weighted least-squares plane (ridge ``ridge``, coordinates in units of ``sigma_s``) and scaled by
+    the share of the support's variance the plane explains, so that a step between two surfaces,
+    which a plane fits badly, gets little of it. Float32 ``[H, W]``."""
+    ref = np.float32(np.sum(weight * d0) / max(float(np.sum(weight)), 1e-12))  # centred values keep float32's precision
+    dc = d0 - ref
+    if order == 0:
+        num, den = domain_transform(np.stack([weight * dc, weight]), guide, sigma_s, sigma_r)
+        return np.where(den > 1e-12, num / np.maximum(den, 1e-12), dc) + ref
+    h, w = d0.shape
+    x = ((np.arange(w, dtype=np.float32) - w / 2) / np.float32(sigma_s))[None, :]
+    y = ((np.arange(h, dtype=np.float32) - h / 2) / np.float32(sigma_s))[:, None]
+    wd = weight * dc
+    m = domain_transform(np.stack([weight, weight * x, weight * y, weight * x * x, weight * x * y, weight * y * y,
+                                   wd, wd * x, wd * y, wd * dc]), guide, sigma_s, sigma_r)
+    m0 = m[0]
+    empty = m0 <= 1e-12
+    m = m[1:] / np.maximum(m0, 1e-12)
+    mx, my, mean = m[0], m[1], m[5]
+    cxx, cxy, cyy = m[2] - mx * mx + ridge, m[3] - mx * my, m[4] - my * my + ridge
+    cdx, cdy = m[6] - mean * mx, m[7] - mean * my
+    det = cxx * cyy - cxy * cxy  # at least ridge ** 2: the covariances are positive semi-definite
+    bx = (cyy * cdx - cxy * cdy) / det
+    by = (cxx * cdy - cxy * cdx) / det
+    explained = np.clip((bx * cdx + by * cdy) / np.maximum(m[8] - mean * mean, 1e-6), 0.0, 1.0)
+    fit = mean + explained * (bx * (x - mx) + by * (y - my))
+    return np.where(empty, dc, fit) + ref
+
+
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
                      power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
-                     consistent: np.ndarray | None = None) -> np.ndarray:
+                     consistent: np.ndarray | None = None, order: int = REFINE_ORDER,
+                     ridge: float = REFINE_RIDGE) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
     [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a left-right check; the
@@ -128,9 +164,9 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
         raise ValueError(f"refine_disparity needs a disparity, a confidence, an image (and a left-right mask) of one "
                          f"size, got {d.shape}, {c.shape}, {img.shape[:2]}"
                          + ("" if mask is None else f" and {mask.shape}"))
-    if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0):
+    if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0 and order in (0, 1) and ridge > 0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
-                         f"keep_low={keep_low}")
+                         f"keep_low={keep_low}, order={order}, ridge={ridge}")
     if mask is not None:
         c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
     full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
@@ -140,8 +176,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     finite = np.isfinite(d)
     d0 = np.where(finite, d, np.float32(0.0))
     weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
-    num, den = domain_transform(np.stack([weight * d0, weight]), guide, sigma_s, sigma_r)  # float32, as it runs
-    smooth = np.where(den > 1e-12, num / np.maximum(den, 1e-12), d0)
+    smooth = _fill(d0, weight, guide, sigma_s, sigma_r, order, ridge)
     a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
     out = a * d0 + (1.0 - a) * smooth
     return np.where(finite, out, d).astype(np.float32)
