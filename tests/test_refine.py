@@ -85,6 +85,34 @@ def test_unsure_pixels_take_their_surface_and_not_the_one_across_an_edge():
     assert np.abs(blind - truth)[inside].max() > 3.0
 
 
+def test_a_slanted_surface_keeps_its_slope_and_a_step_gets_none():
+    # A floor in perspective: disparity rising 0.4 px per row. The network is sure on its top and bottom
+    # bands and unsure, and wrong, over the 40 rows between. The plane's fill follows the slope; the
+    # weighted mean (order 0) pulls each row toward the nearer band's disparity.
+    h, w = 96, 64
+    image = np.full((h, w), 100, np.uint8)
+    rows = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    truth = 10.0 + 0.4 * rows
+    rng = np.random.default_rng(11)
+    unsure = (rows >= 28) & (rows < 68)
+    disp = np.where(unsure, truth + rng.uniform(-8, 8, (h, w)), truth).astype(np.float32)
+    conf = np.where(unsure, 0.1, 0.95).astype(np.float32)
+    plane = refine_disparity(disp, conf, image)
+    mean = refine_disparity(disp, conf, image, order=0)
+    assert np.abs(plane - truth)[unsure].max() < 0.5
+    assert np.abs(mean - truth)[unsure].mean() > 1.0
+    # Two fronto-parallel surfaces (20 and 8 px) that the guide does not separate, the unsure block mostly
+    # on the far one: a plane fitted across the step explains little of it, so the fill is not pushed
+    # past the far surface (the unscaled plane's fill reaches 6.5 px here).
+    step = np.where(np.arange(w) < 32, 20.0, 8.0)[None].repeat(h, 0).astype(np.float32)
+    unsure = np.zeros((h, w), bool)
+    unsure[20:80, 28:64] = True
+    disp = np.where(unsure, 14.0, step).astype(np.float32)
+    conf = np.where(unsure, 0.1, 0.95).astype(np.float32)
+    out = refine_disparity(disp, conf, image)
+    assert out[unsure].min() >= 8.0 - 0.5 and out[unsure].max() <= 20.0 + 0.5
+
+
 def test_a_16_bit_guide_is_read_over_its_range():
     rng = np.random.default_rng(5)
     image = rng.integers(0, 256, (24, 40), dtype=np.uint8)
@@ -112,6 +140,10 @@ def test_bad_arguments_are_refused():
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 9)), image)
     with pytest.raises(ValueError, match="invalid refinement"):
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, keep_low=1.0)
+    with pytest.raises(ValueError, match="order=2"):
+        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, order=2)
+    with pytest.raises(ValueError, match="ridge=0"):
+        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, ridge=0.0)
     with pytest.raises(ValueError, match="refine mode"):
         StereoPredictor("lightstereo_s", device="cpu", max_disp=48, refine="yes")
 

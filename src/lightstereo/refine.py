@@ -4,25 +4,34 @@ On a plain wall, or under a camera's noise, the network's matches are unsure, an
 follows the image's grain in blotches. Its confidence (the matching distribution's mass around the
 answer) says where: bad-2 is 14 % on pixels above 0.8 and 79 % on those below 0.4 (640x480 rooms with
 2 grey levels of noise, exploration seeds). :func:`refine_disparity` replaces each unsure pixel by the
-confidence-weighted mean of the disparities around it, with weights that stop at the left image's
-edges, and leaves confident pixels as they are:
+disparity that the confident pixels around it give, with weights that stop at the left image's edges,
+and leaves confident pixels as they are:
 
     weight = confidence ** power
-    smooth = F(weight * disparity) / F(weight)           # normalised convolution (Knutsson & Westin)
+    mean   = F(weight * disparity) / F(weight)           # normalised convolution (Knutsson & Westin)
+    smooth = mean + share * slope . (p - centroid)       # order 1 (the default); order 0: smooth = mean
     out    = a * disparity + (1 - a) * smooth,   a = clip((confidence - keep_low) / (1 - keep_low), 0, 1)
+
+The mean alone is the disparity at the centroid of the confident support, which on a slanted surface
+(a floor, a road) is not the pixel's. Order 1 fits a plane by weighted least squares within the same
+kernel (ten filtered moments instead of two; the slope's normal equations with a ridge) and moves the
+mean along its slope from the centroid to the pixel, scaled by ``share``, the part of the support's
+disparity variance that the plane explains: a step between two surfaces that the guide did not
+separate is fitted badly by a plane, so it gets little of the slope and is not extrapolated past them.
 
 ``F`` is the domain transform's recursive filter (Gastal & Oliveira, SIGGRAPH 2011): a first-order
 recursion along rows and then columns, both ways, whose feedback ``exp(-sqrt(2) / sigma) ** (1 +
 sigma_s / sigma_r * |dI|)`` falls at the guide's edges, repeated three times with shrinking sigmas.
 The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products (torch
-tensors on the CPU), so a 640x480 map takes about 80 ms on two cores.
+tensors on the CPU).
 
 With a left-right mask (``StereoPredictor(refine="lr")``, which runs the mirrored pass), the pixels
 that fail the check (occluded background beside an object, most often) keep only a share of their
 confidence, so that their surface's consistent pixels fill them.
 
-The defaults were chosen on exploration seeds and kept by a rule on the validation sets
-(docs/model_card_lineage.md, "Refinement"); ``lightstereo predict --refine off`` turns it off.
+The defaults were chosen on exploration seeds and kept by rules on the validation sets
+(docs/model_card_lineage.md, "Refinement" and "Following the surface's slope");
+``lightstereo predict --refine off`` turns it off.
 """
 from __future__ import annotations
 
