@@ -169,7 +169,7 @@ def test_the_predictor_refines_only_when_asked(monkeypatch):
 
 def test_refinement_lowers_the_shipped_weights_error_on_noisy_rooms():
     # Three small rooms with 2 grey levels of sensor noise (a seed of no validation set): the network's
-    # blotches on plain walls are what the refinement is for. Measured at this size: bad-2 16.2 -> 13.3 %.
+    # blotches on plain walls are what the refinement is for. Measured at this size: bad-2 16.2 -> 13.0 %.
     from lightstereo.data.synthetic import SyntheticStereo
 
     scenes = SyntheticStereo(num_samples=3, layout="room", height=192, width=256, max_disp=64, seed=4100001,

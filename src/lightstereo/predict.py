@@ -413,8 +413,9 @@ class StereoPredictor:
             ``lightstereo.rows.FIX_DY`` that are clear of the estimate's noise): the network matches
             along rows, and a pixel of misalignment costs it much of its accuracy.
         refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
-            confidence-weighted disparity of their surface (:func:`lightstereo.refine.refine_disparity`,
-            about 80 ms per 640x480 map on two CPU cores); confident pixels stay as they are. ``lr``:
+            disparity of the plane fitted to their surface's confident pixels
+            (:func:`lightstereo.refine.refine_disparity`, about 170 ms per 640x480 map on two CPU
+            cores); confident pixels stay as they are. ``lr``:
             also distrust the pixels that fail a left-right check, at the cost of the mirrored pass
             (free with ``lr_check``).
 
