@@ -624,20 +624,15 @@ class StereoPredictor:
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             scale = self.auto_scale(disp)
-        first = ()  # auto's first pass, when a second one at another scale gives the answer
         if scale == 1.0 and self.scale == "auto":
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
         else:
-            if self.scale == "auto":
-                first = ((disp, conf),)
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=mirrored)
         if self.refine != "off":
             from .refine import REFINE_LR_THRESHOLD, refine_disparity
 
             consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD) if self.refine == "lr" else None
-            # The first pass's pixels join the fit: it sees twice the context per receptive field where
-            # auto upsampled, and the finer image where it shrank.
-            disp = refine_disparity(disp, conf, left_rgb, consistent=consistent, others=first)
+            disp = refine_disparity(disp, conf, left_rgb, consistent=consistent)
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)

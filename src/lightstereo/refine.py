@@ -36,15 +36,13 @@ The defaults were chosen on exploration seeds and kept by rules on the validatio
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 
 import cv2
 import numpy as np
 import torch
 
 __all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
-           "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_OTHERS_WEIGHT", "REFINE_LR_THRESHOLD",
-           "REFINE_LR_FLOOR"]
+           "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR"]
 
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
@@ -52,7 +50,6 @@ REFINE_POWER = 4.0      # weight = confidence ** power
 REFINE_KEEP_LOW = 0.8   # confidence from which the network's own answer is blended back in, fully at 1
 REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope (a plane)
 REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
-REFINE_OTHERS_WEIGHT = 1.0  # refine_disparity(others=...): their pixels weigh this much as the map's own
 REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
 REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
@@ -125,29 +122,25 @@ def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigm
         return out.contiguous().numpy()
 
 
-def _fill(samples: list[tuple[np.ndarray, np.ndarray]], guide: np.ndarray, sigma_s: float, sigma_r: float,
-          order: int, ridge: float) -> np.ndarray:
-    """The weighted local fit of the disparities at every pixel: ``samples`` holds ``(disparity,
-    weight)`` maps of one size (the network's passes), pooled; the kernel is the domain transform's
-    (``F``). ``order`` 0: the weighted mean ``F(w d) / F(w)``. ``order`` 1: that mean moved along the
-    surface's slope from the support's centroid to the pixel, with the slope of the weighted
-    least-squares plane (ridge ``ridge``, coordinates in units of ``sigma_s``) and scaled by the share
-    of the support's variance the plane explains, so that a step between two surfaces, which a plane
-    fits badly, gets little of it. Float32 ``[H, W]``; where nothing weighs, the first disparity."""
-    weight = samples[0][1] if len(samples) == 1 else sum(w for _, w in samples)
-    total = max(float(np.sum(weight)), 1e-12)
-    ref = np.float32(sum(float(np.sum(w * d)) for d, w in samples) / total)  # centred values keep float32's precision
-    centred = [(d - ref, w) for d, w in samples]
-    wd = sum(w * dc for dc, w in centred)
+def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float, order: int,
+          ridge: float) -> np.ndarray:
+    """The weighted local fit of ``d0`` at every pixel: its kernel is the domain transform's (``F``),
+    its weights ``weight``. ``order`` 0: the weighted mean ``F(w d) / F(w)``. ``order`` 1: that mean
+    moved along the surface's slope from the support's centroid to the pixel, with the slope of the
+    weighted least-squares plane (ridge ``ridge``, coordinates in units of ``sigma_s``) and scaled by
+    the share of the support's variance the plane explains, so that a step between two surfaces,
+    which a plane fits badly, gets little of it. Float32 ``[H, W]``."""
+    ref = np.float32(np.sum(weight * d0) / max(float(np.sum(weight)), 1e-12))  # centred values keep float32's precision
+    dc = d0 - ref
     if order == 0:
-        num, den = domain_transform(np.stack([wd, weight]), guide, sigma_s, sigma_r)
-        return np.where(den > 1e-12, num / np.maximum(den, 1e-12), centred[0][0]) + ref
-    h, w = weight.shape
+        num, den = domain_transform(np.stack([weight * dc, weight]), guide, sigma_s, sigma_r)
+        return np.where(den > 1e-12, num / np.maximum(den, 1e-12), dc) + ref
+    h, w = d0.shape
     x = ((np.arange(w, dtype=np.float32) - w / 2) / np.float32(sigma_s))[None, :]
     y = ((np.arange(h, dtype=np.float32) - h / 2) / np.float32(sigma_s))[:, None]
-    wdd = sum(wt * dc * dc for dc, wt in centred)
+    wd = weight * dc
     m = domain_transform(np.stack([weight, weight * x, weight * y, weight * x * x, weight * x * y, weight * y * y,
-                                   wd, wd * x, wd * y, wdd]), guide, sigma_s, sigma_r)
+                                   wd, wd * x, wd * y, wd * dc]), guide, sigma_s, sigma_r)
     m0 = m[0]
     empty = m0 <= 1e-12
     m = m[1:] / np.maximum(m0, 1e-12)
@@ -159,29 +152,18 @@ def _fill(samples: list[tuple[np.ndarray, np.ndarray]], guide: np.ndarray, sigma
     by = (cxx * cdy - cxy * cdx) / det
     explained = np.clip((bx * cdx + by * cdy) / np.maximum(m[8] - mean * mean, 1e-6), 0.0, 1.0)
     fit = mean + explained * (bx * (x - mx) + by * (y - my))
-    return np.where(empty, centred[0][0], fit) + ref
-
-
-def _sample(disparity: np.ndarray, confidence: np.ndarray, power: float) -> tuple[np.ndarray, np.ndarray]:
-    """A pass's disparity (0 where not finite) and its weight ``confidence ** power`` (0 there)."""
-    finite = np.isfinite(disparity)
-    weight = np.where(finite, np.clip(np.nan_to_num(confidence), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
-    return np.where(finite, disparity, np.float32(0.0)), weight
+    return np.where(empty, dc, fit) + ref
 
 
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
                      power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
                      consistent: np.ndarray | None = None, order: int = REFINE_ORDER,
-                     ridge: float = REFINE_RIDGE, others: Sequence[tuple[np.ndarray, np.ndarray]] = (),
-                     others_weight: float = REFINE_OTHERS_WEIGHT) -> np.ndarray:
+                     ridge: float = REFINE_RIDGE) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
     [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a left-right check; the
-    others keep ``REFINE_LR_FLOOR`` of their confidence. ``others``: more ``(disparity, confidence)``
-    maps of the same view and size (another pass of the network, as ``scale="auto"``'s first one),
-    whose pixels join the fit with ``others_weight`` times their weight; the blend back and the pixels
-    kept still follow ``disparity`` and ``confidence``. Returns float32 ``[H, W]``; pixels whose
+    others keep ``REFINE_LR_FLOOR`` of their confidence. Returns float32 ``[H, W]``; pixels whose
     disparity is not finite stay as they are and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
@@ -191,14 +173,9 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
         raise ValueError(f"refine_disparity needs a disparity, a confidence, an image (and a left-right mask) of one "
                          f"size, got {d.shape}, {c.shape}, {img.shape[:2]}"
                          + ("" if mask is None else f" and {mask.shape}"))
-    more = [(np.asarray(od, dtype=np.float32), np.asarray(oc, dtype=np.float32)) for od, oc in others]
-    if any(od.shape != d.shape or oc.shape != d.shape for od, oc in more):
-        raise ValueError(f"refine_disparity's other passes must be {d.shape} like the disparity, got "
-                         + ", ".join(f"{od.shape} and {oc.shape}" for od, oc in more))
-    if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0 and order in (0, 1) and ridge > 0
-            and others_weight >= 0):
+    if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0 and order in (0, 1) and ridge > 0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
-                         f"keep_low={keep_low}, order={order}, ridge={ridge}, others_weight={others_weight}")
+                         f"keep_low={keep_low}, order={order}, ridge={ridge}")
     if mask is not None:
         c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
     full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
@@ -206,11 +183,9 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     if _GUIDE_BLUR:
         guide = cv2.GaussianBlur(guide, (0, 0), _GUIDE_BLUR)
     finite = np.isfinite(d)
-    samples = [_sample(d, c, power)]
-    if others_weight > 0:
-        samples += [(od0, np.float32(others_weight) * ow) for od0, ow in (_sample(od, oc, power) for od, oc in more)]
-    d0 = samples[0][0]
-    smooth = _fill(samples, guide, sigma_s, sigma_r, order, ridge)
+    d0 = np.where(finite, d, np.float32(0.0))
+    weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
+    smooth = _fill(d0, weight, guide, sigma_s, sigma_r, order, ridge)
     a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
     out = a * d0 + (1.0 - a) * smooth
     return np.where(finite, out, d).astype(np.float32)
