@@ -80,12 +80,6 @@ AUTO_SCALE_NO_UPSAMPLE_WIDTH: int | None = 1024
 AUTO_SHRINK_ABOVE = 0.75
 AUTO_SHRINK_TARGET = 2.0 / 3.0
 AUTO_SHRINK_FLOOR = 0.5
-# Noisy pairs are not upsampled: upsampled sensor noise becomes blobs a few pixels wide that the
-# network matches (8 exploration rooms with 1 grey level of noise: bad-2 40.2 % at auto, 29.4 % at
-# scale 1, refined). A left view whose noise_level() is at least this many grey levels keeps scale 1.
-# Chosen by a rule declared before its figures (model_card_lineage.md, "Not upsampling noisy pairs").
-AUTO_NOISE_ABOVE: float | None = 0.6
-NOISE_QUIET_SHARE = 30.0  # noise_level(): the percentage of pixels, least gradient energy first, it reads
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -173,31 +167,6 @@ def _resize(a: np.ndarray, height: int, width: int, image: bool = True) -> np.nd
     else:
         interp = cv2.INTER_CUBIC if image else cv2.INTER_LINEAR
     return np.ascontiguousarray(cv2.resize(a, (width, height), interpolation=interp))
-
-
-def noise_level(image: np.ndarray) -> float:
-    """The sensor noise of an image, in grey levels (its standard deviation, over 0..255).
-
-    Immerkaer's estimate (1996): the mean absolute response to the 3x3 mask ``[1 -2 1; -2 4 -2; 1 -2
-    1]``, which cancels planes and smooth shading, times ``sqrt(pi / 2) / 6``; read over the
-    ``NOISE_QUIET_SHARE`` % of pixels with the least gradient energy (Sobel magnitude, 7x7 mean), so
-    that texture and edges do not pass for noise (clean renders: below 0.45; with noise of 1 grey
-    level: 0.6-1.1). ``image``: RGB or grey, floats in [0, 1] or integers over their type's range.
-    """
-    import cv2
-
-    img = np.asarray(image)
-    full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
-    g = img.astype(np.float32) * np.float32(255.0 / full)
-    g = g.mean(-1) if g.ndim == 3 else g  # the channels' mean: a grey camera's one draw stays whole
-    if min(g.shape) < 8:
-        return 0.0
-    mask = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
-    response = np.abs(cv2.filter2D(g, -1, mask, borderType=cv2.BORDER_REFLECT))[2:-2, 2:-2]
-    gx, gy = cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1)
-    energy = cv2.blur(np.hypot(gx, gy), (7, 7))[2:-2, 2:-2]
-    quiet = energy <= np.percentile(energy, NOISE_QUIET_SHARE)
-    return float(math.sqrt(math.pi / 2.0) / 6.0 * response[quiet].mean())
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray) -> tuple[int, int]:
@@ -655,8 +624,6 @@ class StereoPredictor:
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             scale = self.auto_scale(disp)
-            if scale > 1.0 and AUTO_NOISE_ABOVE is not None and noise_level(left_rgb) >= AUTO_NOISE_ABOVE:
-                scale = 1.0  # a noisy pair: its first pass is the answer
         if scale == 1.0 and self.scale == "auto":
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
         else:
