@@ -55,6 +55,7 @@ REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
+_CHANNELS = 2           # channels filtered together (the plane's ten moments take five rounds)
 _W_MIN = 1e-4           # floor of the feedback weights: a block's product stays above 1e-32 (float32)
 
 
@@ -69,14 +70,17 @@ def _scan(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
     nb = w // _BLOCK
     wb = weights.clamp_min(_W_MIN).reshape(h, nb, _BLOCK)
     c = torch.cumprod(wb, dim=-1)
-    local = torch.cumsum((1.0 - wb) / c * values.reshape(k, h, nb, _BLOCK), dim=-1) * c
+    local = torch.cumsum((1.0 - wb) / c * values.reshape(k, h, nb, _BLOCK), dim=-1).mul_(c)
+    # Each block's start: the previous block's last value, chained over the blocks' ends only (a loop on
+    # contiguous [K, H] slices), then added to every block at once.
+    ends = local[..., -1].permute(2, 0, 1).contiguous()
+    c_ends = c[..., -1].T.contiguous()
+    starts = torch.empty_like(ends)
     carry = values[:, :, 0]
-    blocks = []
     for b in range(nb):
-        block = local[:, :, b] + c[:, b] * carry[..., None]
-        blocks.append(block)
-        carry = block[..., -1]
-    return torch.stack(blocks, dim=2).reshape(k, h, w)
+        starts[b] = carry
+        carry = ends[b] + c_ends[b] * carry
+    return local.add_(c * starts.permute(1, 2, 0)[..., None]).reshape(k, h, w)
 
 
 def _scan_padded(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
@@ -112,14 +116,21 @@ def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigm
     # Distances in the transformed domain between neighbours (column / row 0: unused).
     dx = torch.cat([g.new_zeros(h, 1), 1.0 + ratio * (g[:, 1:] - g[:, :-1]).abs().sum(-1)], dim=1)
     dy = torch.cat([g.new_zeros(1, w), 1.0 + ratio * (g[1:] - g[:-1]).abs().sum(-1)], dim=0).T.contiguous()
-    out = torch.from_numpy(np.ascontiguousarray(values, dtype=np.float32))
+    every = torch.from_numpy(np.ascontiguousarray(values, dtype=np.float32))
     with torch.inference_mode():
+        feedback = []
         for i in range(iterations):
             sigma = sigma_s * math.sqrt(3.0) * 2.0 ** (iterations - i - 1) / math.sqrt(4.0 ** iterations - 1.0)
             log_a = -math.sqrt(2.0) / sigma  # feedback a ** d = exp(d log a)
-            out = _pass(out, torch.exp(log_a * dx))
-            out = _pass(out.transpose(1, 2).contiguous(), torch.exp(log_a * dy)).transpose(1, 2)
-        return out.contiguous().numpy()
+            feedback.append((torch.exp(log_a * dx), torch.exp(log_a * dy)))
+        done = []
+        for first in range(0, every.shape[0], _CHANNELS):  # a few channels at a time stay in the caches
+            out = every[first:first + _CHANNELS]
+            for along_x, along_y in feedback:
+                out = _pass(out, along_x)
+                out = _pass(out.transpose(1, 2).contiguous(), along_y).transpose(1, 2)
+            done.append(out.contiguous())
+        return torch.cat(done).numpy()
 
 
 def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float, order: int,
