@@ -414,7 +414,7 @@ class StereoPredictor:
             along rows, and a pixel of misalignment costs it much of its accuracy.
         refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
             disparity of the plane fitted to their surface's confident pixels
-            (:func:`lightstereo.refine.refine_disparity`, about 170 ms per 640x480 map on two CPU
+            (:func:`lightstereo.refine.refine_disparity`, about 130 ms per 640x480 map on two CPU
             cores); confident pixels stay as they are. ``lr``:
             also distrust the pixels that fail a left-right check, at the cost of the mirrored pass
             (free with ``lr_check``).

@@ -141,7 +141,8 @@ def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float,
     weighted least-squares plane (ridge ``ridge``, coordinates in units of ``sigma_s``) and scaled by
     the share of the support's variance the plane explains, so that a step between two surfaces,
     which a plane fits badly, gets little of it. Float32 ``[H, W]``."""
-    ref = np.float32(np.sum(weight * d0) / max(float(np.sum(weight)), 1e-12))  # centred values keep float32's precision
+    # Centred values keep float32's precision through the moments.
+    ref = np.float32(np.sum(weight * d0) / max(float(np.sum(weight)), 1e-12))
     dc = d0 - ref
     if order == 0:
         num, den = domain_transform(np.stack([weight * dc, weight]), guide, sigma_s, sigma_r)
@@ -173,9 +174,11 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
                      ridge: float = REFINE_RIDGE) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
-    [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a left-right check; the
-    others keep ``REFINE_LR_FLOOR`` of their confidence. Returns float32 ``[H, W]``; pixels whose
-    disparity is not finite stay as they are and weigh nothing."""
+    [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a
+    left-right check; the others keep ``REFINE_LR_FLOOR`` of their confidence. ``order``: 1 fills with
+    the surface's plane, 0 with its weighted mean; ``ridge`` holds the plane's slope back where its
+    support is thin. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are
+    and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
     img = np.asarray(image)

@@ -70,8 +70,9 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refine", choices=("on", "lr", "off"), default=CLI_REFINE,
                         help="on: pixels the network is unsure of take the disparity of the plane fitted to "
                              "their surface's sure pixels, within the left image's edges (smooth walls and "
-                             "floors; about 170 ms per 640x480 map on two cores); lr: also distrust pixels that fail a left-right check "
-                             "(a second network pass, free with --lr-check); off: the network's answer "
+                             "floors; about 130 ms per 640x480 map on two cores); lr: also distrust pixels "
+                             "that fail a left-right check (a second network pass, free with --lr-check); "
+                             "off: the network's answer "
                              "(default: %(default)s)")
 
 

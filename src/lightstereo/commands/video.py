@@ -28,7 +28,7 @@ by it: a rig's offset is its own, and one measurement keeps the frames consisten
 it; off skips it.
 
 --refine on (the default, as in predict) refines each frame's unsure pixels after the network (about
-170 ms per 640x480 frame on two cores); --refine off gives the network's own frame rate.
+130 ms per 640x480 frame on two cores); --refine off gives the network's own frame rate.
 """
 from __future__ import annotations
 
