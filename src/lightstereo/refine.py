@@ -46,8 +46,8 @@ __all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIG
 
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
-REFINE_POWER = 8.0      # weight = confidence ** power
-REFINE_KEEP_LOW = 0.9   # confidence from which the network's own answer is blended back in, fully at 1
+REFINE_POWER = 4.0      # weight = confidence ** power
+REFINE_KEEP_LOW = 0.8   # confidence from which the network's own answer is blended back in, fully at 1
 REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope (a plane)
 REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
 REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
