@@ -38,6 +38,9 @@
 #               goes on only if its room_vga_n2 is at least 2.0 points below 43.601 and the mean of its
 #               other nine at most 0.5 point above 18.280. Otherwise the run stops there, and candidates 2
 #               and 3 are made from that checkpoint.
+#               (Written when it was scored: candidate 4, step 150: room_vga_n2 43.624, 0.02 above 43.601
+#               where 2.0 below was asked; the other nine 18.605, 0.33 above; score 21.107. The run was
+#               stopped, at step 153; candidate 2 is candidate 4.)
 model:
   name: lightstereo_s
   max_disp: 192
