@@ -41,6 +41,9 @@
 #               (Written when it was scored: candidate 4, step 150: room_vga_n2 43.624, 0.02 above 43.601
 #               where 2.0 below was asked; the other nine 18.605, 0.33 above; score 21.107. The run was
 #               stopped, at step 153; candidate 2 is candidate 4.)
+#   outcome     (written after the scores) 1: 20.812, 2 = 4: 21.107, 3: not scored (the machine was shut
+#               down while it was exported, and step 150's checkpoint was lost with it); candidate 1,
+#               the shipped file, stays shipped: no candidate was shown 0.2 point below it.
 model:
   name: lightstereo_s
   max_disp: 192
