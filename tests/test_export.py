@@ -161,6 +161,43 @@ def test_exported_confidence_variant_equals_infer(model, tmp_path):
     assert torch.equal(disp, d2) and torch.equal(conf, c2)
 
 
+def test_pt2_dynamic_round_trip_is_exact(model, tmp_path):
+    out = tmp_path / "m.pt2"
+    report = export_model(model, "pt2", out, H, W, dynamic=True)
+    assert report["files"] == [str(out)]
+    assert [(c["height"], c["width"]) for c in report["checks"]] == [(H, W), (96, 192)]
+    assert all(c["max_abs_diff_px"] == 0.0 for c in report["checks"])
+    left = torch.cat([real_pair(H, 160).left] * 3)  # another batch and width
+    right = torch.cat([real_pair(H, 160).right] * 3)
+    np.testing.assert_array_equal(run_exported(out, "pt2", left, right), reference_disparity(model, left, right))
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.pt2"]
+    # Widths up to max_disp (96) have one tile of candidates: refused before any export.
+    with pytest.raises(ValueError, match=r"needs a width above max_disp \(96 px\): export at --width 128"):
+        export_model(model, "pt2", tmp_path / "n.pt2", H, 96, dynamic=True)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.pt2"]
+
+
+def test_pt2_static_is_specialised_to_its_size(model, tmp_path):
+    out = tmp_path / "m.pt2"
+    report = export_model(model, "pt2", out, H, W, precision="bf16")
+    assert [(c["height"], c["width"]) for c in report["checks"]] == [(H, W)]
+    assert 0 < report["checks"][0]["mean_abs_diff_px"] < 0.1  # really bf16, within its tolerance
+    pair = real_pair(96, 192)
+    with pytest.raises(Exception):
+        run_exported(out, "pt2", pair.left, pair.right)
+
+
+def test_torchscript_refused_in_one_line_where_pytorch_removed_it(model, tmp_path, monkeypatch):
+    from lightstereo import export as E
+
+    monkeypatch.delattr(torch.jit, "trace", raising=False)
+    with pytest.raises(ValueError, match=r"TorchScript was removed from PyTorch 2\.16 .*--format pt2"):
+        export_model(model, "torchscript", tmp_path / "m.pt", H, W)
+    assert list(tmp_path.iterdir()) == []
+    assert E.torchscript_missing() is not None
+
+
+@pytest.mark.skipif(not hasattr(torch.jit, "trace"), reason="this PyTorch has no TorchScript (removed in 2.16)")
 def test_torchscript_round_trip_is_exact(model, tmp_path):
     out = tmp_path / "m.pt"
     report = export_model(model, "torchscript", out, H, W)
@@ -301,7 +338,7 @@ def test_openvino_int8_export_stays_within_tolerance_of_fp32(trained, tmp_path):
 
 
 def test_int8_is_openvino_only(model, tmp_path):
-    for fmt in ("onnx", "torchscript"):
+    for fmt in ("onnx", "pt2", "torchscript"):
         with pytest.raises(ValueError, match="supports precision"):
             export_model(model, fmt, tmp_path / "m.x", H, W, precision="int8")
     assert list(tmp_path.iterdir()) == []

@@ -1,4 +1,5 @@
-"""Export to ONNX, OpenVINO IR and TorchScript, checked against PyTorch on a real stereo pair.
+"""Export to ONNX, OpenVINO IR, torch.export (``.pt2``) and TorchScript, checked against PyTorch on a
+real stereo pair.
 
 Every exported graph takes two inputs, ``left`` and ``right`` (float32 ``[B, 3, H, W]``, ImageNet-normalised,
 H and W multiples of 32) and gives one output, ``disparity`` (float32 ``[B, 1, H, W]``, pixels). Reduced
@@ -7,6 +8,10 @@ precision lives inside the graph: the inputs and the output stay float32.
 After writing, :func:`export_model` runs the exported file on the built-in Middlebury Cones pair (resized and
 padded to the export size, and at a second size when the axes are dynamic) and compares it with eager
 fp32 PyTorch; over the tolerance, the file is removed and :class:`ExportCheckError` is raised.
+
+``pt2`` is PyTorch's own deployable format (an ``ExportedProgram``, ``torch.export.save``; load it with
+``torch.export.load(path).module()``). TorchScript was removed from PyTorch 2.16: ``torchscript`` works
+with earlier releases and is refused, with that said, by later ones.
 """
 from __future__ import annotations
 
@@ -29,12 +34,14 @@ from .models.fuse import staged_forward
 from .models.heads import context_upsample, peak_confidence
 from .models.lightstereo import IMAGENET_MEAN, IMAGENET_STD, SIZE_MULTIPLE
 
-FORMATS = ("onnx", "openvino", "torchscript")
+FORMATS = ("onnx", "openvino", "pt2", "torchscript")
 PRECISIONS = ("fp32", "fp16", "bf16", "int8")
 # Which precisions each format can hold (ONNX bf16 has no CPU runtime to verify it with; int8 is
 # OpenVINO's post-training quantisation, see :func:`quantize_openvino_int8`).
 FORMAT_PRECISIONS = {"onnx": ("fp32", "fp16"), "openvino": ("fp32", "fp16", "bf16", "int8"),
-                     "torchscript": ("fp32", "fp16", "bf16")}
+                     "pt2": ("fp32", "fp16", "bf16"), "torchscript": ("fp32", "fp16", "bf16")}
+# Largest height and width (pixels) a dynamic pt2 export accepts; its symbolic axes need a bound.
+PT2_MAX_SIDE = 8192
 # Mean absolute disparity difference allowed against eager fp32 PyTorch (pixels). int8's is a guard against
 # a broken quantisation (the first int8 path was 2.3 px off at 544x960), not its accuracy: that is measured
 # by `lightstereo bench` (docs/benchmarks.md); on small inputs (64x128) int8 is about 0.5 px off.
@@ -384,16 +391,56 @@ def openvino_file_precision(model) -> str:
     return "fp32"
 
 
+def torchscript_missing() -> str | None:
+    """Why TorchScript cannot be written or read with the installed PyTorch (None: it can)."""
+    if all(hasattr(torch.jit, name) for name in ("trace", "load")):
+        return None
+    return (f"TorchScript was removed from PyTorch 2.16 (this is {torch.__version__}): use --format pt2 "
+            f"(torch.export) or onnx, or install torch<2.16 for .pt files")
+
+
 def export_torchscript(model: nn.Module, path: str | os.PathLike, height: int, width: int, *,
                        precision: str = "fp32", with_confidence: bool = False) -> Path:
     """Write a traced TorchScript module (shape arithmetic is traced, so other sizes run too)."""
     check_size(height, width)
+    missing = torchscript_missing()
+    if missing:
+        raise ValueError(missing)
     wrapper = ExportableStereo(model, precision, with_confidence).eval()
     example = (torch.zeros(1, 3, height, width), torch.zeros(1, 3, height, width))
     with warnings.catch_warnings(), torch.no_grad():
         warnings.simplefilter("ignore")
         traced = torch.jit.trace(wrapper, example, check_trace=False)
     traced.save(str(path))
+    return Path(path)
+
+
+def export_pt2(model: nn.Module, path: str | os.PathLike, height: int, width: int, *, dynamic: bool = False,
+               precision: str = "fp32", with_confidence: bool = False) -> Path:
+    """Write a ``torch.export`` program (``.pt2``). With ``dynamic``, batch, height and width are
+    symbolic (height and width multiples of 32, up to :data:`PT2_MAX_SIDE`; widths above
+    ``max_disp``, where the cost volume has at least two tiles of candidates); otherwise the program
+    is specialised to ``[1, 3, height, width]``."""
+    check_size(height, width)
+    max_disp = int(getattr(getattr(model, "config", None), "max_disp", 0))
+    min_w32 = max_disp // SIZE_MULTIPLE + 1
+    if dynamic and width < min_w32 * SIZE_MULTIPLE:
+        raise ValueError(f"a dynamic pt2 export needs a width above max_disp ({max_disp} px): export at "
+                         f"--width {min_w32 * SIZE_MULTIPLE} or more, or without --dynamic")
+    wrapper = ExportableStereo(model, precision, with_confidence).eval()
+    batch = 2 if dynamic else 1  # a batch of 1 would be specialised
+    example = (torch.zeros(batch, 3, height, width), torch.zeros(batch, 3, height, width))
+    shapes = None
+    if dynamic:
+        b = torch.export.Dim("batch", min=1, max=1024)
+        hb = torch.export.Dim("h32", min=1, max=PT2_MAX_SIDE // SIZE_MULTIPLE)
+        wb = torch.export.Dim("w32", min=min_w32, max=PT2_MAX_SIDE // SIZE_MULTIPLE)
+        axes = {0: b, 2: SIZE_MULTIPLE * hb, 3: SIZE_MULTIPLE * wb}
+        shapes = {"left": axes, "right": axes}
+    with warnings.catch_warnings(), torch.no_grad():
+        warnings.simplefilter("ignore")
+        program = torch.export.export(wrapper, example, dynamic_shapes=shapes)
+    torch.export.save(program, str(path))
     return Path(path)
 
 
@@ -421,7 +468,15 @@ def run_exported(path: str | os.PathLike, fmt: str, left: torch.Tensor, right: t
             check_openvino_bf16_graph(ov_model)
         compiled = core.compile_model(ov_model, "CPU", openvino_config(file_precision, threads))
         return np.asarray(compiled({"left": lt, "right": rt})[compiled.output("disparity")])
+    if fmt == "pt2":
+        module = torch.export.load(str(path)).module()
+        with torch.no_grad():
+            out = module(left.float(), right.float())
+        return (out[0] if isinstance(out, tuple) else out).numpy()
     if fmt == "torchscript":
+        missing = torchscript_missing()
+        if missing:
+            raise ValueError(missing)
         module = torch.jit.load(str(path), map_location="cpu")
         with torch.no_grad():
             out = module(left, right)
@@ -472,10 +527,11 @@ def export_model(model: nn.Module, fmt: str, out: str | os.PathLike, height: int
 
     Args:
         model: the network (eval mode; it is not modified).
-        fmt: ``onnx``, ``openvino`` (``out`` is the ``.xml``; the ``.bin`` goes beside it) or ``torchscript``.
+        fmt: ``onnx``, ``openvino`` (``out`` is the ``.xml``; the ``.bin`` goes beside it), ``pt2``
+            (``torch.export``) or ``torchscript`` (PyTorch before 2.16).
         out: output path.
         height, width: export size in pixels (multiples of 32).
-        dynamic: symbolic batch/height/width (ONNX, OpenVINO); TorchScript traces shapes anyway.
+        dynamic: symbolic batch/height/width (ONNX, OpenVINO, pt2); TorchScript traces shapes anyway.
         precision: see :data:`FORMAT_PRECISIONS`.
         tolerance: max mean abs disparity difference in pixels; default :data:`TOLERANCE_PX`.
 
@@ -490,6 +546,8 @@ def export_model(model: nn.Module, fmt: str, out: str | os.PathLike, height: int
     if precision not in FORMAT_PRECISIONS[fmt]:
         raise ValueError(f"{fmt} export supports precision {', '.join(FORMAT_PRECISIONS[fmt])}, not {precision!r}")
     check_size(height, width)
+    if fmt == "torchscript" and torchscript_missing():
+        raise ValueError(torchscript_missing())
     out = Path(out)
     if out.is_dir():
         raise IsADirectoryError(f"output path is a directory: {out}")
@@ -517,6 +575,8 @@ def export_model(model: nn.Module, fmt: str, out: str | os.PathLike, height: int
             export_onnx(export_copy, staged, height, width, dynamic=dynamic, precision=precision)
         elif fmt == "openvino":
             export_openvino(export_copy, staged, height, width, dynamic=dynamic, precision=precision)
+        elif fmt == "pt2":
+            export_pt2(export_copy, staged, height, width, dynamic=dynamic, precision=precision)
         else:
             export_torchscript(export_copy, staged, height, width, precision=precision)
         sizes = [(height, width)]

@@ -1,4 +1,5 @@
-"""``lightstereo export``: ONNX, OpenVINO IR or TorchScript, checked against PyTorch on the Cones pair."""
+"""``lightstereo export``: ONNX, OpenVINO IR, torch.export or TorchScript, checked against PyTorch on the Cones
+pair."""
 from __future__ import annotations
 
 import argparse
@@ -9,8 +10,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--weights", default=None,
                         help="weights path or tag (default: the variant's shipped weights if any, else random; "
                              "'random' forces random initialisation)")
-    parser.add_argument("--format", required=True, choices=("onnx", "openvino", "torchscript"))
-    parser.add_argument("--out", required=True, help="output file (.onnx, .xml with a .bin beside it, or .pt)")
+    parser.add_argument("--format", required=True, choices=("onnx", "openvino", "pt2", "torchscript"),
+                        help="pt2: torch.export (load with torch.export.load); torchscript: PyTorch before 2.16")
+    parser.add_argument("--out", required=True, help="output file (.onnx, .xml with a .bin beside it, .pt2 or .pt)")
     parser.add_argument("--height", type=int, default=544, help="export height in pixels (multiple of 32)")
     parser.add_argument("--width", type=int, default=960, help="export width in pixels (multiple of 32)")
     parser.add_argument("--dynamic", action="store_true", help="symbolic batch, height and width (multiples of 32)")
@@ -24,9 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..export import FORMAT_PRECISIONS, build_model, check_size, export_model
+    from ..export import FORMAT_PRECISIONS, build_model, check_size, export_model, torchscript_missing
 
     check_size(args.height, args.width)
+    if args.format == "torchscript" and torchscript_missing():
+        raise ValueError(torchscript_missing())
     if args.precision not in FORMAT_PRECISIONS[args.format]:
         raise ValueError(f"{args.format} export supports precision {', '.join(FORMAT_PRECISIONS[args.format])}, "
                          f"not {args.precision}")
