@@ -475,6 +475,45 @@ def test_auto_scale_does_not_upsample_pairs_that_are_already_wide(predictor):
     assert p.auto_scale(np.full((64, 1242), 0.9 * MAX_DISP, np.float32)) == pytest.approx((2 / 3) / 0.9)
 
 
+def _scene(h: int, w: int, noise: float, texture: float, seed: int = 0) -> np.ndarray:
+    """A grey view: shading from 60 to 190, ``texture`` grey levels of texture a few pixels wide,
+    ``noise`` grey levels of white noise (a sensor's)."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    g = np.linspace(60.0, 190.0, w)[None, :].repeat(h, 0)
+    grain = cv2.GaussianBlur(rng.standard_normal((h, w)), (0, 0), 2.0)
+    g = g + texture * grain / grain.std() + noise * rng.standard_normal((h, w))
+    return np.clip(np.rint(g), 0, 255).astype(np.uint8)[..., None].repeat(3, -1)
+
+
+@pytest.mark.parametrize("noise", [1.0, 2.0, 4.0])
+def test_noise_statistics_read_a_sensors_noise_and_plain_surfaces(noise):
+    n, plain = predict_mod.noise_statistics(_scene(240, 320, noise, texture=0.0))
+    assert n == pytest.approx(noise, rel=0.15) and plain > 0.9
+    n, plain = predict_mod.noise_statistics(_scene(240, 320, noise, texture=25.0))
+    assert n < noise * 1.5 and plain < 0.3  # texture is not noise, and it is not plain
+    assert predict_mod.noise_statistics(_scene(240, 320, 0.0, texture=0.0))[0] < 0.45  # rounding only
+    assert predict_mod.noise_statistics(np.zeros((6, 6), np.uint8)) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("noise, texture, kept", [(2.0, 0.0, True), (1.0, 0.0, True), (0.3, 0.0, False),
+                                                  (2.0, 25.0, False), (20.0, 0.0, False)])
+def test_auto_does_not_upsample_noisy_plain_pairs(predictor, monkeypatch, noise, texture, kept):
+    # A first pass at 6 px wants 2x (as above); a plain noisy view keeps scale 1, and so one pass.
+    # Not so: too little noise, texture of its own under it, or "noise" beyond a sensor's (texture
+    # as fine as a pixel, which the estimate cannot tell from noise).
+    assert predict_mod.AUTO_NOISE_RANGE == (0.6, 8.0) and predict_mod.AUTO_PLAIN_ABOVE == 0.7
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(6.0, calls))
+    left = _scene(64, 96, noise, texture)
+    r = p(left, np.roll(left, -4, axis=1))
+    assert (r.scale, len(calls)) == ((1.0, 1) if kept else (pytest.approx(2.0), 2))
+    if kept:
+        np.testing.assert_allclose(r.disparity, 6.0)
+
+
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
     calls = []

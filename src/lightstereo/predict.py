@@ -80,6 +80,15 @@ AUTO_SCALE_NO_UPSAMPLE_WIDTH: int | None = 1024
 AUTO_SHRINK_ABOVE = 0.75
 AUTO_SHRINK_TARGET = 2.0 / 3.0
 AUTO_SHRINK_FLOOR = 0.5
+# Noisy plain pairs are not upsampled: upsampled sensor noise becomes blobs a few pixels wide that the
+# network matches as texture where the surface has none of its own (16 noisy exploration rooms: 10
+# points of bad-2 better at scale 1). A left view whose noise_statistics() read a noise within
+# AUTO_NOISE_RANGE grey levels and a plain share of at least AUTO_PLAIN_ABOVE keeps scale 1. Chosen
+# by a rule declared before its figures (model_card_lineage.md, "Not upsampling noisy plain pairs").
+AUTO_NOISE_RANGE: tuple[float, float] | None = (0.6, 8.0)
+AUTO_PLAIN_ABOVE = 0.7
+NOISE_QUIET_SHARE = 30.0  # noise_statistics(): the percentage of pixels, least gradient energy first, it reads
+PLAIN_FACTOR = 3.0        # ... and plain: gradient energy below this many times the noise's own
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -167,6 +176,45 @@ def _resize(a: np.ndarray, height: int, width: int, image: bool = True) -> np.nd
     else:
         interp = cv2.INTER_CUBIC if image else cv2.INTER_LINEAR
     return np.ascontiguousarray(cv2.resize(a, (width, height), interpolation=interp))
+
+
+def noise_statistics(image: np.ndarray) -> tuple[float, float]:
+    """The sensor noise of an image and the share of it that is plain under that noise.
+
+    ``noise``: Immerkaer's estimate (1996) in grey levels (a standard deviation over 0..255): the
+    mean absolute response to the 3x3 mask ``[1 -2 1; -2 4 -2; 1 -2 1]``, which cancels planes and
+    smooth shading, times ``sqrt(pi / 2) / 6``, read over the ``NOISE_QUIET_SHARE`` % of pixels with
+    the least gradient energy (Sobel magnitude, 7x7 mean), so that texture and edges do not pass
+    for noise. ``plain``: the share of pixels whose gradient energy is below ``PLAIN_FACTOR`` times
+    the energy of that noise alone (``4.34 * noise``: Sobel's gradient of white noise has a
+    standard deviation of ``sqrt(12) * noise`` per axis), i.e. whose own texture the noise covers.
+    ``image``: RGB or grey, floats in [0, 1] or integers over their type's range; read on the
+    channels' mean (a grey camera's one draw stays whole).
+    """
+    import cv2
+
+    img = np.asarray(image)
+    full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
+    g = img.astype(np.float32) * np.float32(255.0 / full)
+    g = g.mean(-1) if g.ndim == 3 else g
+    if min(g.shape) < 8:
+        return 0.0, 0.0
+    mask = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
+    response = np.abs(cv2.filter2D(g, -1, mask, borderType=cv2.BORDER_REFLECT))[2:-2, 2:-2]
+    gx, gy = cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1)
+    energy = cv2.blur(np.hypot(gx, gy), (7, 7))[2:-2, 2:-2]
+    quiet = energy <= np.percentile(energy, NOISE_QUIET_SHARE)
+    noise = float(math.sqrt(math.pi / 2.0) / 6.0 * response[quiet].mean())
+    plain = float((energy < PLAIN_FACTOR * 4.34 * noise).mean()) if noise > 0 else 0.0
+    return noise, plain
+
+
+def noisy_and_plain(image: np.ndarray) -> bool:
+    """Whether ``auto`` keeps ``image``'s pair at scale 1 for its noise (see ``AUTO_NOISE_RANGE``)."""
+    if AUTO_NOISE_RANGE is None:
+        return False
+    noise, plain = noise_statistics(image)
+    return AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1] and plain >= AUTO_PLAIN_ABOVE
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray) -> tuple[int, int]:
@@ -624,6 +672,8 @@ class StereoPredictor:
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             scale = self.auto_scale(disp)
+            if scale > 1.0 and noisy_and_plain(left_rgb):
+                scale = 1.0  # noise on plain surfaces: upsampled, it would read as texture
         if scale == 1.0 and self.scale == "auto":
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
         else:

@@ -64,8 +64,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--scale", default="auto", metavar="FACTOR|auto",
                         help="resize each pair by FACTOR for the network (disparities come back at the input "
                              "size, in input pixels); auto upsamples pairs whose disparities are small for the "
-                             "network's range and shrinks those that fill it, after a first pass at the input "
-                             "size; 1 runs the pair as given "
+                             "network's range (not noisy frames of plain surfaces) and shrinks those that fill it, "
+                             "after a first pass at the input size; 1 runs the pair as given "
                              "(default: %(default)s)")
     parser.add_argument("--refine", choices=("on", "lr", "off"), default=CLI_REFINE,
                         help="on: pixels the network is unsure of take the disparity of the plane fitted to "
