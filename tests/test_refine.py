@@ -4,14 +4,13 @@ from __future__ import annotations
 import math
 import warnings
 
-import cv2
 import numpy as np
 import pytest
 import torch
 
 from lightstereo import refine as refine_mod
 from lightstereo.predict import StereoPredictor, lr_consistency
-from lightstereo.refine import domain_transform, photometric_consistency, refine_disparity
+from lightstereo.refine import domain_transform, refine_disparity
 
 
 def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -149,42 +148,6 @@ def test_bad_arguments_are_refused():
         StereoPredictor("lightstereo_s", device="cpu", max_disp=48, refine="yes")
 
 
-def _textured(h: int, w: int, seed: int = 0) -> np.ndarray:
-    rng = np.random.default_rng(seed)
-    grain = cv2.GaussianBlur(rng.standard_normal((h, w, 3)).astype(np.float32), (0, 0), 1.5)
-    return np.clip(128 + 30 * grain / grain.std(), 0, 255)
-
-
-def test_photometric_check_passes_true_matches_and_fails_wrong_ones():
-    left = _textured(48, 96)
-    right = np.roll(left, -6, axis=1)  # right(x) = left(x + 6): disparity 6 everywhere
-    ok = photometric_consistency(left.astype(np.uint8), right.astype(np.uint8), np.full((48, 96), 6.0))
-    assert not ok[:, :6].any()  # their matches leave the right view
-    assert ok[4:-4, 12:-12].all()
-    # An exposure offset between the views is not a mismatch; a wrong disparity is.
-    brighter = np.clip(right + 15, 0, 255).astype(np.uint8)
-    assert photometric_consistency(left.astype(np.uint8), brighter, np.full((48, 96), 6.0))[4:-4, 12:-12].all()
-    wrong = photometric_consistency(left.astype(np.uint8), right.astype(np.uint8), np.full((48, 96), 9.0))
-    assert wrong[4:-4, 12:-12].mean() < 0.05
-    nan = np.full((48, 96), 6.0)
-    nan[10, 50] = np.nan
-    assert not photometric_consistency(left / 255.0, right / 255.0, nan)[10, 50]
-    with pytest.raises(ValueError, match="one size"):
-        photometric_consistency(left, right[:, :90], np.zeros((48, 96)))
-
-
-def test_photometric_check_allows_for_the_cameras_noise(monkeypatch):
-    rng = np.random.default_rng(1)
-    left = _textured(64, 128)
-    right = np.roll(left, -5, axis=1)
-    noisy = [np.clip(np.rint(v + 3.0 * rng.standard_normal(v.shape[:2])[..., None]), 0, 255).astype(np.uint8)
-             for v in (left, right)]
-    inner = (slice(4, -4), slice(12, -12))
-    assert photometric_consistency(*noisy, np.full((64, 128), 5.0))[inner].mean() > 0.95  # 2 + 1.5 x 3 levels
-    monkeypatch.setattr(refine_mod, "REFINE_PHOTO_NOISE", 0.0)
-    assert photometric_consistency(*noisy, np.full((64, 128), 5.0))[inner].mean() < 0.5
-
-
 def test_the_predictor_refines_only_when_asked(monkeypatch):
     torch.manual_seed(0)
     with warnings.catch_warnings():
@@ -195,11 +158,8 @@ def test_the_predictor_refines_only_when_asked(monkeypatch):
     left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
     a, b = plain(left, right), refined(left, right)
-    left_f, right_f = left.astype(np.float32) / 255.0, right.astype(np.float32) / 255.0
-    checked = photometric_consistency(left_f, right_f, a.disparity)
-    expected = refine_disparity(a.disparity, a.confidence, left_f, consistent=checked)
+    expected = refine_disparity(a.disparity, a.confidence, left.astype(np.float32) / 255.0)
     np.testing.assert_allclose(b.disparity, expected, rtol=0, atol=1e-4)
-    assert 0 < checked.mean() < 1  # the untrained network's matches: some look right, some do not
     np.testing.assert_array_equal(b.confidence, a.confidence)
     calls = []
     monkeypatch.setattr(refine_mod, "refine_disparity", lambda *args, **kw: calls.append(1))

@@ -463,9 +463,9 @@ class StereoPredictor:
         refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
             disparity of the plane fitted to their surface's confident pixels
             (:func:`lightstereo.refine.refine_disparity`, about 130 ms per 640x480 map on two CPU
-            cores); confident pixels stay as they are, unless their match fails a photometric
-            check (:func:`lightstereo.refine.photometric_consistency`). ``lr``: a left-right check
-            instead, at the cost of the mirrored pass (free with ``lr_check``).
+            cores); confident pixels stay as they are. ``lr``:
+            also distrust the pixels that fail a left-right check, at the cost of the mirrored pass
+            (free with ``lr_check``).
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -679,12 +679,9 @@ class StereoPredictor:
         else:
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=mirrored)
         if self.refine != "off":
-            from .refine import REFINE_LR_THRESHOLD, photometric_consistency, refine_disparity
+            from .refine import REFINE_LR_THRESHOLD, refine_disparity
 
-            if self.refine == "lr":
-                consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD)
-            else:  # the right view as the network saw it (moved back when rows="fix")
-                consistent = photometric_consistency(left_rgb, right_rgb, disp)
+            consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD) if self.refine == "lr" else None
             disp = refine_disparity(disp, conf, left_rgb, consistent=consistent)
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:

@@ -25,11 +25,9 @@ sigma_s / sigma_r * |dI|)`` falls at the guide's edges, repeated three times wit
 The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products (torch
 tensors on the CPU).
 
-A pixel that fails a consistency check (occluded background beside an object, most often) keeps
-only a share of its confidence, so that its surface's consistent pixels fill it. ``refine="on"``
-checks photometrically, in the one pass (:func:`photometric_consistency`: the right view warped by
-the disparity, against the left, in windows with their means removed); ``refine="lr"`` with the
-left-right check, which runs the mirrored pass.
+With a left-right mask (``StereoPredictor(refine="lr")``, which runs the mirrored pass), the pixels
+that fail the check (occluded background beside an object, most often) keep only a share of their
+confidence, so that their surface's consistent pixels fill them.
 
 The defaults were chosen on exploration seeds and kept by rules on the validation sets
 (docs/model_card_lineage.md, "Refinement" and "Following the surface's slope");
@@ -43,9 +41,8 @@ import cv2
 import numpy as np
 import torch
 
-__all__ = ["refine_disparity", "domain_transform", "photometric_consistency", "REFINE_SIGMA_S", "REFINE_SIGMA_R",
-           "REFINE_POWER", "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR",
-           "REFINE_PHOTO_THRESHOLD", "REFINE_PHOTO_NOISE"]
+__all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
+           "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR"]
 
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
@@ -55,9 +52,6 @@ REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope
 REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
 REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
 REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
-REFINE_PHOTO_THRESHOLD = 2.0  # refine="on": a photometric difference above this many grey levels ...
-REFINE_PHOTO_NOISE = 1.5      # ... plus this many times the left view's noise fails the check
-_PHOTO_WINDOW = 5       # pixels: the windows whose means are removed, and the box that averages
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
@@ -173,51 +167,6 @@ def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float,
     return np.where(empty, dc, fit) + ref
 
 
-def photometric_consistency(left: np.ndarray, right: np.ndarray, disparity: np.ndarray,
-                            noise: float | None = None) -> np.ndarray:
-    """Whether each pixel's match looks like its own: bool ``[H, W]``, True where consistent.
-
-    The right view is warped to the left by ``disparity`` (linear interpolation along the row); both
-    have their ``_PHOTO_WINDOW`` square means removed (an exposure difference between the views does
-    not count), and the absolute difference, averaged over the channels and over a box of the same
-    size, must not exceed ``REFINE_PHOTO_THRESHOLD + REFINE_PHOTO_NOISE * noise`` grey levels.
-    Pixels whose match leaves the right view, or whose disparity is not finite, fail. ``left``,
-    ``right``: RGB or grey, integers over their type's range or floats in [0, 1]. ``noise``: the
-    left view's sensor noise in grey levels (default: :func:`lightstereo.predict.noise_statistics`).
-    """
-    d = np.asarray(disparity, dtype=np.float32)
-    lv, rv = np.asarray(left), np.asarray(right)
-    if d.ndim != 2 or lv.shape != rv.shape or lv.shape[:2] != d.shape:
-        raise ValueError(f"photometric_consistency needs two views and a disparity of one size, got "
-                         f"{lv.shape}, {rv.shape} and {d.shape}")
-    if noise is None:
-        from .predict import noise_statistics
-
-        noise = noise_statistics(lv)[0]
-
-    def grey_levels(a: np.ndarray) -> np.ndarray:
-        full = float(np.iinfo(a.dtype).max) if np.issubdtype(a.dtype, np.integer) else 1.0
-        a = a.astype(np.float32) * np.float32(255.0 / full)
-        return a[..., None] if a.ndim == 2 else a
-
-    lf, rf = grey_levels(lv), grey_levels(rv)
-    h, w = d.shape
-    finite = np.isfinite(d)
-    xs = np.arange(w, dtype=np.float32)[None, :] - np.where(finite, d, np.float32(0.0))
-    ys = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, axis=1)
-    outside = (xs < 0) | (xs > w - 1) | ~finite
-    # Replicated borders only feed pixels that fail anyway (and the last row's own interpolation).
-    warped = cv2.remap(rf, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE).reshape(lf.shape)
-    box = (_PHOTO_WINDOW, _PHOTO_WINDOW)
-
-    def zero_mean(a: np.ndarray) -> np.ndarray:
-        return a - cv2.blur(a, box).reshape(a.shape)
-
-    diff = np.abs(zero_mean(warped) - zero_mean(lf)).mean(-1)
-    diff[outside] = 255.0
-    return cv2.blur(diff, box) <= REFINE_PHOTO_THRESHOLD + REFINE_PHOTO_NOISE * float(noise)
-
-
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
                      power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
@@ -226,8 +175,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
     [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a
-    consistency check (left-right or :func:`photometric_consistency`); the others keep
-    ``REFINE_LR_FLOOR`` of their confidence. ``order``: 1 fills with
+    left-right check; the others keep ``REFINE_LR_FLOOR`` of their confidence. ``order``: 1 fills with
     the surface's plane, 0 with its weighted mean; ``ridge`` holds the plane's slope back where its
     support is thin. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are
     and weigh nothing."""
