@@ -24,7 +24,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "check-data": ("check_data", "check a dataset tree: counts, sizes, disparity range, problems"),
     "train": ("train", "train or fine-tune from a recipe"),
     "export-weights": ("export_weights", "turn training checkpoints into inference weights (one, or the mean of several)"),
-    "export": ("export", "export to ONNX, OpenVINO or TorchScript and verify against PyTorch"),
+    "export": ("export", "export to ONNX, OpenVINO, torch.export (pt2) or TorchScript and verify against PyTorch"),
     "bench": ("bench", "latency, memory, MACs and accuracy of each inference backend"),
 }
 
