@@ -514,45 +514,6 @@ def test_auto_does_not_upsample_noisy_plain_pairs(predictor, monkeypatch, noise,
         np.testing.assert_allclose(r.disparity, 6.0)
 
 
-def test_denoise_views_smooths_noise_and_keeps_edges():
-    rng = np.random.default_rng(2)
-    clean = np.full((64, 96), 90.0)
-    clean[:, 48:] = 160.0  # a door frame on a wall
-    views = [np.clip(clean + 2.0 * rng.standard_normal(clean.shape), 0, 255)[..., None].repeat(3, -1) / 255.0
-             for _ in range(2)]
-    a, b = predict_mod.denoise_views(views[0], views[1], noise=2.0)
-    assert a.shape == views[0].shape and a.dtype == np.float32 and b.shape == views[1].shape
-    flat = (slice(8, -8), slice(8, 40))
-    assert (a[flat] * 255).std() < 0.3 * (views[0][flat] * 255).std()  # the noise is mostly gone
-    assert abs((a[:, 52:] - a[:, :44]).mean() * 255 - 70.0) < 1.0  # the edge is whole
-    assert abs(a[:, 47].mean() * 255 - 90.0) < 3.0 and abs(a[:, 48].mean() * 255 - 160.0) < 3.0
-
-
-@pytest.mark.parametrize("texture, smoothed", [(0.0, True), (25.0, False)])
-def test_denoise_auto_smooths_only_noisy_plain_pairs(predictor, monkeypatch, texture, smoothed):
-    seen = []
-
-    def network(left, right):
-        seen.append(left.clone())
-        return _constant_network(3.0, [])(left, right)
-
-    left = _scene(64, 96, 2.0, texture, seed=5)
-    right = np.roll(left, -3, axis=1)
-    outs = {}
-    for mode in ("off", "auto"):
-        p = StereoPredictor(predictor.model, device="cpu", scale=1.0, denoise=mode)
-        assert p.denoise == mode
-        monkeypatch.setattr(p, "_infer_tensors", network)
-        outs[mode] = p(left, right)
-    off, auto = seen
-    assert torch.equal(off, auto) is not smoothed
-    if smoothed:  # the network saw smoother views; the result's left view is the one given
-        assert auto.std(dim=(2, 3)).mean() < off.std(dim=(2, 3)).mean()
-    np.testing.assert_array_equal(outs["auto"].left, left)
-    with pytest.raises(ValueError, match="unknown denoise mode"):
-        StereoPredictor(predictor.model, device="cpu", denoise="on")
-
-
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
     calls = []

@@ -62,7 +62,6 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
-DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
@@ -90,12 +89,6 @@ AUTO_NOISE_RANGE: tuple[float, float] | None = (0.6, 8.0)
 AUTO_PLAIN_ABOVE = 0.7
 NOISE_QUIET_SHARE = 30.0  # noise_statistics(): the percentage of pixels, least gradient energy first, it reads
 PLAIN_FACTOR = 3.0        # ... and plain: gradient energy below this many times the noise's own
-# denoise="auto": the views of a pair that noisy_and_plain() gates are smoothed by the domain transform's
-# edge-aware filter before the network: spatial sigma DENOISE_SIGMA_S px, range sigma DENOISE_RANGE times
-# the noise estimate (8 + 8 noisy exploration rooms: bad-2 35.6 -> 28.3 % and 55.6 -> 46.2 %, refined).
-# Chosen by a rule declared before its figures (model_card_lineage.md, "Denoising noisy plain pairs").
-DENOISE_SIGMA_S = 4.0
-DENOISE_RANGE = 6.0
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -216,33 +209,12 @@ def noise_statistics(image: np.ndarray) -> tuple[float, float]:
     return noise, plain
 
 
-def noisy_and_plain(image: np.ndarray, statistics: tuple[float, float] | None = None) -> bool:
-    """Whether ``image`` is noisy plain surface (see ``AUTO_NOISE_RANGE``): ``auto`` keeps its pair at
-    scale 1 and ``denoise="auto"`` smooths it. ``statistics``: its :func:`noise_statistics`, if known."""
+def noisy_and_plain(image: np.ndarray) -> bool:
+    """Whether ``auto`` keeps ``image``'s pair at scale 1 for its noise (see ``AUTO_NOISE_RANGE``)."""
     if AUTO_NOISE_RANGE is None:
         return False
-    noise, plain = noise_statistics(image) if statistics is None else statistics
+    noise, plain = noise_statistics(image)
     return AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1] and plain >= AUTO_PLAIN_ABOVE
-
-
-def denoise_views(left: np.ndarray, right: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
-    """Both views (float RGB in [0, 1]) smoothed within their edges: each channel by the domain
-    transform's recursive filter (:func:`lightstereo.refine.domain_transform`, sigma_s
-    ``DENOISE_SIGMA_S`` px, sigma_r ``DENOISE_RANGE * noise`` grey levels), guided by the view's own
-    grey levels blurred by 1 px, so that sensor noise of ``noise`` grey levels is smoothed away on
-    plain surfaces and their edges stay. Float32, clipped to [0, 1]."""
-    import cv2
-
-    from .refine import domain_transform
-
-    sigma_r = max(DENOISE_RANGE * float(noise), 0.1) / 255.0
-    out = []
-    for view in (left, right):
-        v = np.asarray(view, dtype=np.float32)
-        guide = cv2.GaussianBlur(v.mean(-1), (0, 0), 1.0)
-        smooth = domain_transform(np.ascontiguousarray(v.transpose(2, 0, 1)), guide, DENOISE_SIGMA_S, sigma_r)
-        out.append(np.clip(smooth.transpose(1, 2, 0), 0.0, 1.0))
-    return out[0], out[1]
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray) -> tuple[int, int]:
@@ -494,10 +466,6 @@ class StereoPredictor:
             cores); confident pixels stay as they are. ``lr``:
             also distrust the pixels that fail a left-right check, at the cost of the mirrored pass
             (free with ``lr_check``).
-        denoise: ``off`` (default) or ``auto``: a pair whose left view is noisy plain surface
-            (:func:`noisy_and_plain`) has both views smoothed within their edges before the network
-            (:func:`denoise_views`, about 50 ms per 640x480 view); :attr:`StereoResult.left` stays
-            the view as given.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -515,7 +483,7 @@ class StereoPredictor:
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
                  scale: float | str = "auto", precision: str | None = None, mode: str = "latency",
-                 rows: str = "off", refine: str = "off", denoise: str = "off") -> None:
+                 rows: str = "off", refine: str = "off") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -533,9 +501,6 @@ class StereoPredictor:
         if refine not in REFINE_MODES:
             raise ValueError(f"unknown refine mode {refine!r}; choose from {', '.join(REFINE_MODES)}")
         self.refine = refine
-        if denoise not in DENOISE_MODES:
-            raise ValueError(f"unknown denoise mode {denoise!r}; choose from {', '.join(DENOISE_MODES)}")
-        self.denoise = denoise
         backends_module = None
         if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
             # Other backends (ONNX Runtime, OpenVINO ...) and reduced precision live in lightstereo.backends.
@@ -700,12 +665,6 @@ class StereoPredictor:
                 row_shift = row_correction(offset)
                 if row_shift:
                     right_rgb = shift_rows(right_rgb, row_shift)
-        left_in, noisy_plain = left_rgb, None  # noisy_plain: whether the left view is noisy plain surface, once asked
-        if self.denoise == "auto":
-            statistics = noise_statistics(left_rgb)
-            noisy_plain = noisy_and_plain(left_rgb, statistics)
-            if noisy_plain:
-                left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, statistics[0])
         mirrored = self.lr_check or self.refine == "lr"  # the right view's disparity is needed
         scale = self.scale
         if scale == "auto":
@@ -713,7 +672,7 @@ class StereoPredictor:
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             scale = self.auto_scale(disp)
-            if scale > 1.0 and (noisy_and_plain(left_in) if noisy_plain is None else noisy_plain):
+            if scale > 1.0 and noisy_and_plain(left_rgb):
                 scale = 1.0  # noise on plain surfaces: upsampled, it would read as texture
         if scale == 1.0 and self.scale == "auto":
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
@@ -727,7 +686,7 @@ class StereoPredictor:
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
-        left_u8 = np.rint(left_in * 255.0).astype(np.uint8)
+        left_u8 = np.rint(left_rgb * 255.0).astype(np.uint8)
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
                             scale=float(scale), row_offset=offset, row_shift=row_shift)
 
