@@ -94,3 +94,6 @@ def test_the_noisy_sets_are_their_base_frames_with_sensor_noise_at_the_base_sets
         assert args == [*base_args, "--data-option", "sensor_noise=2.0"]  # the same seed: the same frames
         assert score.SETS[name][1:] == score.SETS[base][1:]
         assert score.FIXED_SCALE.get(name) == score.FIXED_SCALE.get(base)
+    jpeg = score.SETS["room_vga_n2_jpeg85"]
+    assert jpeg[0] == [*score.SETS["room_vga_n2"][0], "--data-option", "jpeg_quality=85"]
+    assert jpeg[1:] == score.SETS["room_vga_n2"][1:] and score.FIXED_SCALE["room_vga_n2_jpeg85"] == "auto"

@@ -388,6 +388,22 @@ def test_sensor_noise_must_be_a_finite_standard_deviation():
             SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, sensor_noise=bad)
 
 
+def test_jpeg_quality_compresses_both_views_after_the_noise_and_leaves_the_scene():
+    import cv2
+
+    kw = dict(num_samples=2, height=96, width=128, max_disp=32, seed=3, layout="room", sensor_noise=2.0)
+    raw, jpg = SyntheticStereo(**kw)[1], SyntheticStereo(**kw, jpeg_quality=85)[1]
+    for key in ("disp", "disp_right", "occluded", "valid"):
+        assert np.array_equal(raw[key], jpg[key]), key
+    for view in ("left", "right"):
+        ok, buf = cv2.imencode(".jpg", raw[view][..., ::-1].copy(), [cv2.IMWRITE_JPEG_QUALITY, 85])
+        assert np.array_equal(jpg[view], cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])  # RGB kept in order
+        assert jpg[view].dtype == np.uint8 and not np.array_equal(jpg[view], raw[view])
+    for bad in (0, 101, 85.0):
+        with pytest.raises(ValueError, match="jpeg_quality"):
+            SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, jpeg_quality=bad)
+
+
 # ------------------------------------------------------------------------------ a folder of photographs
 
 def _photo_folder(tmp_path, n=3):

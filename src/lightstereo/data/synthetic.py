@@ -1132,6 +1132,14 @@ def _exposure_and_glare(rng: np.random.Generator, left: np.ndarray, right: np.nd
     return np.clip(left, 0, 255), np.clip(right, 0, 255)
 
 
+def _jpeg(image: np.ndarray, quality: int) -> np.ndarray:
+    """``image`` (uint8 RGB) through OpenCV's JPEG encoder and decoder at ``quality``."""
+    ok, buf = cv2.imencode(".jpg", np.ascontiguousarray(image[..., ::-1]), [cv2.IMWRITE_JPEG_QUALITY, int(quality)])
+    if not ok:
+        raise RuntimeError("OpenCV could not encode a JPEG")
+    return np.ascontiguousarray(cv2.imdecode(buf, cv2.IMREAD_COLOR)[..., ::-1])
+
+
 class SyntheticStereo:
     """Procedural stereo pairs with exact ground truth, generated on the fly.
 
@@ -1173,6 +1181,9 @@ class SyntheticStereo:
             noise, and most of a colour camera's after demosaicing), independent between the views,
             from its own random stream (the scene is the one rendered without it). The default 0
             renders exactly the pairs of earlier releases.
+        jpeg_quality: both views JPEG-compressed at this quality (1-100, OpenCV's encoder, 4:2:0) after
+            the sensor noise, as a camera's MJPEG stream delivers them; None, the default, renders
+            exactly the pairs of earlier releases.
 
     Samples: ``left``, ``right`` (uint8 [H, W, 3]), ``disp`` (float32 [H, W], left view),
     ``disp_right`` (float32, right view), ``occluded`` (bool), ``valid`` (bool), ``name``
@@ -1184,7 +1195,7 @@ class SyntheticStereo:
                  far_background: float = 0.0, layout: str | dict[str, float] = "default",
                  road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0,
                  right_dy: float = 0.0, photo_dir: str | None = None, photo_share: float = 0.5,
-                 sensor_noise: float = 0.0) -> None:
+                 sensor_noise: float = 0.0, jpeg_quality: int | None = None) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
@@ -1213,6 +1224,9 @@ class SyntheticStereo:
         self.weak_facades = float(weak_facades)
         self.right_dy = float(right_dy)
         self.sensor_noise = float(sensor_noise)
+        if jpeg_quality is not None and not (isinstance(jpeg_quality, int) and 1 <= jpeg_quality <= 100):
+            raise ValueError(f"jpeg_quality must be an integer in [1, 100] (or None), got {jpeg_quality!r}")
+        self.jpeg_quality = jpeg_quality
         if not 0.0 <= photo_share <= 1.0:
             raise ValueError(f"photo_share must be a probability in [0, 1], got {photo_share}")
         self.photo_dir = None if photo_dir is None else str(photo_dir)
@@ -1279,6 +1293,9 @@ class SyntheticStereo:
             "name": (f"synthetic_{self.seed}_{index:06d}" if family == "default"
                      else f"synthetic_{family}_{self.seed}_{index:06d}"),
         }
+        if self.jpeg_quality is not None:
+            for view in ("left", "right"):
+                sample[view] = _jpeg(sample[view], self.jpeg_quality)
         if self.transform is not None:
             sample = self.transform(sample)
         return sample
