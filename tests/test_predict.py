@@ -500,18 +500,53 @@ def test_noise_statistics_read_a_sensors_noise_and_plain_surfaces(noise):
 @pytest.mark.parametrize("noise, texture, kept", [(2.0, 0.0, True), (1.0, 0.0, True), (0.3, 0.0, False),
                                                   (2.0, 25.0, False), (20.0, 0.0, False)])
 def test_auto_does_not_upsample_noisy_plain_pairs(predictor, monkeypatch, noise, texture, kept):
-    # A first pass at 6 px wants 2x (as above); a plain noisy view keeps scale 1, and so one pass.
-    # Not so: too little noise, texture of its own under it, or "noise" beyond a sensor's (texture
-    # as fine as a pixel, which the estimate cannot tell from noise).
+    # A first pass at the pair's true 4 px wants 2x (as above); a plain noisy view keeps scale 1, and
+    # so one pass. Not so: too little noise, texture of its own under it, or "noise" beyond a
+    # sensor's (texture as fine as a pixel, which the estimates cannot tell from noise).
     assert predict_mod.AUTO_NOISE_RANGE == (0.6, 8.0) and predict_mod.AUTO_PLAIN_ABOVE == 0.7
     p = StereoPredictor(predictor.model, device="cpu", scale="auto")
     calls = []
-    monkeypatch.setattr(p, "_infer_tensors", _constant_network(6.0, calls))
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))
     left = _scene(64, 96, noise, texture)
     r = p(left, np.roll(left, -4, axis=1))
     assert (r.scale, len(calls)) == ((1.0, 1) if kept else (pytest.approx(2.0), 2))
     if kept:
-        np.testing.assert_allclose(r.disparity, 6.0)
+        np.testing.assert_allclose(r.disparity, 4.0)
+
+
+def _jpeg_pair(noise: float, texture: float, quality: int = 85, shift: int = 4, seed: int = 0):
+    """A pair of :func:`_scene` views ``shift`` px apart, the noise drawn for each view, JPEG'd."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    base = _scene(64, 128 + shift, 0.0, texture, seed=seed).astype(np.float64)
+    views = []
+    for view in (base[:, :-shift], base[:, shift:]):  # right(x - shift) = left(x): disparity shift
+        noisy = np.clip(np.rint(view + noise * rng.standard_normal(view.shape[:2])[..., None]), 0, 255)
+        ok, buf = cv2.imencode(".jpg", noisy.astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, quality])
+        views.append(cv2.imdecode(buf, cv2.IMREAD_COLOR))
+    return views
+
+
+def test_residual_noise_reads_noise_that_jpeg_hides_from_noise_statistics():
+    left, right = _jpeg_pair(2.0, texture=0.0)
+    truth = np.full(left.shape[:2], 4.0, np.float32)
+    noise, plain = predict_mod.residual_noise(left, right, truth)
+    assert 0.8 < noise < 2.2 and plain > 0.8
+    assert predict_mod.noise_statistics(left)[0] < 0.6  # JPEG took the finest detail it reads
+    clean = _jpeg_pair(0.0, texture=25.0)
+    noise, plain = predict_mod.residual_noise(*clean, truth)
+    assert noise < 1.5 and plain < 0.1  # texture cancels; JPEG's own error stays, over no plain surface
+    assert predict_mod.residual_noise(left, right, np.full_like(truth, np.nan)) == (0.0, 0.0)
+
+
+@pytest.mark.parametrize("noise, texture, kept", [(2.0, 0.0, True), (0.0, 0.0, False), (2.0, 25.0, False)])
+def test_auto_keeps_jpeg_noisy_plain_pairs_at_scale_1(predictor, monkeypatch, noise, texture, kept):
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))  # the first pass: the truth
+    r = p(*_jpeg_pair(noise, texture))
+    assert (r.scale, len(calls)) == ((1.0, 1) if kept else (pytest.approx(2.0), 2))
 
 
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):

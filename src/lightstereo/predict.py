@@ -82,9 +82,10 @@ AUTO_SHRINK_TARGET = 2.0 / 3.0
 AUTO_SHRINK_FLOOR = 0.5
 # Noisy plain pairs are not upsampled: upsampled sensor noise becomes blobs a few pixels wide that the
 # network matches as texture where the surface has none of its own (16 noisy exploration rooms: 10
-# points of bad-2 better at scale 1). A left view whose noise_statistics() read a noise within
-# AUTO_NOISE_RANGE grey levels and a plain share of at least AUTO_PLAIN_ABOVE keeps scale 1. Chosen
-# by a rule declared before its figures (model_card_lineage.md, "Not upsampling noisy plain pairs").
+# points of bad-2 better at scale 1). A pair whose noise_statistics() or residual_noise() (between the
+# views: JPEG does not hide it) read a noise within AUTO_NOISE_RANGE grey levels and a plain share of at
+# least AUTO_PLAIN_ABOVE keeps scale 1. Chosen by rules declared before their figures
+# (model_card_lineage.md, "Not upsampling noisy plain pairs", "A noise gate that JPEG does not fool").
 AUTO_NOISE_RANGE: tuple[float, float] | None = (0.6, 8.0)
 AUTO_PLAIN_ABOVE = 0.7
 NOISE_QUIET_SHARE = 30.0  # noise_statistics(): the percentage of pixels, least gradient energy first, it reads
@@ -193,28 +194,81 @@ def noise_statistics(image: np.ndarray) -> tuple[float, float]:
     """
     import cv2
 
-    img = np.asarray(image)
-    full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
-    g = img.astype(np.float32) * np.float32(255.0 / full)
-    g = g.mean(-1) if g.ndim == 3 else g
+    g = _grey_levels(image)
     if min(g.shape) < 8:
         return 0.0, 0.0
     mask = np.array([[1, -2, 1], [-2, 4, -2], [1, -2, 1]], np.float32)
     response = np.abs(cv2.filter2D(g, -1, mask, borderType=cv2.BORDER_REFLECT))[2:-2, 2:-2]
-    gx, gy = cv2.Sobel(g, cv2.CV_32F, 1, 0), cv2.Sobel(g, cv2.CV_32F, 0, 1)
-    energy = cv2.blur(np.hypot(gx, gy), (7, 7))[2:-2, 2:-2]
+    energy = _energy(g)[2:-2, 2:-2]
     quiet = energy <= np.percentile(energy, NOISE_QUIET_SHARE)
     noise = float(math.sqrt(math.pi / 2.0) / 6.0 * response[quiet].mean())
-    plain = float((energy < PLAIN_FACTOR * 4.34 * noise).mean()) if noise > 0 else 0.0
-    return noise, plain
+    return noise, _plain_share(energy, noise)
 
 
-def noisy_and_plain(image: np.ndarray) -> bool:
-    """Whether ``auto`` keeps ``image``'s pair at scale 1 for its noise (see ``AUTO_NOISE_RANGE``)."""
+def _grey_levels(image: np.ndarray) -> np.ndarray:
+    """The channels' mean in grey levels (float32, 0..255)."""
+    img = np.asarray(image)
+    full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
+    g = img.astype(np.float32) * np.float32(255.0 / full)
+    return g.mean(-1) if g.ndim == 3 else g
+
+
+def _energy(grey: np.ndarray) -> np.ndarray:
+    """Gradient energy: the Sobel magnitude's 7x7 mean."""
+    import cv2
+
+    gx, gy = cv2.Sobel(grey, cv2.CV_32F, 1, 0), cv2.Sobel(grey, cv2.CV_32F, 0, 1)
+    return cv2.blur(np.hypot(gx, gy), (7, 7))
+
+
+def _plain_share(energy: np.ndarray, noise: float) -> float:
+    """The share of pixels whose gradient energy is below ``PLAIN_FACTOR`` times that of ``noise`` alone."""
+    return float((energy < PLAIN_FACTOR * 4.34 * noise).mean()) if noise > 0 else 0.0
+
+
+def residual_noise(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -> tuple[float, float]:
+    """The sensor noise seen between the views, and the share of the left view plain under it.
+
+    The left view minus the right view warped by ``disparity`` (grey levels; linear along the row),
+    less its 9x9 mean (an exposure difference, slow warping errors), over the ``NOISE_QUIET_SHARE`` %
+    of pixels with the least gradient energy whose match stays in the view: texture cancels there
+    and the two views' independent noise stays, however the frames were compressed (JPEG removes
+    the finest detail that :func:`noise_statistics` reads). Its robust deviation (1.4826 times the
+    median absolute deviation) over sqrt(2) is the noise; the plain share is
+    :func:`noise_statistics`'s with it. Returns ``(0, 0)`` when no pixel qualifies.
+    """
+    import cv2
+
+    gl, gr = _grey_levels(left), _grey_levels(right)
+    energy = _energy(gl)
+    d = np.asarray(disparity, dtype=np.float32)
+    h, w = d.shape
+    finite = np.isfinite(d)
+    xs = np.arange(w, dtype=np.float32)[None, :] - np.where(finite, d, np.float32(0.0))
+    ys = np.repeat(np.arange(h, dtype=np.float32)[:, None], w, axis=1)
+    warped = cv2.remap(gr, xs, ys, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+    inside = (xs >= 0) & (xs <= w - 1) & finite
+    if min(h, w) < 8 or not inside.any():
+        return 0.0, 0.0
+    residual = gl - warped
+    residual = residual - cv2.blur(residual, (9, 9))
+    quiet = inside & (energy <= np.percentile(energy[inside], NOISE_QUIET_SHARE))
+    r = residual[quiet]
+    noise = float(1.4826 * np.median(np.abs(r - np.median(r))) / math.sqrt(2.0))
+    return noise, _plain_share(energy[2:-2, 2:-2], noise)
+
+
+def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparity: np.ndarray | None = None) -> bool:
+    """Whether ``auto`` keeps ``image``'s pair at scale 1 for its noise: :func:`noise_statistics`, or
+    with the ``right`` view and the first pass's ``disparity`` also :func:`residual_noise`, reads a
+    noise within ``AUTO_NOISE_RANGE`` and a plain share of at least ``AUTO_PLAIN_ABOVE``."""
     if AUTO_NOISE_RANGE is None:
         return False
-    noise, plain = noise_statistics(image)
-    return AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1] and plain >= AUTO_PLAIN_ABOVE
+    readings = [noise_statistics(image)]
+    if right is not None and disparity is not None:
+        readings.append(residual_noise(image, right, disparity))
+    return any(AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1] and plain >= AUTO_PLAIN_ABOVE
+               for noise, plain in readings)
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray) -> tuple[int, int]:
@@ -672,7 +726,7 @@ class StereoPredictor:
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             scale = self.auto_scale(disp)
-            if scale > 1.0 and noisy_and_plain(left_rgb):
+            if scale > 1.0 and noisy_and_plain(left_rgb, right_rgb, disp):
                 scale = 1.0  # noise on plain surfaces: upsampled, it would read as texture
         if scale == 1.0 and self.scale == "auto":
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
