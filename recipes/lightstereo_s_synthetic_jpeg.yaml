@@ -35,6 +35,10 @@
 #               run goes on only if the mean of its room_vga_n2 and room_vga_n2_jpeg85 is at least 2.0
 #               points below 37.528 and the mean of its other nine at most 0.5 point above 18.279.
 #               Otherwise the run stops there, and candidates 2 and 3 are made from that checkpoint.
+#               (Written when it was scored: candidate 4, step 150: room_vga_n2 33.732 and
+#               room_vga_n2_jpeg85 40.377, mean 37.055, 0.47 below 37.528 where 2.0 was asked; the other
+#               nine 18.512, 0.23 above; score 21.883. The run was stopped, at step 154; candidate 2 is
+#               candidate 4.)
 model:
   name: lightstereo_s
   max_disp: 192
