@@ -39,6 +39,8 @@
 #               room_vga_n2_jpeg85 40.377, mean 37.055, 0.47 below 37.528 where 2.0 was asked; the other
 #               nine 18.512, 0.23 above; score 21.883. The run was stopped, at step 154; candidate 2 is
 #               candidate 4.)
+#   outcome     (written after the scores) 1: 21.779, 2 = 4: 21.883, 3: 21.677 (0.10 below, 0.2 asked);
+#               candidate 1, the shipped file, stays shipped.
 model:
   name: lightstereo_s
   max_disp: 192
