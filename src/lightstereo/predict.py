@@ -35,7 +35,8 @@ if TYPE_CHECKING:
     from .rows import RowOffset
 
 __all__ = ["StereoPredictor", "StereoResult", "MIN_SIDE", "to_rgb_float", "estimate_peak_memory",
-           "available_memory", "lr_consistency", "parse_scale", "scaled_size"]
+           "available_memory", "lr_consistency", "parse_scale", "scaled_size", "noise_statistics", "residual_noise",
+           "noisy_and_plain"]
 
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
 BACKENDS = ("torch",)
