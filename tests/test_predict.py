@@ -538,6 +538,8 @@ def test_residual_noise_reads_noise_that_jpeg_hides_from_noise_statistics():
     noise, plain = predict_mod.residual_noise(*clean, truth)
     assert noise < 1.5 and plain < 0.1  # texture cancels; JPEG's own error stays, over no plain surface
     assert predict_mod.residual_noise(left, right, np.full_like(truth, np.nan)) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="one size"):
+        predict_mod.residual_noise(left, right[:, :-1], truth)
 
 
 @pytest.mark.parametrize("noise, texture, kept", [(2.0, 0.0, True), (0.0, 0.0, False), (2.0, 25.0, False)])

@@ -241,8 +241,11 @@ def residual_noise(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -
     import cv2
 
     gl, gr = _grey_levels(left), _grey_levels(right)
-    energy = _energy(gl)
     d = np.asarray(disparity, dtype=np.float32)
+    if gl.shape != gr.shape or gl.shape != d.shape:
+        raise ValueError(f"residual_noise needs two views and a disparity of one size, got {gl.shape}, {gr.shape} "
+                         f"and {d.shape}")
+    energy = _energy(gl)
     h, w = d.shape
     finite = np.isfinite(d)
     xs = np.arange(w, dtype=np.float32)[None, :] - np.where(finite, d, np.float32(0.0))
@@ -265,11 +268,12 @@ def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparit
     noise within ``AUTO_NOISE_RANGE`` and a plain share of at least ``AUTO_PLAIN_ABOVE``."""
     if AUTO_NOISE_RANGE is None:
         return False
-    readings = [noise_statistics(image)]
-    if right is not None and disparity is not None:
-        readings.append(residual_noise(image, right, disparity))
-    return any(AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1] and plain >= AUTO_PLAIN_ABOVE
-               for noise, plain in readings)
+    def gated(noise: float, plain: float) -> bool:
+        return AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1] and plain >= AUTO_PLAIN_ABOVE
+
+    if gated(*noise_statistics(image)):
+        return True
+    return right is not None and disparity is not None and gated(*residual_noise(image, right, disparity))
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray) -> tuple[int, int]:
