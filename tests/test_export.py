@@ -194,7 +194,8 @@ def test_torchscript_refused_in_one_line_where_pytorch_removed_it(model, tmp_pat
     with pytest.raises(ValueError, match=r"TorchScript was removed from PyTorch 2\.16 .*--format pt2"):
         export_model(model, "torchscript", tmp_path / "m.pt", H, W)
     assert list(tmp_path.iterdir()) == []
-    assert E.torchscript_missing() is not None
+    with pytest.raises(ValueError, match="TorchScript was removed"):
+        E.require_torchscript()
 
 
 @pytest.mark.skipif(not hasattr(torch.jit, "trace"), reason="this PyTorch has no TorchScript (removed in 2.16)")

@@ -391,21 +391,18 @@ def openvino_file_precision(model) -> str:
     return "fp32"
 
 
-def torchscript_missing() -> str | None:
-    """Why TorchScript cannot be written or read with the installed PyTorch (None: it can)."""
-    if all(hasattr(torch.jit, name) for name in ("trace", "load")):
-        return None
-    return (f"TorchScript was removed from PyTorch 2.16 (this is {torch.__version__}): use --format pt2 "
-            f"(torch.export) or onnx, or install torch<2.16 for .pt files")
+def require_torchscript() -> None:
+    """Raise ValueError, in one line, when the installed PyTorch cannot write or read TorchScript."""
+    if not all(hasattr(torch.jit, name) for name in ("trace", "load")):
+        raise ValueError(f"TorchScript was removed from PyTorch 2.16 (this is {torch.__version__}): use --format "
+                         f"pt2 (torch.export) or onnx, or install torch<2.16 for .pt files")
 
 
 def export_torchscript(model: nn.Module, path: str | os.PathLike, height: int, width: int, *,
                        precision: str = "fp32", with_confidence: bool = False) -> Path:
     """Write a traced TorchScript module (shape arithmetic is traced, so other sizes run too)."""
     check_size(height, width)
-    missing = torchscript_missing()
-    if missing:
-        raise ValueError(missing)
+    require_torchscript()
     wrapper = ExportableStereo(model, precision, with_confidence).eval()
     example = (torch.zeros(1, 3, height, width), torch.zeros(1, 3, height, width))
     with warnings.catch_warnings(), torch.no_grad():
@@ -474,9 +471,7 @@ def run_exported(path: str | os.PathLike, fmt: str, left: torch.Tensor, right: t
             out = module(left.float(), right.float())
         return (out[0] if isinstance(out, tuple) else out).numpy()
     if fmt == "torchscript":
-        missing = torchscript_missing()
-        if missing:
-            raise ValueError(missing)
+        require_torchscript()
         module = torch.jit.load(str(path), map_location="cpu")
         with torch.no_grad():
             out = module(left, right)
@@ -546,8 +541,8 @@ def export_model(model: nn.Module, fmt: str, out: str | os.PathLike, height: int
     if precision not in FORMAT_PRECISIONS[fmt]:
         raise ValueError(f"{fmt} export supports precision {', '.join(FORMAT_PRECISIONS[fmt])}, not {precision!r}")
     check_size(height, width)
-    if fmt == "torchscript" and torchscript_missing():
-        raise ValueError(torchscript_missing())
+    if fmt == "torchscript":
+        require_torchscript()  # before any copy or export
     out = Path(out)
     if out.is_dir():
         raise IsADirectoryError(f"output path is a directory: {out}")

@@ -26,11 +26,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..export import FORMAT_PRECISIONS, build_model, check_size, export_model, torchscript_missing
+    from ..export import FORMAT_PRECISIONS, build_model, check_size, export_model, require_torchscript
 
     check_size(args.height, args.width)
-    if args.format == "torchscript" and torchscript_missing():
-        raise ValueError(torchscript_missing())
+    if args.format == "torchscript":
+        require_torchscript()  # before the model is built
     if args.precision not in FORMAT_PRECISIONS[args.format]:
         raise ValueError(f"{args.format} export supports precision {', '.join(FORMAT_PRECISIONS[args.format])}, "
                          f"not {args.precision}")
