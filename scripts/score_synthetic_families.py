@@ -166,10 +166,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="the network's rows mode (lightstereo eval --rows; the stages' rules: off)")
     parser.add_argument("--refine", choices=("off", "on", "lr"), default="off",
                         help="the network's refinement (lightstereo eval --refine; the stages' rules: off)")
+    parser.add_argument("--denoise", choices=("off", "auto"), default="off",
+                        help="the network's denoising of noisy plain pairs (lightstereo eval --denoise)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
-    if args.method and (args.rows != "off" or args.refine != "off"):
-        parser.error("--rows and --refine apply to the network, not to --method")
+    if args.method and (args.rows != "off" or args.refine != "off" or args.denoise != "off"):
+        parser.error("--rows, --refine and --denoise apply to the network, not to --method")
     names = [s for s in args.sets.split(",") if s]
     unknown = [s for s in names if s not in SETS]
     if unknown:
@@ -193,7 +195,7 @@ def main(argv: list[str] | None = None) -> int:
             who_args += ["--max-disp", "64" if name == "motorcycle" else ranges[-1]]
         else:
             scale = args.motorcycle_scale if name == "motorcycle" else FIXED_SCALE.get(name, args.synthetic_scale)
-            who_args += ["--scale", scale, "--rows", args.rows, "--refine", args.refine]
+            who_args += ["--scale", scale, "--rows", args.rows, "--refine", args.refine, "--denoise", args.denoise]
         result = run_eval([*data, *protocol, *who_args])
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
         figures[name] = float(region[metric])
@@ -207,7 +209,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
-                  "rows": args.rows, "refine": args.refine}
+                  "rows": args.rows, "refine": args.refine, "denoise": args.denoise}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0
 

@@ -551,6 +551,75 @@ def test_auto_keeps_jpeg_noisy_plain_pairs_at_scale_1(predictor, monkeypatch, no
     assert (r.scale, len(calls)) == ((1.0, 1) if kept else (pytest.approx(2.0), 2))
 
 
+def test_denoise_views_smooths_noise_and_keeps_edges():
+    rng = np.random.default_rng(2)
+    clean = np.full((64, 96), 90.0)
+    clean[:, 48:] = 160.0  # a door frame on a wall
+    views = [np.clip(clean + 2.0 * rng.standard_normal(clean.shape), 0, 255)[..., None].repeat(3, -1) / 255.0
+             for _ in range(2)]
+    a, b = predict_mod.denoise_views(views[0], views[1], noise=2.0)
+    assert a.shape == views[0].shape and a.dtype == np.float32 and b.shape == views[1].shape
+    flat = (slice(8, -8), slice(8, 40))
+    assert (a[flat] * 255).std() < 0.3 * (views[0][flat] * 255).std()  # the noise is mostly gone
+    assert (b[flat] * 255).std() < 0.3 * (views[1][flat] * 255).std()
+    assert abs((a[:, 52:] - a[:, :44]).mean() * 255 - 70.0) < 1.0  # the edge is whole
+    assert abs(a[:, 47].mean() * 255 - 90.0) < 3.0 and abs(a[:, 48].mean() * 255 - 160.0) < 3.0
+
+
+def _seen_network(value: float, seen: list):
+    """:func:`_constant_network` that also keeps the left views it was given."""
+    def infer(left, right):
+        seen.append(left.clone())
+        b, _, h, w = left.shape
+        return torch.full((b, 1, h, w), float(value)), torch.full((b, 1, h, w), 0.5)
+    return infer
+
+
+@pytest.mark.parametrize("scale", [1.0, "auto"])
+@pytest.mark.parametrize("texture, smoothed", [(0.0, True), (25.0, False)])
+def test_denoise_auto_smooths_only_noisy_plain_pairs(predictor, monkeypatch, scale, texture, smoothed):
+    left = _scene(64, 96, 2.0, texture, seed=5)
+    right = np.roll(left, -3, axis=1)
+    seen, outs = {}, {}
+    for mode in ("off", "auto"):
+        p = StereoPredictor(predictor.model, device="cpu", scale=scale, denoise=mode)
+        assert p.denoise == mode
+        seen[mode] = []
+        monkeypatch.setattr(p, "_infer_tensors", _seen_network(3.0, seen[mode]))
+        outs[mode] = p(left, right)
+    # The left view's own estimate gates before any pass: one pass, on the smoothed views.
+    assert len(seen["auto"]) == 1 if smoothed else len(seen["auto"]) == len(seen["off"])
+    assert torch.equal(seen["off"][0], seen["auto"][0]) is not smoothed
+    assert (outs["auto"].denoised > 1.0) is smoothed and outs["off"].denoised == 0.0
+    if smoothed:  # the network saw smoother views; the result's left view is the one given
+        assert seen["auto"][0].std(dim=(2, 3)).mean() < seen["off"][0].std(dim=(2, 3)).mean()
+        assert outs["auto"].scale == 1.0
+    np.testing.assert_array_equal(outs["auto"].left, left)
+
+
+@pytest.mark.parametrize("noise, texture, smoothed", [(2.0, 0.0, True), (0.0, 0.0, False), (2.0, 25.0, False)])
+def test_denoise_auto_reads_the_noise_between_jpeg_views(predictor, monkeypatch, noise, texture, smoothed):
+    # JPEG hides the noise from the left view's estimate; the first pass's match shows it, and a gated
+    # pair is smoothed and matched again at scale 1, where auto would have upsampled it.
+    left, right = _jpeg_pair(noise, texture)
+    assert not predict_mod._gated(*predict_mod.noise_statistics(left))
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto")
+    seen = []
+    monkeypatch.setattr(p, "_infer_tensors", _seen_network(4.0, seen))
+    r = p(left, right)
+    if smoothed:
+        assert (r.scale, len(seen)) == (1.0, 2) and 0.6 < r.denoised < 2.5
+        assert seen[1].std(dim=(2, 3)).mean() < seen[0].std(dim=(2, 3)).mean()
+    else:
+        assert (r.scale, len(seen), r.denoised) == (pytest.approx(2.0), 2, 0.0)
+        assert seen[1].shape[-1] == 2 * seen[0].shape[-1]  # the second pass is the upsampled one
+
+
+def test_denoise_mode_is_checked(predictor):
+    with pytest.raises(ValueError, match="unknown denoise mode"):
+        StereoPredictor(predictor.model, device="cpu", denoise="on")
+
+
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
     calls = []

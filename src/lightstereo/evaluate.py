@@ -142,7 +142,7 @@ def sgbm_predict_fn(max_disp: int = 192, **overrides) -> PredictFn:
 
 def model_predict_fn(model: str | None = None, weights: str | None = None, device: str = "auto",
                      max_disp: int | None = None, scale: float | str = 1.0, rows: str = "off",
-                     refine: str = "off") -> PredictFn:
+                     refine: str = "off", denoise: str = "off") -> PredictFn:
     """A LightStereo network as a method, through :class:`lightstereo.predict.StereoPredictor`.
 
     The predictor pads each pair to a multiple of 32 (top and right, as the authors do) and crops the
@@ -161,6 +161,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             ``fix`` moves a misaligned right view back first; see :mod:`lightstereo.rows`).
         refine: the predictor's refinement (``off``, the network's answer, ``on`` or ``lr``; see
             :mod:`lightstereo.refine`).
+        denoise: the predictor's denoising (``off``, the views as given, or ``auto``; see
+            :func:`lightstereo.predict.denoise_views`).
 
     Returns:
         ``predict_fn`` with a ``label`` attribute naming the network and weights.
@@ -177,11 +179,11 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         if max_disp is not None and max_disp != net.config.max_disp:
             raise ValueError(f"{weights} was trained with max_disp {net.config.max_disp}, not {max_disp}: "
                              f"leave --max-disp out")
-        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows, refine=refine)
+        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows, refine=refine, denoise=denoise)
     else:
         predictor = StereoPredictor(model=model or "lightstereo_s", weights=weights, device=device,
                                     max_disp=192 if max_disp is None else max_disp, scale=scale, rows=rows,
-                                    refine=refine)
+                                    refine=refine, denoise=denoise)
 
     def predict(left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return np.asarray(predictor(left, right).disparity, dtype=np.float32)
@@ -194,6 +196,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         predict.label += ", rows fixed"
     if refine != "off":
         predict.label += ", refined" + (" (left-right)" if refine == "lr" else "")
+    if denoise != "off":
+        predict.label += ", denoised when noisy and plain"
     return predict
 
 

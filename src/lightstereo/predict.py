@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = ["StereoPredictor", "StereoResult", "MIN_SIDE", "to_rgb_float", "estimate_peak_memory",
            "available_memory", "lr_consistency", "parse_scale", "scaled_size", "noise_statistics", "residual_noise",
-           "noisy_and_plain"]
+           "noisy_and_plain", "denoise_views"]
 
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
 BACKENDS = ("torch",)
@@ -63,6 +63,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
+DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
 AUTO_SCALE_MAX = 2.0
@@ -91,6 +92,13 @@ AUTO_NOISE_RANGE: tuple[float, float] | None = (0.6, 8.0)
 AUTO_PLAIN_ABOVE = 0.7
 NOISE_QUIET_SHARE = 30.0  # noise_statistics(): the percentage of pixels, least gradient energy first, it reads
 PLAIN_FACTOR = 3.0        # ... and plain: gradient energy below this many times the noise's own
+# denoise="auto": the views of a pair that either noise gate above reads as noisy plain surface are
+# smoothed within their edges before the network (denoise_views): spatial sigma DENOISE_SIGMA_S px,
+# range sigma DENOISE_RANGE times the gate's noise estimate (84 noisy exploration rooms, 1-4 grey
+# levels, 36 of them JPEG'd: bad-2 39.0 -> 33.7 %, refined; model_card_lineage.md, "Denoising noisy
+# plain pairs, gated by either estimate").
+DENOISE_SIGMA_S = 4.0
+DENOISE_RANGE = 4.0
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -262,18 +270,40 @@ def residual_noise(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -
     return noise, _plain_share(energy[2:-2, 2:-2], noise)
 
 
+def _gated(noise: float, plain: float) -> bool:
+    return (AUTO_NOISE_RANGE is not None and AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1]
+            and plain >= AUTO_PLAIN_ABOVE)
+
+
 def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparity: np.ndarray | None = None) -> bool:
     """Whether ``auto`` keeps ``image``'s pair at scale 1 for its noise: :func:`noise_statistics`, or
     with the ``right`` view and the first pass's ``disparity`` also :func:`residual_noise`, reads a
     noise within ``AUTO_NOISE_RANGE`` and a plain share of at least ``AUTO_PLAIN_ABOVE``."""
     if AUTO_NOISE_RANGE is None:
         return False
-    def gated(noise: float, plain: float) -> bool:
-        return AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1] and plain >= AUTO_PLAIN_ABOVE
-
-    if gated(*noise_statistics(image)):
+    if _gated(*noise_statistics(image)):
         return True
-    return right is not None and disparity is not None and gated(*residual_noise(image, right, disparity))
+    return right is not None and disparity is not None and _gated(*residual_noise(image, right, disparity))
+
+
+def denoise_views(left: np.ndarray, right: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
+    """Both views (float RGB in [0, 1], ``[H, W, 3]``) smoothed within their edges, for sensor noise
+    of ``noise`` grey levels: each channel by the domain transform's recursive filter
+    (:func:`lightstereo.refine.domain_transform`, sigma_s ``DENOISE_SIGMA_S`` px, sigma_r
+    ``DENOISE_RANGE * noise`` grey levels), guided by the view's own grey levels blurred by 1 px, so
+    that the noise is smoothed away on plain surfaces and their edges stay. Float32, clipped to [0, 1]."""
+    import cv2
+
+    from .refine import domain_transform
+
+    sigma_r = max(DENOISE_RANGE * float(noise), 0.1) / 255.0
+    out = []
+    for view in (left, right):
+        v = np.asarray(view, dtype=np.float32)
+        guide = cv2.GaussianBlur(v.mean(-1), (0, 0), 1.0)
+        smooth = domain_transform(np.ascontiguousarray(v.transpose(2, 0, 1)), guide, DENOISE_SIGMA_S, sigma_r)
+        out.append(np.clip(smooth.transpose(1, 2, 0), 0.0, 1.0))
+    return out[0], out[1]
 
 
 def _check_pair(left: np.ndarray, right: np.ndarray) -> tuple[int, int]:
@@ -418,6 +448,8 @@ class StereoResult:
         row_offset: the pair's measured vertical offset (:class:`lightstereo.rows.RowOffset`) when the
             predictor checks rows and enough corners tracked, else None.
         row_shift: the vertical shift applied to the right view before matching (px; 0.0: none).
+        denoised: the noise (grey levels) for which both views were smoothed before the network
+            (``denoise="auto"``); 0.0: the views were matched as given.
     """
 
     disparity: np.ndarray
@@ -428,6 +460,7 @@ class StereoResult:
     scale: float = 1.0
     row_offset: RowOffset | None = None
     row_shift: float = 0.0
+    denoised: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -525,6 +558,12 @@ class StereoPredictor:
             cores); confident pixels stay as they are. ``lr``:
             also distrust the pixels that fail a left-right check, at the cost of the mirrored pass
             (free with ``lr_check``).
+        denoise: ``off`` (default: the views as given) or ``auto``: a pair that either noise gate
+            reads as noisy plain surface (:func:`noisy_and_plain`; the left-right one needs a pass at
+            the input size, so with a fixed ``scale`` other than 1 only the left view's is read) has
+            both views smoothed within their edges (:func:`denoise_views`, about 50 ms per 640x480
+            view) and is matched again, at scale 1 where ``auto`` would upsample it: otherwise the
+            network matches the noise as texture. :attr:`StereoResult.left` stays the view as given.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -542,7 +581,7 @@ class StereoPredictor:
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
                  scale: float | str = "auto", precision: str | None = None, mode: str = "latency",
-                 rows: str = "off", refine: str = "off") -> None:
+                 rows: str = "off", refine: str = "off", denoise: str = "off") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -560,6 +599,9 @@ class StereoPredictor:
         if refine not in REFINE_MODES:
             raise ValueError(f"unknown refine mode {refine!r}; choose from {', '.join(REFINE_MODES)}")
         self.refine = refine
+        if denoise not in DENOISE_MODES:
+            raise ValueError(f"unknown denoise mode {denoise!r}; choose from {', '.join(DENOISE_MODES)}")
+        self.denoise = denoise
         backends_module = None
         if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
             # Other backends (ONNX Runtime, OpenVINO ...) and reduced precision live in lightstereo.backends.
@@ -725,15 +767,32 @@ class StereoPredictor:
                 if row_shift:
                     right_rgb = shift_rows(right_rgb, row_shift)
         mirrored = self.lr_check or self.refine == "lr"  # the right view's disparity is needed
+        left_in, noise = left_rgb, 0.0  # the left view as given; the noise its pair was denoised for
+        denoise = self.denoise == "auto" and AUTO_NOISE_RANGE is not None
+        if denoise:
+            statistics = noise_statistics(left_rgb)
+            if _gated(*statistics):
+                noise = statistics[0]
+                left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, noise)
         scale = self.scale
-        if scale == "auto":
+        first = scale == "auto" or (denoise and not noise and scale == 1.0)  # a pass at scale 1 comes first
+        if first:
             # The first pass decides; when it keeps scale 1 it is the answer, and only the mirrored pass
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
-            scale = self.auto_scale(disp)
-            if scale > 1.0 and noisy_and_plain(left_rgb, right_rgb, disp):
-                scale = 1.0  # noise on plain surfaces: upsampled, it would read as texture
-        if scale == 1.0 and self.scale == "auto":
+            if denoise and not noise:
+                statistics = residual_noise(left_rgb, right_rgb, disp)  # JPEG does not hide this one
+                if _gated(*statistics):
+                    noise = statistics[0]
+                    left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, noise)
+                    disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
+            if scale == "auto":
+                scale = self.auto_scale(disp)
+                # Noise on plain surfaces: upsampled, it would read as texture. With denoise, both gates
+                # were read above (on the views as given).
+                if scale > 1.0 and (noise > 0.0 if denoise else noisy_and_plain(left_rgb, right_rgb, disp)):
+                    scale = 1.0
+        if first and scale == 1.0:
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
         else:
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=mirrored)
@@ -745,9 +804,9 @@ class StereoPredictor:
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
-        left_u8 = np.rint(left_rgb * 255.0).astype(np.uint8)
+        left_u8 = np.rint(left_in * 255.0).astype(np.uint8)
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
-                            scale=float(scale), row_offset=offset, row_shift=row_shift)
+                            scale=float(scale), row_offset=offset, row_shift=row_shift, denoised=float(noise))
 
     def auto_scale(self, disparity: np.ndarray) -> float:
         """The factor ``scale="auto"`` picks for a pair whose unscaled disparity is ``disparity``.

@@ -46,6 +46,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refine", choices=("off", "on", "lr"), default="off",
                         help="off (default: the network's answer, as the benchmarks score methods), or on / lr: "
                              "refine unsure pixels as predict --refine on / lr does")
+    parser.add_argument("--denoise", choices=("off", "auto"), default="off",
+                        help="off (default: the views as given), or auto: smooth noisy plain pairs first, as "
+                             "predict --denoise auto does")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")
@@ -154,7 +157,7 @@ def run(args: argparse.Namespace) -> int:
             if use_cuda and dist_info.world_size > 1:
                 device = f"cuda:{dist_info.local_rank}"
             predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp, scale=args.scale,
-                                          rows=args.rows, refine=args.refine)
+                                          rows=args.rows, refine=args.refine, denoise=args.denoise)
             method = predict_fn.label
 
         on_sample = _make_on_sample(args)

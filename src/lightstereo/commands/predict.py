@@ -45,6 +45,7 @@ _SIDE_PATTERNS = (
 
 
 CLI_REFINE = "on"  # chosen by the rule in docs/model_card_lineage.md, "Refinement"
+CLI_DENOISE = "off"  # see docs/model_card_lineage.md, "Denoising noisy plain pairs, gated by either estimate"
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -74,6 +75,10 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "that fail a left-right check (a second network pass, free with --lr-check); "
                              "off: the network's answer "
                              "(default: %(default)s)")
+    parser.add_argument("--denoise", choices=("auto", "off"), default=CLI_DENOISE,
+                        help="auto: a pair whose left view is noisy plain surface (a cheap camera's walls) has "
+                             "both views smoothed within their edges before the network, or the network "
+                             "matches the noise; off: the views as given (default: %(default)s)")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -380,7 +385,8 @@ def build_predictor(args: argparse.Namespace, lr_check: bool, mode: str = "laten
         predictor = StereoPredictor(args.model, weights=args.weights, device=args.device, max_disp=args.max_disp,
                                     backend=args.backend, lr_check=lr_check, scale=args.scale,
                                     precision=getattr(args, "precision", None), mode=mode,
-                                    rows=getattr(args, "rows", "off"), refine=getattr(args, "refine", "off"))
+                                    rows=getattr(args, "rows", "off"), refine=getattr(args, "refine", "off"),
+                                    denoise=getattr(args, "denoise", "off"))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return predictor
