@@ -14,7 +14,7 @@ import torch
 
 import lightstereo
 from lightstereo.cli import main
-from lightstereo.commands.predict import CLI_REFINE, match_pairs
+from lightstereo.commands.predict import CLI_DENOISE, CLI_REFINE, match_pairs
 from lightstereo.data.io import read_image, read_pfm, write_image
 from lightstereo.utils import seed_everything
 
@@ -35,6 +35,7 @@ def _write_pair(left_path: Path, right_path: Path, h: int = 64, w: int = 96, see
 def _reference(left_path: Path, right_path: Path, weights=None, lr_check=False, **kwargs):
     """What the CLI must have computed: the predictor built the way the CLI builds it (seed 0)."""
     kwargs.setdefault("refine", CLI_REFINE)
+    kwargs.setdefault("denoise", CLI_DENOISE)
     seed_everything(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -183,6 +184,32 @@ def test_refine_off_gives_the_network_answer_and_on_the_refined_one(tmp_path):
         ref = _reference(tmp_path / "l.png", tmp_path / "r.png", refine=mode)
         np.testing.assert_array_equal(read_pfm(out / "l_disp.pfm"), ref.disparity)
     assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "on" / "l_disp.pfm"))
+
+
+def test_denoise_auto_is_the_default_and_smooths_a_noisy_plain_pair(tmp_path, capsys):
+    # A plain grey wall with 2 grey levels of a sensor's noise: the left view's estimate gates it, so
+    # `auto` (the default) smooths both views before the network and `off` does not.
+    assert CLI_DENOISE == "auto"
+    rng = np.random.default_rng(3)
+    wall = np.linspace(70.0, 180.0, 100)[None, :].repeat(64, 0)
+    views = [np.clip(np.rint(wall + 2.0 * rng.standard_normal(wall.shape)), 0, 255).astype(np.uint8)
+             for _ in range(2)]
+    write_image(tmp_path / "l.png", views[0][:, 4:])
+    write_image(tmp_path / "r.png", views[1][:, :-4])
+    l_, r_ = tmp_path / "l.png", tmp_path / "r.png"
+    for mode, flags in (("auto", []), ("off", ["--denoise", "off"])):
+        assert main(["predict", str(l_), str(r_), "-o", str(tmp_path / mode), *BASE, *flags]) == 0
+        ref = _reference(l_, r_, denoise=mode)
+        assert (ref.denoised > 1.0) is (mode == "auto")
+        np.testing.assert_array_equal(read_pfm(tmp_path / mode / "l_disp.pfm"), ref.disparity)
+    assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "auto" / "l_disp.pfm"))
+    out = capsys.readouterr().out
+    assert out.count("grey levels of noise)") == 1 and re.search(r", denoised \((1\.[5-9]|2\.[0-5]) grey", out)
+    with pytest.raises(SystemExit) as exc:
+        main(["predict", str(l_), str(r_), "-o", str(tmp_path / "bad"), "--denoise", "on"])
+    assert exc.value.code == 2 and not (tmp_path / "bad").exists()
+    err = capsys.readouterr().err
+    assert "--denoise" in err and "Traceback" not in err
 
 
 def test_bad_refine_mode_is_one_line(pair, capsys):

@@ -45,7 +45,7 @@ _SIDE_PATTERNS = (
 
 
 CLI_REFINE = "on"  # chosen by the rule in docs/model_card_lineage.md, "Refinement"
-CLI_DENOISE = "off"  # see docs/model_card_lineage.md, "Denoising noisy plain pairs, gated by either estimate"
+CLI_DENOISE = "auto"  # chosen by the rule in docs/model_card_lineage.md, "Denoising noisy plain pairs, gated by either estimate"
 
 
 def add_model_arguments(parser: argparse.ArgumentParser) -> None:
@@ -447,6 +447,8 @@ def run(args: argparse.Namespace) -> int:
             line += f", run at scale {result.scale:.2f}"
         if result.row_shift:
             line += f", right view moved {result.row_shift:+.2f} px vertically"
+        if result.denoised:
+            line += f", denoised ({result.denoised:.1f} grey levels of noise)"
         elif args.rows == "check" and result.row_offset is not None and abs(result.row_offset.dy) > WARN_DY:
             tqdm.write(f"warning: {pair.stem}: the right view's rows are {result.row_offset.dy:+.2f} px off the "
                        f"left's ({result.row_offset.tracks} tracked corners); the network matches along rows: check "
