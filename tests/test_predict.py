@@ -615,9 +615,47 @@ def test_denoise_auto_reads_the_noise_between_jpeg_views(predictor, monkeypatch,
         assert seen[1].shape[-1] == 2 * seen[0].shape[-1]  # the second pass is the upsampled one
 
 
-def test_denoise_mode_is_checked(predictor):
-    with pytest.raises(ValueError, match="unknown denoise mode"):
-        StereoPredictor(predictor.model, device="cpu", denoise="on")
+def test_denoise_modes_and_levels_are_checked(predictor):
+    assert predict_mod.parse_denoise(" AUTO ") == "auto" and predict_mod.parse_denoise("off") == "off"
+    assert predict_mod.parse_denoise("1.5") == 1.5 and predict_mod.parse_denoise(3) == 3.0
+    for bad in ("on", "0", "-1", "nan", "inf", 65):
+        with pytest.raises(ValueError, match="denoise"):
+            StereoPredictor(predictor.model, device="cpu", denoise=bad)
+
+
+@pytest.mark.parametrize("texture", [0.0, 25.0])
+def test_a_denoise_level_smooths_every_pair_in_one_pass_at_scale_1(predictor, monkeypatch, texture):
+    left = _scene(64, 96, 2.0, texture, seed=5)
+    right = np.roll(left, -4, axis=1)
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise=2.0)
+    seen = []
+    monkeypatch.setattr(p, "_infer_tensors", _seen_network(4.0, seen))  # 4 px: auto would want 2x
+    r = p(left, right)
+    assert (r.scale, len(seen), r.denoised) == (1.0, 1, 2.0)  # given, so smoothed, textured or not
+    smooth = predict_mod.denoise_views(predict_mod.to_rgb_float(left), predict_mod.to_rgb_float(right), 2.0)[0]
+    torch.testing.assert_close(seen[0], p._normalise(smooth))
+
+
+@pytest.mark.parametrize("case, expected", [("noisy", (1.5, 2.5, 0)), ("jpeg", (0.6, 2.5, 1)), ("textured", (0, 0, 1))])
+def test_noise_level_is_what_auto_smooths_for(predictor, monkeypatch, case, expected):
+    # The left view's estimate needs no pass; the one between the views needs one at the input size.
+    if case == "jpeg":
+        left, right = _jpeg_pair(2.0, texture=0.0)
+    else:
+        left = _scene(64, 128, 2.0, 0.0 if case == "noisy" else 25.0, seed=6)
+        right = np.roll(left, -4, axis=1)
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))
+    level = p.noise_level(left, right)
+    low, high, passes = expected
+    assert len(calls) == passes and (low < level < high if high else level == 0.0)
+    if level:  # measured once and given, it gives what auto gives, in one pass
+        auto = p(left, right)
+        fixed = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise=level)
+        monkeypatch.setattr(fixed, "_infer_tensors", _constant_network(4.0, fixed_calls := []))
+        np.testing.assert_array_equal(fixed(left, right).disparity, auto.disparity)
+        assert len(fixed_calls) == 1 and auto.denoised == pytest.approx(level)
 
 
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):

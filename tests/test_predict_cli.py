@@ -205,11 +205,18 @@ def test_denoise_auto_is_the_default_and_smooths_a_noisy_plain_pair(tmp_path, ca
     assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "auto" / "l_disp.pfm"))
     out = capsys.readouterr().out
     assert out.count("grey levels of noise)") == 1 and re.search(r", denoised \((1\.[5-9]|2\.[0-5]) grey", out)
-    with pytest.raises(SystemExit) as exc:
-        main(["predict", str(l_), str(r_), "-o", str(tmp_path / "bad"), "--denoise", "on"])
-    assert exc.value.code == 2 and not (tmp_path / "bad").exists()
-    err = capsys.readouterr().err
-    assert "--denoise" in err and "Traceback" not in err
+    # A level given: every pair is smoothed for it, as StereoPredictor(denoise=level) does.
+    assert main(["predict", str(l_), str(r_), "-o", str(tmp_path / "level"), *BASE, "--denoise", "3"]) == 0
+    level = _reference(l_, r_, denoise=3.0)
+    np.testing.assert_array_equal(read_pfm(tmp_path / "level" / "l_disp.pfm"), level.disparity)
+    assert ", denoised (3.0 grey levels of noise)" in capsys.readouterr().out
+    for bad in ("on", "-1", "0", "100"):
+        with pytest.raises(SystemExit) as exc:
+            main(["predict", str(l_), str(r_), "-o", str(tmp_path / "bad"), f"--denoise={bad}"])
+        assert exc.value.code == 2 and not (tmp_path / "bad").exists()
+        err = capsys.readouterr().err
+        last = err.strip().splitlines()[-1]
+        assert "Traceback" not in err and last.startswith("lightstereo predict: error: argument --denoise")
 
 
 def test_bad_refine_mode_is_one_line(pair, capsys):

@@ -133,6 +133,45 @@ def test_image_folders_max_frames_and_fps(tmp_path, capsys):
         assert valid.all()
 
 
+def test_denoise_auto_measures_the_noise_once_and_smooths_every_frame_for_it(tmp_path, capsys):
+    """A noisy camera looking at a plain wall: the first frame's noise is measured and printed, and
+    every frame equals predict with --denoise at that level (one pass each)."""
+    import argparse
+
+    from lightstereo.commands.predict import build_predictor
+
+    rng = np.random.default_rng(4)
+    wall = np.linspace(70.0, 180.0, 100)[None, :].repeat(64, 0)
+    for i in range(3):
+        views = [np.clip(np.rint(wall + 2.0 * rng.standard_normal(wall.shape)), 0, 255).astype(np.uint8)
+                 for _ in range(2)]
+        write_image(tmp_path / "cam" / f"left_{i:03d}.png", views[0][:, 4:])
+        write_image(tmp_path / "cam" / f"right_{i:03d}.png", views[1][:, :-4])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert main(["video", str(tmp_path / "cam" / "left_*.png"), str(tmp_path / "cam" / "right_*.png"),
+                     "-o", str(tmp_path / "out"), "--save-frames", *FAST]) == 0
+    line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("denoise:")]
+    assert len(line) == 1, line
+    level = float(re.search(r"reads (\d+\.\d+) grey levels", line[0]).group(1))
+    assert 1.5 < level < 2.5 and "every frame smoothed" in line[0]
+    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1",
+                              refine=CLI_REFINE, denoise="auto")
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        predictor = build_predictor(args, lr_check=False)
+    from lightstereo.data.io import read_image
+
+    first = [read_image(tmp_path / "cam" / f"{side}_000.png") for side in ("left", "right")]
+    predictor.denoise = predictor.noise_level(*first)
+    assert f"{predictor.denoise:.2f}" == f"{level:.2f}"
+    for i in range(3):
+        r = predictor(tmp_path / "cam" / f"left_{i:03d}.png", tmp_path / "cam" / f"right_{i:03d}.png")
+        assert r.denoised == predictor.denoise
+        d, _ = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
+        np.testing.assert_array_equal(d, np.clip(np.rint(r.disparity * 256), 1, 65535) / 256.0)
+
+
 def test_truncated_video_ends_cleanly(tmp_path, capsys):
     _write_video(tmp_path / "full.avi", _random_sbs(8, seed=1), 10.0)
     data = (tmp_path / "full.avi").read_bytes()

@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = ["StereoPredictor", "StereoResult", "MIN_SIDE", "to_rgb_float", "estimate_peak_memory",
            "available_memory", "lr_consistency", "parse_scale", "scaled_size", "noise_statistics", "residual_noise",
-           "noisy_and_plain", "denoise_views"]
+           "noisy_and_plain", "denoise_views", "parse_denoise"]
 
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
 BACKENDS = ("torch",)
@@ -169,6 +169,27 @@ def parse_scale(scale: float | str) -> float | str:
     return scale
 
 
+DENOISE_MAX = 64.0  # grey levels: the most a fixed denoise level may say
+
+
+def parse_denoise(denoise: float | str) -> float | str:
+    """A validated denoising mode: ``"off"``, ``"auto"``, or a camera's noise in grey levels (a number
+    in (0, ``DENOISE_MAX``]: every pair is smoothed for it)."""
+    if isinstance(denoise, str):
+        text = denoise.strip().lower()
+        if text in DENOISE_MODES:
+            return text
+        try:
+            denoise = float(text)
+        except ValueError:
+            raise ValueError(f"denoise must be off, auto or a noise level in grey levels, got {denoise!r}") from None
+    level = float(denoise)
+    if not (math.isfinite(level) and 0.0 < level <= DENOISE_MAX):
+        raise ValueError(f"a denoise level must lie in (0, {DENOISE_MAX:g}] grey levels (or be off or auto), "
+                         f"got {level:g}")
+    return level
+
+
 def scaled_size(height: int, width: int, scale: float) -> tuple[int, int]:
     """The ``(height, width)`` the network sees at ``scale``."""
     return max(1, int(round(height * scale))), max(1, int(round(width * scale)))
@@ -284,6 +305,12 @@ def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparit
     if _gated(*noise_statistics(image)):
         return True
     return right is not None and disparity is not None and _gated(*residual_noise(image, right, disparity))
+
+
+def _between_gate(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -> float:
+    """The noise of :func:`residual_noise` when it gates (see ``AUTO_NOISE_RANGE``), else 0.0."""
+    statistics = residual_noise(left, right, disparity)
+    return statistics[0] if _gated(*statistics) else 0.0
 
 
 def denoise_views(left: np.ndarray, right: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
@@ -563,7 +590,9 @@ class StereoPredictor:
             the input size, so with a fixed ``scale`` other than 1 only the left view's is read) has
             both views smoothed within their edges (:func:`denoise_views`, about 50 ms per 640x480
             view) and is matched again, at scale 1 where ``auto`` would upsample it: otherwise the
-            network matches the noise as texture. :attr:`StereoResult.left` stays the view as given.
+            network matches the noise as texture. A number: a camera's noise in grey levels, known
+            or measured once (:meth:`noise_level`): every pair is smoothed for it, in one pass, and
+            not upsampled. :attr:`StereoResult.left` stays the view as given.
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -599,9 +628,7 @@ class StereoPredictor:
         if refine not in REFINE_MODES:
             raise ValueError(f"unknown refine mode {refine!r}; choose from {', '.join(REFINE_MODES)}")
         self.refine = refine
-        if denoise not in DENOISE_MODES:
-            raise ValueError(f"unknown denoise mode {denoise!r}; choose from {', '.join(DENOISE_MODES)}")
-        self.denoise = denoise
+        self.denoise = parse_denoise(denoise)
         backends_module = None
         if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
             # Other backends (ONNX Runtime, OpenVINO ...) and reduced precision live in lightstereo.backends.
@@ -768,11 +795,11 @@ class StereoPredictor:
                     right_rgb = shift_rows(right_rgb, row_shift)
         mirrored = self.lr_check or self.refine == "lr"  # the right view's disparity is needed
         left_in, noise = left_rgb, 0.0  # the left view as given; the noise its pair was denoised for
-        denoise = self.denoise == "auto" and AUTO_NOISE_RANGE is not None
+        fixed = not isinstance(self.denoise, str)  # a level given: no gate to read
+        denoise = fixed or (self.denoise == "auto" and AUTO_NOISE_RANGE is not None)
         if denoise:
-            statistics = noise_statistics(left_rgb)
-            if _gated(*statistics):
-                noise = statistics[0]
+            noise = float(self.denoise) if fixed else self._left_gate(left_rgb)
+            if noise:
                 left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, noise)
         scale = self.scale
         first = scale == "auto" or (denoise and not noise and scale == 1.0)  # a pass at scale 1 comes first
@@ -781,9 +808,8 @@ class StereoPredictor:
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             if denoise and not noise:
-                statistics = residual_noise(left_rgb, right_rgb, disp)  # JPEG does not hide this one
-                if _gated(*statistics):
-                    noise = statistics[0]
+                noise = _between_gate(left_rgb, right_rgb, disp)  # JPEG does not hide this one
+                if noise:
                     left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, noise)
                     disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             if scale == "auto":
@@ -807,6 +833,28 @@ class StereoPredictor:
         left_u8 = np.rint(left_in * 255.0).astype(np.uint8)
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
                             scale=float(scale), row_offset=offset, row_shift=row_shift, denoised=float(noise))
+
+    @staticmethod
+    def _left_gate(left_rgb: np.ndarray) -> float:
+        """The noise of the left view's estimate when it gates (see ``AUTO_NOISE_RANGE``), else 0.0."""
+        statistics = noise_statistics(left_rgb)
+        return statistics[0] if _gated(*statistics) else 0.0
+
+    def noise_level(self, left, right) -> float:
+        """The noise, in grey levels, that ``denoise="auto"`` would smooth this pair for (0.0: none):
+        the left view's estimate when it gates, else the estimate between the views after a pass at
+        the input size (run only then). For a stream from one camera, measure it once and give it as
+        ``denoise``: every later pair is then smoothed for it without a gate to read or a second pass
+        (``lightstereo video`` does so). Arguments as for calling the predictor."""
+        left_rgb = to_rgb_float(_load(left, "left"), "left")
+        right_rgb = to_rgb_float(_load(right, "right"), "right")
+        _check_pair(left_rgb, right_rgb)
+        if AUTO_NOISE_RANGE is None:
+            return 0.0
+        noise = self._left_gate(left_rgb)
+        if not noise:
+            noise = _between_gate(left_rgb, right_rgb, self._predict_at(left_rgb, right_rgb, 1.0)[0])
+        return float(noise)
 
     def auto_scale(self, disparity: np.ndarray) -> float:
         """The factor ``scale="auto"`` picks for a pair whose unscaled disparity is ``disparity``.

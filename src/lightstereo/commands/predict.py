@@ -75,10 +75,20 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "that fail a left-right check (a second network pass, free with --lr-check); "
                              "off: the network's answer "
                              "(default: %(default)s)")
-    parser.add_argument("--denoise", choices=("auto", "off"), default=CLI_DENOISE,
-                        help="auto: a pair whose left view is noisy plain surface (a cheap camera's walls) has "
-                             "both views smoothed within their edges before the network, or the network "
-                             "matches the noise; off: the views as given (default: %(default)s)")
+    parser.add_argument("--denoise", type=_denoise_argument, default=CLI_DENOISE, metavar="auto|off|LEVEL",
+                        help="auto: a pair that reads as sensor noise over plain surface (a cheap camera's "
+                             "walls) has both views smoothed within their edges before the network, or the "
+                             "network matches the noise; off: the views as given; LEVEL: the camera's noise in "
+                             "grey levels, every pair smoothed for it (default: %(default)s)")
+
+
+def _denoise_argument(text: str):
+    from ..predict import parse_denoise
+
+    try:
+        return parse_denoise(text)
+    except ValueError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:

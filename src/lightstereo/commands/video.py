@@ -9,7 +9,8 @@ RIGHT is the right view's video, folder or glob, or leave it out and give --sbs 
 - with --save-frames, frames/{index:06d}_disp.png: uint16 round(256 * d), 0 = invalid (KITTI's encoding).
 
 Each frame's disparity is what `lightstereo predict` gives for the same pair and settings (the default
---scale is 1 here, auto in predict: give the same --scale to both). Decoding,
+--scale is 1 here, auto in predict: give the same --scale to both; --rows and --denoise are measured on
+the first frame only, below). Decoding,
 inference and encoding overlap. A file that ends early (truncated), a camera that disconnects, or Ctrl-C
 end the run with what was written kept: the MP4 is finalised. A live camera drops frames while the
 network is busy, so the video shows the latest view; the frame numbers in frames/ then have gaps.
@@ -29,6 +30,11 @@ it; off skips it.
 
 --refine on (the default, as in predict) refines each frame's unsure pixels after the network (about
 130 ms per 640x480 frame on two cores); --refine off gives the network's own frame rate.
+
+--denoise auto (the default, as in predict) reads the camera's noise once, on the first frame, as
+--rows does its offset: when it is noise over plain surface, every frame's views are smoothed for that
+level before the network (about 50 ms per 640x480 view), as with --denoise LEVEL, in one pass; else
+frames are matched as given. A line after the summary says which. --denoise off skips it.
 """
 from __future__ import annotations
 
@@ -133,9 +139,37 @@ class RowFixer:
         return line + ("; left alone" if self.mode == "fix" else "")
 
 
-def _frames(first, rest, rectifier, max_frames, expected_size, rows: RowFixer | None = None):
+class NoiseMeter:
+    """``--denoise auto`` for a stream: the camera's noise measured once, on the first frame the network
+    sees (:meth:`~lightstereo.predict.StereoPredictor.noise_level`), and then given to the predictor,
+    so that every frame is smoothed for it (or none is), in one pass, without a gate to read per frame."""
+
+    def __init__(self, predictor) -> None:
+        self.predictor = predictor
+        self.mode = predictor.denoise  # "off", "auto" or a level given
+        self.level = None              # what was measured (auto)
+
+    def __call__(self, left: np.ndarray, right: np.ndarray) -> None:
+        if self.mode == "auto" and self.level is None:
+            self.level = self.predictor.noise_level(left, right)
+            self.predictor.denoise = self.level if self.level else "off"
+
+    def summary(self) -> str | None:
+        """One line on what was measured and done, or None when nothing was."""
+        if self.mode == "off" or (self.mode == "auto" and self.level is None):
+            return None
+        if self.mode != "auto":
+            return f"denoise: every frame smoothed for {self.mode:g} grey levels of noise (given)"
+        if self.level:
+            return (f"denoise: frame 0 reads {self.level:.2f} grey levels of noise over plain surface; every frame "
+                    f"smoothed for it (as --denoise {self.level:.2f})")
+        return "denoise: frame 0 is not noisy plain surface; frames matched as given"
+
+
+def _frames(first, rest, rectifier, max_frames, expected_size, rows: RowFixer | None = None,
+            noise: NoiseMeter | None = None):
     """The pairs the network sees: raw frames checked, then rectified, then (``rows``) moved back into
-    line; runs in the pipeline's reader thread."""
+    line, and (``noise``) the first one measured for its noise; runs in the pipeline's reader thread."""
     pairs = itertools.chain([first], rest)
     for i, (left, right) in enumerate(pairs):
         if max_frames is not None and i >= max_frames:
@@ -145,6 +179,8 @@ def _frames(first, rest, rectifier, max_frames, expected_size, rows: RowFixer | 
             left, right = rectifier(left, right)
         if rows is not None:
             right = rows(i, left, right)
+        if noise is not None:
+            noise(left, right)  # before the frame is yielded: no frame is inferred before the level is set
         yield left, right
 
 
@@ -247,7 +283,8 @@ def run(args: argparse.Namespace) -> int:
         _check_size(*first, expected_size)
         fps = args.fps or stream.fps or DEFAULT_FPS
         mode = args.mode or default_mode(args.backend, args.device, stream.live)
-        predictor = build_predictor(args, lr_check=False, mode=mode)
+        # Rows are the RowFixer's, measured once for the stream: the predictor does not measure each pair again.
+        predictor = build_predictor(argparse.Namespace(**{**vars(args), "rows": "off"}), lr_check=False, mode=mode)
         # Built now (OpenVINO compiles here), so that the number of requests in flight is known.
         requests = predictor.prepare(*(rectifier(*first)[0] if rectifier is not None else first[0]).shape[:2])
         writer = DisparityVideoWriter(out_dir / "disparity.mp4", fps,
@@ -260,13 +297,14 @@ def run(args: argparse.Namespace) -> int:
                    disable=total is not None and total < 2)
         written_indices: set[int] = set()
         rows = RowFixer(args.rows)
+        noise = NoiseMeter(predictor)
 
         def on_written(index: int) -> None:
             written_indices.add(index)
             bar.update(1)
 
         try:
-            stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size, rows),
+            stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size, rows, noise),
                                  lambda pair: predictor(*pair), writer.write, queue_size=max(2, requests),
                                  requests=requests, live=stream.live, on_written=on_written)
         finally:
@@ -296,8 +334,9 @@ def run(args: argparse.Namespace) -> int:
     if stats.dropped:
         line += f", {stats.dropped} frames dropped while the network was busy"
     print(line)
-    if rows.summary() is not None:
-        print(rows.summary())
+    for fixer in (rows, noise):
+        if fixer.summary() is not None:
+            print(fixer.summary())
     print(f"outputs in {out_dir}: disparity.mp4 ({written} frames, {fps:g} fps, colour scale "
           f"{writer.color_range[0]:.2f}..{writer.color_range[1]:.2f} px)" + (", frames/" if args.save_frames else ""))
     return 0
