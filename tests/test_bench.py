@@ -70,6 +70,17 @@ def test_bench_times_the_refinement_beside_the_network(capsys):
     assert float(median) > 0 and float(ratio) > 0
 
 
+def test_bench_times_the_denoising_beside_the_network(capsys):
+    rc = main(["bench", "--weights", "random", "--max-disp", "96", "--height", "64", "--width", "96",
+               "--backends", "torch", "--repeat", "2", "--warmup", "0", "--denoise"])
+    out = capsys.readouterr().out
+    assert rc == 0 and not any(x.startswith("refinement") for x in out.splitlines())
+    line = next(x for x in out.splitlines() if x.startswith("denoising"))
+    figures = re.findall(r"median ([0-9.]+) ms \(p10 [0-9.]+, p90 [0-9.]+, ([0-9.]+)x the eager", line)
+    assert len(figures) == 2 and all(float(m) > 0 and float(r) > 0 for m, r in figures)
+    assert "the two noise gates" in line and "the filter of both views" in line
+
+
 def test_count_macs_by_hand():
     got = count_macs(_Tiny(), 16, 16)
     conv = (8 * 8 * 8) * 3 * 9  # out 8x8x8, C_in 3, 3x3

@@ -465,7 +465,7 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
               batch: int = 1, backends: list[str] = ("torch",), precisions: list[str] | None = None,
               threads: int | None = None, repeat: int = 10, warmup: int = 2, device: str | torch.device = "cpu",
               stages: bool = False, cache_dir=None, modes: tuple[str, ...] = ("latency",),
-              profile: bool = False, refine: bool = False, log=print) -> dict:
+              profile: bool = False, refine: bool = False, denoise: bool = False, log=print) -> dict:
     """Benchmark the rows of :func:`plan_rows`; returns the JSON-able report (``machine``, ``model``, ``rows``).
 
     Args:
@@ -487,6 +487,11 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         profile: add OpenVINO's per-layer counters of each OpenVINO row (``profile`` key of the row).
         refine: also time :func:`lightstereo.refine.refine_disparity` on the eager network's map of the
             first pair (``refine`` key: its median and percentiles, and its ratio to the eager row's median).
+        denoise: also time ``predict --denoise auto``'s work on the first pair (``denoise`` key): its two
+            noise gates (:func:`lightstereo.predict.noise_statistics` on the left view and
+            :func:`lightstereo.predict.residual_noise` with the eager network's map, ``gates``) and the
+            filter of both views for 2 grey levels of noise (:func:`lightstereo.predict.denoise_views`,
+            ``filter``), each with its ratio to the eager row's median.
         log: progress printer (None for silence).
     """
     from .export import check_size, real_pair
@@ -542,31 +547,58 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         if base and "median_ms" in r:
             r["speedup_vs_eager"] = base["median_ms"] / r["median_ms"]
     report["rows"] = rows
-    if refine:
-        report["refine"] = _time_refine(model_dev, lt[:1], rt[:1], pair, repeat, warmup)
-        if base:
-            report["refine"]["ratio_to_eager"] = report["refine"]["median_ms"] / base["median_ms"]
+    if refine or denoise:
+        views = _network_map(model_dev, lt[:1], rt[:1], pair)
+        if refine:
+            report["refine"] = _time_refine(views, repeat, warmup)
+        if denoise:
+            report["denoise"] = _time_denoise(views, repeat, warmup)
+        for timed in [report.get("refine"), *report.get("denoise", {}).values()]:
+            if timed is not None and base:
+                timed["ratio_to_eager"] = timed["median_ms"] / base["median_ms"]
     if stages:
         report["stages"] = stage_times(model_dev, left.to(device), right.to(device), repeat, warmup, device)
     return report
 
 
-def _time_refine(model: nn.Module, left: torch.Tensor, right: torch.Tensor, pair, repeat: int, warmup: int) -> dict:
-    """Milliseconds of :func:`lightstereo.refine.refine_disparity` on the network's map of one pair."""
-    from .refine import refine_disparity
-
+def _network_map(model: nn.Module, left: torch.Tensor, right: torch.Tensor, pair) -> dict:
+    """The network's disparity and confidence for one pair, and its two views as float RGB in [0, 1]."""
     with torch.inference_mode():
         disp, conf = model.infer(left, right)
-    disp, conf = disp[0, 0].float().cpu().numpy(), conf[0, 0].clamp(0, 1).float().cpu().numpy()
-    image = pair.left[0].permute(1, 2, 0).numpy() * np.asarray(IMAGENET_STD) + np.asarray(IMAGENET_MEAN)
-    image = image.clip(0.0, 1.0).astype(np.float32)  # the left view as the refinement's guide
+    views = {}
+    for side in ("left", "right"):
+        image = getattr(pair, side)[0].permute(1, 2, 0).numpy() * np.asarray(IMAGENET_STD) + np.asarray(IMAGENET_MEAN)
+        views[side] = image.clip(0.0, 1.0).astype(np.float32)
+    return {"disp": disp[0, 0].float().cpu().numpy(), "conf": conf[0, 0].clamp(0, 1).float().cpu().numpy(), **views}
+
+
+def _timed(call, repeat: int, warmup: int) -> dict:
     ms = []
     for i in range(warmup + repeat):
         t0 = time.perf_counter()
-        refine_disparity(disp, conf, image)
+        call()
         if i >= warmup:
             ms.append((time.perf_counter() - t0) * 1e3)
     return summarize(ms)
+
+
+def _time_refine(views: dict, repeat: int, warmup: int) -> dict:
+    """Milliseconds of :func:`lightstereo.refine.refine_disparity` on the network's map of one pair."""
+    from .refine import refine_disparity
+
+    return _timed(lambda: refine_disparity(views["disp"], views["conf"], views["left"]), repeat, warmup)
+
+
+def _time_denoise(views: dict, repeat: int, warmup: int) -> dict:
+    """Milliseconds of ``--denoise auto``'s two noise gates and of its filter of both views, on one pair."""
+    from .predict import denoise_views, noise_statistics, residual_noise
+
+    def gates():
+        noise_statistics(views["left"])
+        residual_noise(views["left"], views["right"], views["disp"])
+
+    return {"gates": _timed(gates, repeat, warmup),
+            "filter": _timed(lambda: denoise_views(views["left"], views["right"], 2.0), repeat, warmup)}
 
 
 # ---------------------------------------------------------------------------------------- tables
@@ -613,6 +645,13 @@ def format_report(report: dict) -> str:
         ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
         lines += ["", f"refinement (--refine on, after the network, one map): median {r['median_ms']:.1f} ms, p10 "
                       f"{r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
+    if "denoise" in report:
+        parts = []
+        for key, what in (("gates", "the two noise gates"), ("filter", "the filter of both views")):
+            r = report["denoise"][key]
+            ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
+            parts.append(f"{what} median {r['median_ms']:.1f} ms (p10 {r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio})")
+        lines += ["", "denoising (--denoise auto, one pair): " + "; ".join(parts)]
     if "stages" in report:
         lines += ["", "eager fp32 per stage (median ms): " + ", ".join(
             f"{k} {v['median_ms']:.1f}" for k, v in report["stages"].items())]

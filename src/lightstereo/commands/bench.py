@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also print OpenVINO's per-layer performance counters (PERF_COUNT) of each OpenVINO row")
     parser.add_argument("--refine", action="store_true",
                         help="also time the refinement of predict --refine on (after the network) on one map")
+    parser.add_argument("--denoise", action="store_true",
+                        help="also time predict --denoise auto's work on one pair: its two noise gates and the "
+                             "filter of both views")
     parser.add_argument("--json", default=None, help="write the report as JSON here")
     parser.add_argument("--cache-dir", default=None, help="backends' cache (default $LIGHTSTEREO_CACHE or "
                                                          "~/.cache/lightstereo)")
@@ -73,7 +76,7 @@ def run(args: argparse.Namespace) -> int:
                        batch=args.batch, backends=backends, precisions=precisions, threads=args.threads,
                        repeat=args.repeat, warmup=args.warmup, device=device, stages=args.stages,
                        cache_dir=args.cache_dir, modes=tuple(modes), profile=args.profile,
-                       refine=args.refine)
+                       refine=args.refine, denoise=args.denoise)
     print(format_report(report))
     if args.json:
         with atomic_path(args.json) as tmp:
