@@ -61,6 +61,12 @@ camera's MJPEG stream delivers them (``jpeg_quality=85`` after the noise):
 
 * ``room_vga_n2_jpeg85``: ``room_vga_n2`` so, at ``--scale auto``.
 
+Sets of the rule on the gate between the views for JPEG'd frames (docs/model_card_lineage.md, "A
+lower gate between the views"), at ``--scale auto``:
+
+* ``room_vga_n1_jpeg85``: ``room_vga`` with 1 grey level of noise, through JPEG at quality 85;
+* ``room_vga_jpeg85``: ``room_vga`` through JPEG at quality 85, no noise (what the gate must leave alone).
+
 For reporting (no rule has used them): ``room_vga_torcs`` (seed 2800047, at ``auto``) and
 ``driving_kitti_24_torcs`` (seed 2800048), ``room_vga`` and ``driving_kitti_24`` painted only with the
 788 TORCS textures of ``data/textures_torcs`` (made as the comment at their definition shows).
@@ -125,6 +131,9 @@ SETS["driving_kitti_24_dy1"] = ([*SETS["driving_kitti_24"][0], "--data-option", 
 # The same frames as a camera sees them, with 2 grey levels of sensor noise (stage 36's rule).
 SETS["room_vga_n2"] = ([*SETS["room_vga"][0], "--data-option", "sensor_noise=2.0"], [], "bad2")
 SETS["room_vga_n2_jpeg85"] = ([*SETS["room_vga_n2"][0], "--data-option", "jpeg_quality=85"], [], "bad2")
+SETS["room_vga_n1_jpeg85"] = ([*SETS["room_vga"][0], "--data-option", "sensor_noise=1.0", "--data-option",
+                               "jpeg_quality=85"], [], "bad2")
+SETS["room_vga_jpeg85"] = ([*SETS["room_vga"][0], "--data-option", "jpeg_quality=85"], [], "bad2")
 SETS["driving_kitti_24_n2"] = ([*SETS["driving_kitti_24"][0], "--data-option", "sensor_noise=2.0"],
                                ["--protocol", "kitti2015"], "d1")
 # The same kinds of frames painted only with photographs that stage 32's file never saw (TORCS's race
@@ -139,7 +148,8 @@ SETS["driving_kitti_24_torcs"] = ([a.replace("seed=2800027", "seed=2800048") for
 # Sets always run at one scale, whatever --synthetic-scale says: a 640 x 480 camera's frames are run the
 # way a user runs them, at the default scale (``auto`` upsamples most of them up to 2x).
 FIXED_SCALE = {"room_vga": "auto", "room_vga_dy1": "auto", "room_vga_2": "auto", "default_16": "auto",
-               "room_vga_torcs": "auto", "room_vga_n2": "auto", "room_vga_n2_jpeg85": "auto"}
+               "room_vga_torcs": "auto", "room_vga_n2": "auto", "room_vga_n2_jpeg85": "auto",
+               "room_vga_n1_jpeg85": "auto", "room_vga_jpeg85": "auto"}
 FIRST_STAGE = ("default", "driving", "room", "motorcycle")
 
 

@@ -90,6 +90,8 @@ AUTO_SHRINK_FLOOR = 0.5
 # (model_card_lineage.md, "Not upsampling noisy plain pairs", "A noise gate that JPEG does not fool").
 AUTO_NOISE_RANGE: tuple[float, float] | None = (0.6, 8.0)
 AUTO_PLAIN_ABOVE = 0.7
+AUTO_BETWEEN_RANGE = AUTO_NOISE_RANGE or (0.6, 8.0)  # ... and for residual_noise(), the estimate between the views
+AUTO_BETWEEN_PLAIN_ABOVE = AUTO_PLAIN_ABOVE
 NOISE_QUIET_SHARE = 30.0  # noise_statistics(): the percentage of pixels, least gradient energy first, it reads
 PLAIN_FACTOR = 3.0        # ... and plain: gradient energy below this many times the noise's own
 # denoise="auto": the views of a pair that either noise gate above reads as noisy plain surface are
@@ -291,9 +293,14 @@ def residual_noise(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -
     return noise, _plain_share(energy[2:-2, 2:-2], noise)
 
 
-def _gated(noise: float, plain: float) -> bool:
-    return (AUTO_NOISE_RANGE is not None and AUTO_NOISE_RANGE[0] <= noise <= AUTO_NOISE_RANGE[1]
-            and plain >= AUTO_PLAIN_ABOVE)
+def _gated(noise: float, plain: float, between: bool = False) -> bool:
+    """Whether a noise estimate and its plain share gate: the left view's (``AUTO_NOISE_RANGE``,
+    ``AUTO_PLAIN_ABOVE``) or, ``between``, the views' (``AUTO_BETWEEN_RANGE``, ``AUTO_BETWEEN_PLAIN_ABOVE``)."""
+    if AUTO_NOISE_RANGE is None:
+        return False
+    (low, high), share = (AUTO_BETWEEN_RANGE, AUTO_BETWEEN_PLAIN_ABOVE) if between else (AUTO_NOISE_RANGE,
+                                                                                         AUTO_PLAIN_ABOVE)
+    return low <= noise <= high and plain >= share
 
 
 def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparity: np.ndarray | None = None) -> bool:
@@ -304,13 +311,14 @@ def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparit
         return False
     if _gated(*noise_statistics(image)):
         return True
-    return right is not None and disparity is not None and _gated(*residual_noise(image, right, disparity))
+    return (right is not None and disparity is not None
+            and _gated(*residual_noise(image, right, disparity), between=True))
 
 
 def _between_gate(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -> float:
-    """The noise of :func:`residual_noise` when it gates (see ``AUTO_NOISE_RANGE``), else 0.0."""
+    """The noise of :func:`residual_noise` when it gates (see ``AUTO_BETWEEN_RANGE``), else 0.0."""
     statistics = residual_noise(left, right, disparity)
-    return statistics[0] if _gated(*statistics) else 0.0
+    return statistics[0] if _gated(*statistics, between=True) else 0.0
 
 
 def denoise_views(left: np.ndarray, right: np.ndarray, noise: float) -> tuple[np.ndarray, np.ndarray]:
