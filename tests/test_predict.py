@@ -658,6 +658,42 @@ def test_noise_level_is_what_auto_smooths_for(predictor, monkeypatch, case, expe
         assert len(fixed_calls) == 1 and auto.denoised == pytest.approx(level)
 
 
+def _jpeg_wall(noise: float, seed: int = 0, shift: int = 4):
+    """A plain wall (gentle shading, 100 to 120 grey levels) ``shift`` px apart in the views, each view's
+    noise drawn on its own, JPEG'd at quality 85: a cheap camera's MJPEG frame of a wall."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    base = np.linspace(100.0, 120.0, 128 + shift)[None, :].repeat(64, 0)[..., None].repeat(3, -1)
+    views = []
+    for view in (base[:, :-shift], base[:, shift:]):
+        noisy = np.clip(np.rint(view + noise * rng.standard_normal(view.shape[:2])[..., None]), 0, 255)
+        ok, buf = cv2.imencode(".jpg", noisy.astype(np.uint8), [cv2.IMWRITE_JPEG_QUALITY, 85])
+        views.append(cv2.imdecode(buf, cv2.IMREAD_COLOR))
+    return views
+
+
+@pytest.mark.parametrize("noise, gated", [(1.0, True), (0.0, False)])
+def test_the_gate_between_the_views_reads_a_little_noise_through_jpeg(predictor, monkeypatch, noise, gated):
+    # One grey level of noise through JPEG reads 0.2-0.5 between the views, below the left view's
+    # gate (0.6): the between-views gate starts at 0.2 with a plain share of 0.5; a clean JPEG'd wall
+    # reads less and is left alone.
+    assert predict_mod.AUTO_BETWEEN_RANGE == (0.2, 8.0) and predict_mod.AUTO_BETWEEN_PLAIN_ABOVE == 0.5
+    left, right = _jpeg_wall(noise)
+    truth = np.full(left.shape[:2], 4.0, np.float32)
+    level, plain = predict_mod.residual_noise(left, right, truth)
+    assert (0.2 <= level <= 0.5 and plain >= 0.5) if gated else level < 0.2
+    assert not predict_mod._gated(*predict_mod.noise_statistics(left))
+    assert predict_mod.noisy_and_plain(left, right, truth) is gated
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))
+    r = p(left, right)
+    assert (r.scale, r.denoised) == ((1.0, pytest.approx(level)) if gated else (pytest.approx(2.0), 0.0))
+    monkeypatch.setattr(predict_mod, "AUTO_BETWEEN_RANGE", predict_mod.AUTO_NOISE_RANGE)  # the left view's gate
+    assert not predict_mod.noisy_and_plain(left, right, truth)
+
+
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
     calls = []

@@ -97,3 +97,13 @@ def test_the_noisy_sets_are_their_base_frames_with_sensor_noise_at_the_base_sets
     jpeg = score.SETS["room_vga_n2_jpeg85"]
     assert jpeg[0] == [*score.SETS["room_vga_n2"][0], "--data-option", "jpeg_quality=85"]
     assert jpeg[1:] == score.SETS["room_vga_n2"][1:] and score.FIXED_SCALE["room_vga_n2_jpeg85"] == "auto"
+
+
+def test_the_jpeg_sets_of_the_lower_gate_are_room_vga_through_jpeg(load_script):
+    score = load_script("score_synthetic_families")
+    base = score.SETS["room_vga"][0]
+    q85 = ["--data-option", "jpeg_quality=85"]
+    assert score.SETS["room_vga_jpeg85"][0] == [*base, *q85]
+    assert score.SETS["room_vga_n1_jpeg85"][0] == [*base, "--data-option", "sensor_noise=1.0", *q85]
+    for name in ("room_vga_jpeg85", "room_vga_n1_jpeg85"):
+        assert score.SETS[name][1:] == ([], "bad2") and score.FIXED_SCALE[name] == "auto"

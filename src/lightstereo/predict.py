@@ -84,14 +84,16 @@ AUTO_SHRINK_TARGET = 2.0 / 3.0
 AUTO_SHRINK_FLOOR = 0.5
 # Noisy plain pairs are not upsampled: upsampled sensor noise becomes blobs a few pixels wide that the
 # network matches as texture where the surface has none of its own (16 noisy exploration rooms: 10
-# points of bad-2 better at scale 1). A pair whose noise_statistics() or residual_noise() (between the
-# views: JPEG does not hide it) read a noise within AUTO_NOISE_RANGE grey levels and a plain share of at
-# least AUTO_PLAIN_ABOVE keeps scale 1. Chosen by rules declared before their figures
-# (model_card_lineage.md, "Not upsampling noisy plain pairs", "A noise gate that JPEG does not fool").
+# points of bad-2 better at scale 1). A pair whose noise_statistics() reads a noise within
+# AUTO_NOISE_RANGE grey levels and a plain share of at least AUTO_PLAIN_ABOVE keeps scale 1, and so does
+# one whose residual_noise() (between the views: JPEG does not hide it, though it lowers it) reads
+# AUTO_BETWEEN_RANGE and AUTO_BETWEEN_PLAIN_ABOVE. None: no gate. Chosen by rules declared before their
+# figures (model_card_lineage.md, "Not upsampling noisy plain pairs", "A noise gate that JPEG does not
+# fool", "A lower gate between the views").
 AUTO_NOISE_RANGE: tuple[float, float] | None = (0.6, 8.0)
 AUTO_PLAIN_ABOVE = 0.7
-AUTO_BETWEEN_RANGE = AUTO_NOISE_RANGE or (0.6, 8.0)  # ... and for residual_noise(), the estimate between the views
-AUTO_BETWEEN_PLAIN_ABOVE = AUTO_PLAIN_ABOVE
+AUTO_BETWEEN_RANGE = (0.2, 8.0)
+AUTO_BETWEEN_PLAIN_ABOVE = 0.5
 NOISE_QUIET_SHARE = 30.0  # noise_statistics(): the percentage of pixels, least gradient energy first, it reads
 PLAIN_FACTOR = 3.0        # ... and plain: gradient energy below this many times the noise's own
 # denoise="auto": the views of a pair that either noise gate above reads as noisy plain surface are
@@ -304,9 +306,10 @@ def _gated(noise: float, plain: float, between: bool = False) -> bool:
 
 
 def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparity: np.ndarray | None = None) -> bool:
-    """Whether ``auto`` keeps ``image``'s pair at scale 1 for its noise: :func:`noise_statistics`, or
-    with the ``right`` view and the first pass's ``disparity`` also :func:`residual_noise`, reads a
-    noise within ``AUTO_NOISE_RANGE`` and a plain share of at least ``AUTO_PLAIN_ABOVE``."""
+    """Whether ``auto`` keeps ``image``'s pair at scale 1 for its noise: :func:`noise_statistics` reads a
+    noise within ``AUTO_NOISE_RANGE`` and a plain share of at least ``AUTO_PLAIN_ABOVE``, or (with the
+    ``right`` view and the first pass's ``disparity``) :func:`residual_noise` reads one within
+    ``AUTO_BETWEEN_RANGE`` and a plain share of at least ``AUTO_BETWEEN_PLAIN_ABOVE``."""
     if AUTO_NOISE_RANGE is None:
         return False
     if _gated(*noise_statistics(image)):
