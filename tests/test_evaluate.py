@@ -315,3 +315,11 @@ def test_model_path_pads_runs_and_crops_back(tmp_path):
     assert scaled.scale == 1.5
     np.testing.assert_allclose(read_pfm(out / "p15" / "000000_10.pfm"), scaled.disparity, atol=1e-5)
     assert json.loads((out / "r15.json").read_text())["method"].endswith("scale 1.5")
+    # --denoise reaches it too: a level smooths every pair for that noise.
+    assert main(["eval", "--dataset", "kitti2015", "--root", str(tmp_path / "k"), "--weights", str(ckpt),
+                 "--device", "cpu", "--denoise", "2", "--save-preds", str(out / "pd"), "--json",
+                 str(out / "rd.json"), "--no-progress"]) == 0
+    smoothed = StereoPredictor(net, device="cpu", scale=1.0, denoise=2.0)(left, right)
+    assert smoothed.denoised == 2.0
+    np.testing.assert_allclose(read_pfm(out / "pd" / "000000_10.pfm"), smoothed.disparity, atol=1e-5)
+    assert json.loads((out / "rd.json").read_text())["method"].endswith("denoised for 2 grey levels of noise")

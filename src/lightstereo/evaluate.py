@@ -142,7 +142,7 @@ def sgbm_predict_fn(max_disp: int = 192, **overrides) -> PredictFn:
 
 def model_predict_fn(model: str | None = None, weights: str | None = None, device: str = "auto",
                      max_disp: int | None = None, scale: float | str = 1.0, rows: str = "off",
-                     refine: str = "off", denoise: str = "off") -> PredictFn:
+                     refine: str = "off", denoise: str | float = "off") -> PredictFn:
     """A LightStereo network as a method, through :class:`lightstereo.predict.StereoPredictor`.
 
     The predictor pads each pair to a multiple of 32 (top and right, as the authors do) and crops the
@@ -161,8 +161,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             ``fix`` moves a misaligned right view back first; see :mod:`lightstereo.rows`).
         refine: the predictor's refinement (``off``, the network's answer, ``on`` or ``lr``; see
             :mod:`lightstereo.refine`).
-        denoise: the predictor's denoising (``off``, the views as given, or ``auto``; see
-            :func:`lightstereo.predict.denoise_views`).
+        denoise: the predictor's denoising (``off``, the views as given, ``auto``, or a noise level in
+            grey levels; see :func:`lightstereo.predict.denoise_views`).
 
     Returns:
         ``predict_fn`` with a ``label`` attribute naming the network and weights.
@@ -196,8 +196,10 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         predict.label += ", rows fixed"
     if refine != "off":
         predict.label += ", refined" + (" (left-right)" if refine == "lr" else "")
-    if denoise != "off":
+    if denoise == "auto":
         predict.label += ", denoised when noisy and plain"
+    elif denoise != "off":
+        predict.label += f", denoised for {float(denoise):g} grey levels of noise"
     return predict
 
 

@@ -14,6 +14,8 @@ KITTI_DATASETS = ("kitti2012", "kitti2015")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from .predict import _denoise_argument
+
     parser.add_argument("--dataset", required=True,
                         help="sceneflow, kitti2012, kitti2015, middlebury2014, eth3d, drivingstereo, folder (your own "
                              "pairs, see README) or synthetic")
@@ -46,9 +48,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--refine", choices=("off", "on", "lr"), default="off",
                         help="off (default: the network's answer, as the benchmarks score methods), or on / lr: "
                              "refine unsure pixels as predict --refine on / lr does")
-    parser.add_argument("--denoise", choices=("off", "auto"), default="off",
-                        help="off (default: the views as given), or auto: smooth noisy plain pairs first, as "
-                             "predict --denoise auto does")
+    parser.add_argument("--denoise", type=_denoise_argument, default="off", metavar="off|auto|LEVEL",
+                        help="off (default: the views as given), auto: smooth noisy plain pairs first, as "
+                             "predict --denoise auto does, or LEVEL: smooth every pair for that noise (grey levels)")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")
