@@ -567,8 +567,8 @@ def _network_map(model: nn.Module, left: torch.Tensor, right: torch.Tensor, pair
         disp, conf = model.infer(left, right)
     views = {}
     for side in ("left", "right"):
-        image = getattr(pair, side)[0].permute(1, 2, 0).numpy() * np.asarray(IMAGENET_STD) + np.asarray(IMAGENET_MEAN)
-        views[side] = image.clip(0.0, 1.0).astype(np.float32)
+        image = getattr(pair, side)[0].permute(1, 2, 0).numpy()
+        views[side] = (image * np.asarray(IMAGENET_STD) + np.asarray(IMAGENET_MEAN)).clip(0.0, 1.0).astype(np.float32)
     return {"disp": disp[0, 0].float().cpu().numpy(), "conf": conf[0, 0].clamp(0, 1).float().cpu().numpy(), **views}
 
 

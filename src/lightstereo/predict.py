@@ -795,15 +795,7 @@ class StereoPredictor:
         h, w = _check_pair(left_rgb, right_rgb)
         if self.check_memory_enabled:
             self.check_memory(h, w)
-        offset, row_shift = None, 0.0
-        if self.rows != "off":
-            from .rows import row_correction, row_offset, shift_rows
-
-            offset = row_offset(left_rgb, right_rgb)
-            if self.rows == "fix":
-                row_shift = row_correction(offset)
-                if row_shift:
-                    right_rgb = shift_rows(right_rgb, row_shift)
+        right_rgb, offset, row_shift = self._rows_checked(left_rgb, right_rgb)
         mirrored = self.lr_check or self.refine == "lr"  # the right view's disparity is needed
         left_in, noise = left_rgb, 0.0  # the left view as given; the noise its pair was denoised for
         fixed = not isinstance(self.denoise, str)  # a level given: no gate to read
@@ -845,6 +837,17 @@ class StereoPredictor:
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
                             scale=float(scale), row_offset=offset, row_shift=row_shift, denoised=float(noise))
 
+    def _rows_checked(self, left_rgb: np.ndarray, right_rgb: np.ndarray) -> tuple[np.ndarray, RowOffset | None, float]:
+        """The right view as matched (moved back into line with ``rows="fix"``), the measured offset
+        (``rows`` not ``off``) and the shift applied."""
+        if self.rows == "off":
+            return right_rgb, None, 0.0
+        from .rows import row_correction, row_offset, shift_rows
+
+        offset = row_offset(left_rgb, right_rgb)
+        row_shift = row_correction(offset) if self.rows == "fix" else 0.0
+        return (shift_rows(right_rgb, row_shift) if row_shift else right_rgb), offset, row_shift
+
     @staticmethod
     def _left_gate(left_rgb: np.ndarray) -> float:
         """The noise of the left view's estimate when it gates (see ``AUTO_NOISE_RANGE``), else 0.0."""
@@ -864,6 +867,7 @@ class StereoPredictor:
             return 0.0
         noise = self._left_gate(left_rgb)
         if not noise:
+            right_rgb = self._rows_checked(left_rgb, right_rgb)[0]  # as the pair would be matched
             noise = _between_gate(left_rgb, right_rgb, self._predict_at(left_rgb, right_rgb, 1.0)[0])
         return float(noise)
 
