@@ -103,6 +103,7 @@ PLAIN_FACTOR = 3.0        # ... and plain: gradient energy below this many times
 # plain pairs, gated by either estimate").
 DENOISE_SIGMA_S = 4.0
 DENOISE_RANGE = 4.0
+DENOISE_MAX = 64.0  # grey levels: the most a level given as denoise=... may say
 
 
 # ------------------------------------------------------------------------------------------ images
@@ -171,9 +172,6 @@ def parse_scale(scale: float | str) -> float | str:
     if not (math.isfinite(scale) and SCALE_RANGE[0] <= scale <= SCALE_RANGE[1]):
         raise ValueError(f"scale must lie in [{SCALE_RANGE[0]:g}, {SCALE_RANGE[1]:g}] (or be 'auto'), got {scale:g}")
     return scale
-
-
-DENOISE_MAX = 64.0  # grey levels: the most a fixed denoise level may say
 
 
 def parse_denoise(denoise: float | str) -> float | str:
@@ -312,10 +310,15 @@ def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparit
     ``AUTO_BETWEEN_RANGE`` and a plain share of at least ``AUTO_BETWEEN_PLAIN_ABOVE``."""
     if AUTO_NOISE_RANGE is None:
         return False
-    if _gated(*noise_statistics(image)):
+    if _left_gate(image):
         return True
-    return (right is not None and disparity is not None
-            and _gated(*residual_noise(image, right, disparity), between=True))
+    return right is not None and disparity is not None and bool(_between_gate(image, right, disparity))
+
+
+def _left_gate(image: np.ndarray) -> float:
+    """The noise of :func:`noise_statistics` when it gates (see ``AUTO_NOISE_RANGE``), else 0.0."""
+    statistics = noise_statistics(image)
+    return statistics[0] if _gated(*statistics) else 0.0
 
 
 def _between_gate(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -> float:
@@ -487,7 +490,7 @@ class StereoResult:
             predictor checks rows and enough corners tracked, else None.
         row_shift: the vertical shift applied to the right view before matching (px; 0.0: none).
         denoised: the noise (grey levels) for which both views were smoothed before the network
-            (``denoise="auto"``); 0.0: the views were matched as given.
+            (``denoise="auto"``, or the level given); 0.0: the views were matched as given.
     """
 
     disparity: np.ndarray
@@ -621,7 +624,7 @@ class StereoPredictor:
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
                  scale: float | str = "auto", precision: str | None = None, mode: str = "latency",
-                 rows: str = "off", refine: str = "off", denoise: str = "off") -> None:
+                 rows: str = "off", refine: str = "off", denoise: str | float = "off") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -801,7 +804,7 @@ class StereoPredictor:
         fixed = not isinstance(self.denoise, str)  # a level given: no gate to read
         denoise = fixed or (self.denoise == "auto" and AUTO_NOISE_RANGE is not None)
         if denoise:
-            noise = float(self.denoise) if fixed else self._left_gate(left_rgb)
+            noise = float(self.denoise) if fixed else _left_gate(left_rgb)
             if noise:
                 left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, noise)
         scale = self.scale
@@ -817,8 +820,8 @@ class StereoPredictor:
                     disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             if scale == "auto":
                 scale = self.auto_scale(disp)
-                # Noise on plain surfaces: upsampled, it would read as texture. With denoise, both gates
-                # were read above (on the views as given).
+                # Noise on plain surfaces: upsampled, it would read as texture. With denoise, the gates
+                # were read above, on the views as given (or the level was given).
                 if scale > 1.0 and (noise > 0.0 if denoise else noisy_and_plain(left_rgb, right_rgb, disp)):
                     scale = 1.0
         if first and scale == 1.0:
@@ -848,12 +851,6 @@ class StereoPredictor:
         row_shift = row_correction(offset) if self.rows == "fix" else 0.0
         return (shift_rows(right_rgb, row_shift) if row_shift else right_rgb), offset, row_shift
 
-    @staticmethod
-    def _left_gate(left_rgb: np.ndarray) -> float:
-        """The noise of the left view's estimate when it gates (see ``AUTO_NOISE_RANGE``), else 0.0."""
-        statistics = noise_statistics(left_rgb)
-        return statistics[0] if _gated(*statistics) else 0.0
-
     def noise_level(self, left, right) -> float:
         """The noise, in grey levels, that ``denoise="auto"`` would smooth this pair for (0.0: none):
         the left view's estimate when it gates, else the estimate between the views after a pass at
@@ -865,7 +862,7 @@ class StereoPredictor:
         _check_pair(left_rgb, right_rgb)
         if AUTO_NOISE_RANGE is None:
             return 0.0
-        noise = self._left_gate(left_rgb)
+        noise = _left_gate(left_rgb)
         if not noise:
             right_rgb = self._rows_checked(left_rgb, right_rgb)[0]  # as the pair would be matched
             noise = _between_gate(left_rgb, right_rgb, self._predict_at(left_rgb, right_rgb, 1.0)[0])
