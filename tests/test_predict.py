@@ -615,6 +615,21 @@ def test_denoise_auto_reads_the_noise_between_jpeg_views(predictor, monkeypatch,
         assert seen[1].shape[-1] == 2 * seen[0].shape[-1]  # the second pass is the upsampled one
 
 
+def test_denoise_smooths_the_views_of_the_mirrored_pass_too(predictor, monkeypatch):
+    # The left-right check matches the mirrored pair: it must see the same smoothed views.
+    left = _scene(64, 96, 2.0, 0.0, seed=5)
+    right = np.roll(left, -3, axis=1)
+    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto", lr_check=True)
+    seen = []
+    monkeypatch.setattr(p, "_infer_tensors", _seen_network(3.0, seen))
+    r = p(left, right)
+    assert r.denoised > 1.0 and r.scale == 1.0 and len(seen) == 2  # the first pass, then the mirrored one
+    smooth_l, smooth_r = (p._normalise(v) for v in predict_mod.denoise_views(
+        predict_mod.to_rgb_float(left), predict_mod.to_rgb_float(right), r.denoised))
+    torch.testing.assert_close(seen[0], smooth_l)
+    torch.testing.assert_close(seen[1], smooth_r.flip(-1))  # the mirrored pair's "left" is the right view
+
+
 def test_denoise_modes_and_levels_are_checked(predictor):
     assert predict_mod.parse_denoise(" AUTO ") == "auto" and predict_mod.parse_denoise("off") == "off"
     assert predict_mod.parse_denoise("1.5") == 1.5 and predict_mod.parse_denoise(3) == 3.0
