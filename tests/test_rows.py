@@ -120,6 +120,10 @@ def test_cli_fixes_misaligned_rows_by_default_and_check_warns(tmp_path, capsys):
     warning = [line for line in captured.err.splitlines() if "rows are" in line]
     assert len(warning) == 1 and "--rows fix" in warning[0]
     assert abs(float(re.search(r"rows are ([-+.\d]+) px off", warning[0]).group(1)) - 1.5) < 0.1, warning
+    # A denoised pair is warned about too.
+    assert main(["predict", *base, "-o", str(tmp_path / "n"), "--rows", "check", "--denoise", "2"]) == 0
+    captured = capsys.readouterr()
+    assert "denoised (2.0 grey levels" in captured.out and sum("rows are" in x for x in captured.err.splitlines()) == 1
     for extra in ([], ["--rows", "fix"]):  # fix is the default
         assert main(["predict", *base, "-o", str(tmp_path / "b"), *extra]) == 0
         captured = capsys.readouterr()

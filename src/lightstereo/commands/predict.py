@@ -455,10 +455,10 @@ def run(args: argparse.Namespace) -> int:
             line += f", {info['points']} points"
         if result.scale != 1.0:
             line += f", run at scale {result.scale:.2f}"
-        if result.row_shift:
-            line += f", right view moved {result.row_shift:+.2f} px vertically"
         if result.denoised:
             line += f", denoised ({result.denoised:.1f} grey levels of noise)"
+        if result.row_shift:
+            line += f", right view moved {result.row_shift:+.2f} px vertically"
         elif args.rows == "check" and result.row_offset is not None and abs(result.row_offset.dy) > WARN_DY:
             tqdm.write(f"warning: {pair.stem}: the right view's rows are {result.row_offset.dy:+.2f} px off the "
                        f"left's ({result.row_offset.tracks} tracked corners); the network matches along rows: check "
