@@ -153,8 +153,9 @@ def test_denoise_auto_measures_the_noise_once_and_smooths_every_frame_for_it(tmp
                      "-o", str(tmp_path / "out"), "--save-frames", *FAST]) == 0
     line = [ln for ln in capsys.readouterr().out.splitlines() if ln.startswith("denoise:")]
     assert len(line) == 1, line
-    level = float(re.search(r"reads (\d+\.\d+) grey levels", line[0]).group(1))
-    assert 1.5 < level < 2.5 and "every frame smoothed" in line[0]
+    readings = re.search(r"frames 0-2 read ([\d., ]+) grey levels", line[0]).group(1).split(", ")
+    level = float(re.search(r"smoothed for (\d+\.\d+)", line[0]).group(1))
+    assert len(readings) == 3 and 1.5 < level < 2.5 and "every frame smoothed" in line[0]
     args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1",
                               refine=CLI_REFINE, denoise="auto")
     with warnings.catch_warnings():
@@ -162,14 +163,66 @@ def test_denoise_auto_measures_the_noise_once_and_smooths_every_frame_for_it(tmp
         predictor = build_predictor(args, lr_check=False)
     from lightstereo.data.io import read_image
 
-    first = [read_image(tmp_path / "cam" / f"{side}_000.png") for side in ("left", "right")]
-    predictor.denoise = predictor.noise_level(*first)
+    measured = [predictor.noise_level(*[read_image(tmp_path / "cam" / f"{side}_{i:03d}.png") for side in ("left", "right")])
+                for i in range(3)]
+    assert [f"{m:.2f}" for m in measured] == readings
+    predictor.denoise = sorted(measured)[1]
     assert f"{predictor.denoise:.2f}" == f"{level:.2f}"
     for i in range(3):
         r = predictor(tmp_path / "cam" / f"left_{i:03d}.png", tmp_path / "cam" / f"right_{i:03d}.png")
         assert r.denoised == predictor.denoise
         d, _ = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
         np.testing.assert_array_equal(d, np.clip(np.rint(r.disparity * 256), 1, 65535) / 256.0)
+
+
+class _Readings:
+    """A predictor whose noise readings are given, one per frame, recording what it was set to."""
+
+    def __init__(self, readings):
+        self.denoise, self.readings, self.read = "auto", list(readings), []
+
+    def noise_level(self, left, right):
+        self.read.append(int(left[0, 0]))
+        return self.readings.pop(0)
+
+
+def _numbered(n):
+    return [(np.full((32, 32), i, np.uint8), np.full((32, 32), i, np.uint8)) for i in range(n)]
+
+
+@pytest.mark.parametrize("readings, level, denoise", [
+    ([6.1, 0.0, 0.0], 0.0, "off"),   # one frame read wrong (a failed first pass) does not decide the stream
+    ([0.0, 2.1, 2.3], 2.1, 2.1),     # nor does a first frame that was still settling
+    ([2.4, 2.0, 2.2], 2.2, 2.2),
+])
+def test_the_stream_s_noise_is_the_median_of_its_first_frames(readings, level, denoise):
+    from lightstereo.commands.video import NoiseMeter, _frames
+
+    predictor = _Readings(readings)
+    meter = NoiseMeter(predictor, frames=3)
+    pairs = _numbered(6)
+    seen = []
+    for left, _ in _frames(pairs[0], iter(pairs[1:]), None, None, (32, 32), noise=meter):
+        seen.append((int(left[0, 0]), predictor.denoise))  # what the predictor is set to when the frame is yielded
+    assert predictor.read == [0, 1, 2]  # three frames read, each once
+    assert seen == [(i, denoise) for i in range(6)]  # every frame in order, none before the decision
+    assert meter.level == level
+    assert "frames 0-2 read" in meter.summary()
+
+
+def test_a_stream_shorter_than_the_noise_frames_is_decided_on_what_it_has():
+    from lightstereo.commands.video import NoiseMeter, _frames
+
+    predictor = _Readings([3.0, 0.0])
+    meter = NoiseMeter(predictor, frames=3)
+    pairs = _numbered(2)
+    assert len(list(_frames(pairs[0], iter(pairs[1:]), None, None, (32, 32), noise=meter))) == 2
+    assert meter.level == 0.0 and predictor.denoise == "off"  # the lower of two readings
+    assert meter.summary().startswith("denoise: frames 0-1 read 3.00, 0.00: not noisy")
+    predictor = _Readings([3.0])
+    meter = NoiseMeter(predictor, frames=3)
+    assert len(list(_frames(_numbered(1)[0], iter([]), None, 5, (32, 32), noise=meter))) == 1
+    assert meter.level == 3.0 and meter.summary().startswith("denoise: frame 0 read 3.00 grey levels")
 
 
 def test_truncated_video_ends_cleanly(tmp_path, capsys):

@@ -31,10 +31,12 @@ it; off skips it.
 --refine on (the default, as in predict) refines each frame's unsure pixels after the network (about
 130 ms per 640x480 frame on two cores); --refine off gives the network's own frame rate.
 
---denoise auto (the default, as in predict) reads the camera's noise once, on the first frame, as
---rows does its offset: when it is noise over plain surface, every frame's views are smoothed for that
-level before the network (about 50 ms per 640x480 view), as with --denoise LEVEL, in one pass; else
-frames are matched as given. A line after the summary says which. --denoise off skips it.
+--denoise auto (the default, as in predict) reads the camera's noise on its first 3 frames and takes
+the lower median of the readings (one frame may read wrong), as --rows measures its offset once: when
+it is noise over plain surface, every frame's views are smoothed for that level before the network
+(about 50 ms per 640x480 view), as with --denoise LEVEL, in one pass; else frames are matched as
+given. Those first frames wait for the decision. A line after the summary says which. --denoise off
+skips it.
 """
 from __future__ import annotations
 
@@ -102,6 +104,7 @@ def _check_size(left: np.ndarray, right: np.ndarray, expected_size) -> None:
 
 
 ROW_FRAMES = 10  # --rows: frames tried for an estimate of the vertical offset before giving up
+NOISE_FRAMES = 3  # --denoise auto: frames whose noise is read; the lower median of the readings is taken
 
 
 class RowFixer:
@@ -140,18 +143,36 @@ class RowFixer:
 
 
 class NoiseMeter:
-    """``--denoise auto`` for a stream: the camera's noise measured once, on the first frame the network
-    sees (:meth:`~lightstereo.predict.StereoPredictor.noise_level`), and then given to the predictor,
-    so that every frame is smoothed for it (or none is), in one pass, without a gate to read per frame."""
+    """``--denoise auto`` for a stream: the camera's noise measured on each of its first ``frames``
+    frames (:meth:`~lightstereo.predict.StereoPredictor.noise_level`) and the lower median of those
+    readings given to the predictor, so that every frame is smoothed for it (or none is), in one pass,
+    without a gate to read per frame. A median, because one frame can read wrong: a live camera's
+    first frames may still be settling their exposure, and a pair whose first pass fails reads high
+    between its views."""
 
-    def __init__(self, predictor) -> None:
+    def __init__(self, predictor, frames: int = NOISE_FRAMES) -> None:
         self.predictor = predictor
         self.mode = predictor.denoise  # "off", "auto" or a level given
-        self.level = None              # what was measured (auto)
+        self.frames = frames
+        self.readings: list[float] = []
+        self.level = None              # what was decided (auto)
 
-    def __call__(self, left: np.ndarray, right: np.ndarray) -> None:
-        if self.mode == "auto" and self.level is None:
-            self.level = self.predictor.noise_level(left, right)
+    @property
+    def deciding(self) -> bool:
+        return self.mode == "auto" and self.level is None
+
+    def __call__(self, left: np.ndarray, right: np.ndarray) -> bool:
+        """Read one more frame while deciding; True once the level is set (or none is to be read)."""
+        if self.deciding:
+            self.readings.append(self.predictor.noise_level(left, right))
+            if len(self.readings) >= self.frames:
+                self.decide()
+        return not self.deciding
+
+    def decide(self) -> None:
+        """Set the level from the readings so far (the stream may end before ``frames`` of them)."""
+        if self.deciding and self.readings:
+            self.level = float(sorted(self.readings)[(len(self.readings) - 1) // 2])  # a reading actually taken
             self.predictor.denoise = self.level if self.level else "off"
 
     def summary(self) -> str | None:
@@ -160,28 +181,47 @@ class NoiseMeter:
             return None
         if self.mode != "auto":
             return f"denoise: every frame smoothed for {self.mode:g} grey levels of noise (given)"
+        n = len(self.readings)
+        frames = "frame 0" if n == 1 else f"frames 0-{n - 1}"
+        readings = ", ".join(f"{r:.2f}" for r in self.readings)
         if self.level:
-            return (f"denoise: frame 0 reads {self.level:.2f} grey levels of noise over plain surface; every frame "
-                    f"smoothed for it (as --denoise {self.level:.2f})")
-        return "denoise: frame 0 is not noisy plain surface; frames matched as given"
+            return (f"denoise: {frames} read {readings} grey levels of noise over plain surface; every frame "
+                    f"smoothed for {self.level:.2f} (as --denoise {self.level:.2f})")
+        return f"denoise: {frames} read {readings}: not noisy plain surface; frames matched as given"
 
 
 def _frames(first, rest, rectifier, max_frames, expected_size, rows: RowFixer | None = None,
             noise: NoiseMeter | None = None):
     """The pairs the network sees: raw frames checked, then rectified, then (``rows``) moved back into
-    line, and (``noise``) the first one measured for its noise; runs in the pipeline's reader thread."""
+    line, and (``noise``) the first ones measured for their noise; runs in the pipeline's reader thread.
+    While the noise is being measured the frames are held back, so that no frame is inferred before its
+    level is set, and then yielded in order."""
     pairs = itertools.chain([first], rest)
-    for i, (left, right) in enumerate(pairs):
-        if max_frames is not None and i >= max_frames:
-            return
-        _check_size(left, right, expected_size)
-        if rectifier is not None:
-            left, right = rectifier(left, right)
-        if rows is not None:
-            right = rows(i, left, right)
-        if noise is not None:
-            noise(left, right)  # before the frame is yielded: no frame is inferred before the level is set
-        yield left, right
+    held = []
+    try:
+        for i, (left, right) in enumerate(pairs):
+            if max_frames is not None and i >= max_frames:
+                break
+            _check_size(left, right, expected_size)
+            if rectifier is not None:
+                left, right = rectifier(left, right)
+            if rows is not None:
+                right = rows(i, left, right)
+            if noise is not None and noise.deciding:
+                held.append((left, right))
+                if noise(left, right):
+                    yield from held
+                    held = []
+                continue
+            yield left, right
+    except Exception:
+        if held:  # a frame failed while the level was being measured: the frames before it still count
+            noise.decide()
+            yield from held
+        raise
+    if held:
+        noise.decide()  # the stream ended while the level was still being measured
+        yield from held
 
 
 MODES = ("latency", "throughput")
