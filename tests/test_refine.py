@@ -10,7 +10,7 @@ import torch
 
 from lightstereo import refine as refine_mod
 from lightstereo.predict import StereoPredictor, lr_consistency
-from lightstereo.refine import domain_transform, past_left_edge, refine_disparity
+from lightstereo.refine import domain_transform, refine_disparity
 
 
 def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -144,44 +144,8 @@ def test_bad_arguments_are_refused():
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, order=2)
     with pytest.raises(ValueError, match="ridge=0"):
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, ridge=0.0)
-    with pytest.raises(ValueError, match="border margin"):
-        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, border=float("nan"))
     with pytest.raises(ValueError, match="refine mode"):
         StereoPredictor("lightstereo_s", device="cpu", max_disp=48, refine="yes")
-
-
-def test_past_left_edge_compares_each_disparity_with_its_column():
-    d = np.array([[0.0, 0.5, 2.0, 2.9, 3.5, np.nan]], np.float32)  # columns 0..5
-    np.testing.assert_array_equal(past_left_edge(d), [[True, False, True, False, False, False]])
-    np.testing.assert_array_equal(past_left_edge(d, margin=1.0), [[True, True, True, True, True, False]])
-
-
-def _border_scene():
-    """A near surface (disparity 40) above a far one (5) with a strong edge between, textured alike;
-    the answers in the strip whose match leaves the image stop at the column, as the network's do."""
-    h, w = 64, 128
-    rng = np.random.default_rng(11)
-    image = np.clip(rng.normal(0.3, 0.01, (h, w)), 0, 1).astype(np.float32)
-    image[h // 2:] += 0.5
-    truth = np.where(np.arange(h)[:, None] < h // 2, 40.0, 5.0) * np.ones((1, w))
-    x = np.arange(w)[None, :]
-    answer = np.minimum(truth, x).astype(np.float32)
-    return image, truth.astype(np.float32), answer, np.ones((h, w), np.float32)
-
-
-def test_a_strip_whose_match_leaves_the_image_takes_its_own_surface():
-    image, truth, answer, conf = _border_scene()
-    strip = np.arange(answer.shape[1])[None, :] < 40
-    top = np.zeros_like(strip, shape=answer.shape)
-    top[: answer.shape[0] // 2] = True
-    plain = refine_disparity(answer, conf, image)
-    border = refine_disparity(answer, conf, image, border=0.0)
-    assert np.abs(plain - truth)[top & strip].mean() > 10.0  # confident answers are kept as they are
-    assert np.abs(border - truth)[top & strip].mean() < 1.0
-    # The far surface below is not pulled up to the near one across the edge, and away from the
-    # strip neither surface moves.
-    assert np.abs(border - truth)[~top].max() < 0.5
-    np.testing.assert_allclose(border[:, 45:], truth[:, 45:], atol=1e-3)
 
 
 def test_the_predictor_refines_only_when_asked(monkeypatch):
@@ -194,8 +158,7 @@ def test_the_predictor_refines_only_when_asked(monkeypatch):
     left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
     a, b = plain(left, right), refined(left, right)
-    expected = refine_disparity(a.disparity, a.confidence, left.astype(np.float32) / 255.0,
-                                border=refine_mod.REFINE_BORDER_MARGIN)
+    expected = refine_disparity(a.disparity, a.confidence, left.astype(np.float32) / 255.0)
     np.testing.assert_allclose(b.disparity, expected, rtol=0, atol=1e-4)
     np.testing.assert_array_equal(b.confidence, a.confidence)
     calls = []

@@ -41,9 +41,8 @@ import cv2
 import numpy as np
 import torch
 
-__all__ = ["refine_disparity", "domain_transform", "past_left_edge", "REFINE_SIGMA_S", "REFINE_SIGMA_R",
-           "REFINE_POWER", "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD",
-           "REFINE_LR_FLOOR", "REFINE_BORDER_MARGIN", "REFINE_BORDER_SIGMA_S"]
+__all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
+           "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR"]
 
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
@@ -53,8 +52,6 @@ REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope
 REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
 REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
 REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
-REFINE_BORDER_MARGIN: float | None = None  # pixels whose disparity is >= column - this: their match leaves the image
-REFINE_BORDER_SIGMA_S = 60.0  # ... they are raised to the other pixels' fill of this extent where it is higher
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
@@ -170,29 +167,17 @@ def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float,
     return np.where(empty, dc, fit) + ref
 
 
-def past_left_edge(disparity: np.ndarray, margin: float = 0.0) -> np.ndarray:
-    """The pixels whose match, by ``disparity`` ``[H, W]``, lies at or past the right view's left edge
-    (disparity >= column - ``margin``): bool ``[H, W]``, False where the disparity is not finite."""
-    d = np.asarray(disparity, dtype=np.float32)
-    x = np.arange(d.shape[-1], dtype=np.float32)
-    with np.errstate(invalid="ignore"):
-        return np.isfinite(d) & (d >= x - np.float32(margin))
-
-
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
                      power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
                      consistent: np.ndarray | None = None, order: int = REFINE_ORDER,
-                     ridge: float = REFINE_RIDGE, border: float | None = None) -> np.ndarray:
+                     ridge: float = REFINE_RIDGE) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
     [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a
     left-right check; the others keep ``REFINE_LR_FLOOR`` of their confidence. ``order``: 1 fills with
     the surface's plane, 0 with its weighted mean; ``ridge`` holds the plane's slope back where its
-    support is thin. ``border`` (a margin in pixels; None: off): the pixels :func:`past_left_edge`
-    finds with it are first raised to the other pixels' fill (sigma_s ``REFINE_BORDER_SIGMA_S``,
-    order 0, within the same edges) where that is higher, and keep ``REFINE_LR_FLOOR`` of their
-    confidence. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are
+    support is thin. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are
     and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
@@ -205,8 +190,6 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0 and order in (0, 1) and ridge > 0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
                          f"keep_low={keep_low}, order={order}, ridge={ridge}")
-    if border is not None and not math.isfinite(border):
-        raise ValueError(f"the border margin must be a finite number of pixels or None, got {border}")
     if mask is not None:
         c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
     full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
@@ -215,20 +198,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
         guide = cv2.GaussianBlur(guide, (0, 0), _GUIDE_BLUR)
     finite = np.isfinite(d)
     d0 = np.where(finite, d, np.float32(0.0))
-
-    def weigh(conf: np.ndarray) -> np.ndarray:
-        return np.where(finite, np.clip(np.nan_to_num(conf), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
-
-    if border is not None:
-        # Nothing to match there: the network's answer stays near the column, too far. Raise it to what
-        # the same surface's matched pixels give, never lower it; then let the refinement fill it.
-        past = past_left_edge(d, border)
-        if past.any():
-            others = np.where(past, np.float32(0.0), weigh(c))
-            fill = _fill(d0, others, guide, REFINE_BORDER_SIGMA_S, sigma_r, 0, ridge)
-            d0 = np.where(past, np.maximum(d0, fill), d0)
-            c = np.where(past, c * np.float32(REFINE_LR_FLOOR), c)
-    weight = weigh(c)
+    weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
     smooth = _fill(d0, weight, guide, sigma_s, sigma_r, order, ridge)
     a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
     out = a * d0 + (1.0 - a) * smooth
