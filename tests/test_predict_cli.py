@@ -14,7 +14,7 @@ import torch
 
 import lightstereo
 from lightstereo.cli import main
-from lightstereo.commands.predict import CLI_DENOISE, CLI_REFINE, match_pairs
+from lightstereo.commands.predict import CLI_DENOISE, CLI_REFINE, VIDEO_REFINE, match_pairs
 from lightstereo.data.io import read_image, read_pfm, write_image
 from lightstereo.utils import seed_everything
 
@@ -184,6 +184,24 @@ def test_refine_off_gives_the_network_answer_and_on_the_refined_one(tmp_path):
         ref = _reference(tmp_path / "l.png", tmp_path / "r.png", refine=mode)
         np.testing.assert_array_equal(read_pfm(out / "l_disp.pfm"), ref.disparity)
     assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "on" / "l_disp.pfm"))
+
+
+def test_predict_refines_with_the_left_right_check_by_default_and_video_without(tmp_path):
+    import argparse
+
+    from lightstereo.commands import demo, video
+
+    assert CLI_REFINE == "lr" and VIDEO_REFINE == "on"
+    _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=6)
+    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "out"), *BASE]) == 0
+    got = read_pfm(tmp_path / "out" / "l_disp.pfm")
+    np.testing.assert_array_equal(got, _reference(tmp_path / "l.png", tmp_path / "r.png", refine="lr").disparity)
+    assert not np.array_equal(got, _reference(tmp_path / "l.png", tmp_path / "r.png", refine="on").disparity)
+    parsers = {m: argparse.ArgumentParser() for m in (demo, video)}
+    for module, parser in parsers.items():
+        module.add_arguments(parser)
+    assert parsers[demo].parse_args([]).refine == "lr"
+    assert parsers[video].parse_args(["in.mp4", "--sbs"]).refine == "on"  # a stream keeps one pass per frame
 
 
 def test_denoise_auto_is_the_default_and_smooths_a_noisy_plain_pair(tmp_path, capsys):

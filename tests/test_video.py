@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from lightstereo.cli import main
-from lightstereo.commands.predict import CLI_DENOISE, CLI_REFINE
+from lightstereo.commands.predict import CLI_DENOISE, VIDEO_REFINE
 from lightstereo.data.io import read_kitti_disparity, write_image
 from lightstereo.data.synthetic import SyntheticStereo
 from lightstereo.video import DisparityVideoWriter, PipelineStats, run_pipeline, split_side_by_side
@@ -120,7 +120,7 @@ def test_image_folders_max_frames_and_fps(tmp_path, capsys):
     assert len(video) == 2 and fps == pytest.approx(5.0)
     assert sorted(p.name for p in (tmp_path / "out" / "frames").iterdir()) == ["000000_disp.png", "000001_disp.png"]
     args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1",
-                              refine=CLI_REFINE, denoise=CLI_DENOISE)
+                              refine=VIDEO_REFINE, denoise=CLI_DENOISE)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         predictor = build_predictor(args, lr_check=False)
@@ -157,7 +157,7 @@ def test_denoise_auto_measures_the_noise_once_and_smooths_every_frame_for_it(tmp
     level = float(re.search(r"smoothed for (\d+\.\d+)", line[0]).group(1))
     assert len(readings) == 3 and 1.5 < level < 2.5 and "every frame smoothed" in line[0]
     args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1",
-                              refine=CLI_REFINE, denoise="auto")
+                              refine=VIDEO_REFINE, denoise="auto")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         predictor = build_predictor(args, lr_check=False)
@@ -530,7 +530,7 @@ def _predictor(mode: str, backend: str = "openvino"):
     from lightstereo.commands.predict import build_predictor
 
     args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend=backend,
-                              scale="1", precision="fp32", refine=CLI_REFINE,
+                              scale="1", precision="fp32", refine=VIDEO_REFINE,
                               denoise=CLI_DENOISE)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

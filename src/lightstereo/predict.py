@@ -596,7 +596,7 @@ class StereoPredictor:
         refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
             disparity of the plane fitted to their surface's confident pixels
             (:func:`lightstereo.refine.refine_disparity`, about 130 ms per 640x480 map on two CPU
-            cores); confident pixels stay as they are. ``lr``:
+            cores); confident pixels stay as they are. ``lr`` (``lightstereo predict``'s default):
             also distrust the pixels that fail a left-right check, at the cost of the mirrored pass
             (free with ``lr_check``).
         denoise: ``off`` (default: the views as given) or ``auto``: a pair that either noise gate

@@ -44,7 +44,8 @@ _SIDE_PATTERNS = (
 )
 
 
-CLI_REFINE = "on"  # chosen by the rule in docs/model_card_lineage.md, "Refinement"
+CLI_REFINE = "lr"  # chosen by the rules in docs/model_card_lineage.md, "Refinement" and "The left-right check as predict's default"
+VIDEO_REFINE = "on"  # video keeps the refinement without the mirrored pass: a stream's frame rate would pay 1.5-1.65x
 CLI_DENOISE = "auto"  # chosen by the rule in docs/model_card_lineage.md, "Denoising noisy plain pairs, gated by either estimate"
 
 
@@ -72,8 +73,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                         help="on: pixels the network is unsure of take the disparity of the plane fitted to "
                              "their surface's sure pixels, within the left image's edges (smooth walls and "
                              "floors; about 130 ms per 640x480 map on two cores); lr: also distrust pixels "
-                             "that fail a left-right check (a second network pass, free with --lr-check); "
-                             "off: the network's answer "
+                             "that fail a left-right check, occluded background most often (a second network "
+                             "pass on the mirrored pair, free with --lr-check); off: the network's answer "
                              "(default: %(default)s)")
     parser.add_argument("--denoise", type=_denoise_argument, default=CLI_DENOISE, metavar="auto|off|LEVEL",
                         help="auto: a pair that reads as sensor noise over plain surface (a cheap camera's "

@@ -28,8 +28,10 @@ the first frame that gives an estimate (at most the first 10), and moves every l
 by it: a rig's offset is its own, and one measurement keeps the frames consistent. check only reports
 it; off skips it.
 
---refine on (the default, as in predict) refines each frame's unsure pixels after the network (about
-130 ms per 640x480 frame on two cores); --refine off gives the network's own frame rate.
+--refine on (the default) refines each frame's unsure pixels after the network (about 130 ms per
+640x480 frame on two cores); --refine lr, predict's default, also distrusts pixels that fail a
+left-right check, at the cost of a second network pass per frame; --refine off gives the network's
+own frame rate.
 
 --denoise auto (the default, as in predict) reads the camera's noise on its first 3 frames and takes
 the lower median of the readings (one frame may read wrong), as --rows measures its offset once: when
@@ -50,7 +52,7 @@ import numpy as np
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from .predict import add_model_arguments
+    from .predict import VIDEO_REFINE, add_model_arguments
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = __doc__.split("\n\n", 1)[1]
@@ -83,7 +85,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_model_arguments(parser)
     # One factor for every frame keeps one input shape: compiled backends (OpenVINO, ONNX Runtime) build
     # once, and the colours do not jump with a per-frame factor. auto still works, frame by frame as in predict.
-    parser.set_defaults(scale="1")
+    parser.set_defaults(scale="1", refine=VIDEO_REFINE)
     parser._option_string_actions["--scale"].help = (
         "resize each pair by FACTOR for the network, as in predict (default: 1); auto decides per frame, as "
         "predict does per pair, but each new factor is a new input shape, which a compiled backend "
