@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import sys
 import warnings
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -25,6 +26,9 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("out", help="the picture to write (.jpg)")
     args = ap.parse_args(argv)
+    if not Path(args.out).resolve().parent.is_dir():
+        print(f"error: could not write {args.out}: its folder does not exist", file=sys.stderr)
+        return 1
 
     from lightstereo.commands.predict import CLI_DENOISE, CLI_REFINE
     from lightstereo.data.synthetic import SyntheticStereo
