@@ -829,10 +829,11 @@ class StereoPredictor:
         else:
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=mirrored)
         if self.refine != "off":
-            from .refine import REFINE_LR_THRESHOLD, refine_disparity
+            from .refine import REFINE_LR_THRESHOLD, REFINE_STRIP_ABOVE, refine_disparity
 
             consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD) if self.refine == "lr" else None
-            disp = refine_disparity(disp, conf, left_rgb, consistent=consistent)
+            disp = refine_disparity(disp, conf, left_rgb, consistent=consistent, strip_above=REFINE_STRIP_ABOVE,
+                                    limit=float(self.max_disp))
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)

@@ -41,8 +41,9 @@ import cv2
 import numpy as np
 import torch
 
-__all__ = ["refine_disparity", "domain_transform", "REFINE_SIGMA_S", "REFINE_SIGMA_R", "REFINE_POWER",
-           "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD", "REFINE_LR_FLOOR"]
+__all__ = ["refine_disparity", "domain_transform", "edge_strip_fill", "REFINE_SIGMA_S", "REFINE_SIGMA_R",
+           "REFINE_POWER", "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD",
+           "REFINE_LR_FLOOR", "REFINE_STRIP_ABOVE", "REFINE_STRIP_SIGMA_S", "REFINE_STRIP_SUPPORT"]
 
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
@@ -52,6 +53,9 @@ REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope
 REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
 REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
 REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
+REFINE_STRIP_ABOVE: float | None = None  # pixels whose match leaves the image take their row's line when above by this
+REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
+REFINE_STRIP_SUPPORT = 0.8    # ... fitted to the pixels inside the image with at least this confidence
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
@@ -167,18 +171,79 @@ def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float,
     return np.where(empty, dc, fit) + ref
 
 
+def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float = REFINE_STRIP_SIGMA_S,
+                    sigma_r: float = REFINE_SIGMA_R, limit: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """For the pixels whose match lies at or past the right view's left edge (disparity >= column),
+    the line their row's surface follows, fitted on the pixels to their right and extrapolated.
+
+    Nothing can be matched there, and the network reads such a strip too far on plain walls. A plane
+    is a line in each row of a disparity map, so the surface the strip belongs to can be continued
+    from where it is matched: a weighted least-squares line over the pixels to the right, their
+    weights ``weight`` (zero for the strip itself) times a decay of ``exp(-1 / sigma_s)`` per pixel
+    that falls at the guide's edges as the domain transform's does (``1 + sigma_s / sigma_r * |dI|``),
+    computed in one right-to-left sweep of running sums. The line is clamped to at least the column
+    (the match must leave the image) and to at most ``limit``; its slope is taken only over a support
+    wider than 2 px (else its mean).
+
+    Args:
+        disparity: ``[H, W]`` float disparities (finite).
+        weight: ``[H, W]`` weights of the pixels the lines are fitted to.
+        guide: ``[H, W]`` or ``[H, W, C]`` floats in [0, 1] (the refinement's blurred guide).
+
+    Returns:
+        ``(fill, strip)``: float32 ``[H, W]`` (the disparity where no line was found or outside the
+        strip) and the bool mask of the strip.
+    """
+    d = np.asarray(disparity, dtype=np.float64)
+    h, w = d.shape
+    x = np.arange(w, dtype=np.float64)[None, :]
+    strip = d >= x
+    fill = d.copy()
+    cols = np.nonzero(strip.any(axis=0))[0]
+    if cols.size == 0:
+        return fill.astype(np.float32), strip
+    g = guide if guide.ndim == 3 else guide[..., None]
+    # Support beyond 6 sigma_s from the strip weighs under 0.25 %: the sweep starts there.
+    start = min(w - 1, int(cols[-1]) + int(math.ceil(6 * sigma_s)))
+    a = math.exp(-1.0 / sigma_s)
+    wt = np.asarray(weight, dtype=np.float64)
+    s0 = s1 = s2 = s3 = s4 = np.zeros(h)  # sums of w, w u, w d, w u^2, w u d; u: pixels to the right
+    for col in range(start, -1, -1):
+        if col < start:
+            step = np.abs(g[:, col + 1].astype(np.float64) - g[:, col]).sum(-1)
+            f = a ** (1.0 + sigma_s / sigma_r * step)
+            s0, s1, s2, s3, s4 = (f * s0, f * (s1 + s0), f * s2, f * (s3 + 2 * s1 + s0), f * (s4 + s2))
+        wc, dc = wt[:, col], d[:, col]
+        s0, s2 = s0 + wc, s2 + wc * dc
+        rows = strip[:, col] & (s0 > 1e-6)
+        if rows.any():
+            n = s0[rows]
+            mean, mu = s2[rows] / n, s1[rows] / n
+            var, cov = s3[rows] / n - mu * mu, s4[rows] / n - mu * mean
+            slope = np.where(var > 4.0, cov / np.maximum(var, 1e-12), 0.0)
+            fill[rows, col] = mean - slope * mu
+    fill = np.where(strip, np.maximum(fill, x), d)
+    if limit is not None:
+        fill = np.where(strip, np.minimum(fill, limit), fill)
+    return fill.astype(np.float32), strip
+
+
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
                      power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
                      consistent: np.ndarray | None = None, order: int = REFINE_ORDER,
-                     ridge: float = REFINE_RIDGE) -> np.ndarray:
+                     ridge: float = REFINE_RIDGE, strip_above: float | None = None,
+                     limit: float | None = None) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
     [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a
     left-right check; the others keep ``REFINE_LR_FLOOR`` of their confidence. ``order``: 1 fills with
     the surface's plane, 0 with its weighted mean; ``ridge`` holds the plane's slope back where its
-    support is thin. Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are
-    and weigh nothing."""
+    support is thin. ``strip_above`` (pixels; None: off): the pixels whose match leaves the image
+    take their row's line (:func:`edge_strip_fill`, fitted to the pixels of at least
+    ``REFINE_STRIP_SUPPORT`` confidence, at most ``limit``) where it is more than this above their
+    disparity, and count as sure. Returns float32 ``[H, W]``; pixels whose disparity is not finite
+    stay as they are and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
     img = np.asarray(image)
@@ -190,6 +255,8 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0 and order in (0, 1) and ridge > 0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
                          f"keep_low={keep_low}, order={order}, ridge={ridge}")
+    if strip_above is not None and math.isnan(strip_above):
+        raise ValueError("strip_above must be a number of pixels (or -inf: every strip pixel) or None, got nan")
     if mask is not None:
         c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
     full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
@@ -198,6 +265,13 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
         guide = cv2.GaussianBlur(guide, (0, 0), _GUIDE_BLUR)
     finite = np.isfinite(d)
     d0 = np.where(finite, d, np.float32(0.0))
+    if strip_above is not None:
+        support = np.where(finite & (c >= REFINE_STRIP_SUPPORT), np.clip(c, 1e-3, 1.0) ** 4, 0.0)
+        fill, strip = edge_strip_fill(d0, np.where(d0 >= np.arange(d0.shape[1])[None, :], 0.0, support), guide,
+                                      limit=limit)
+        take = strip & finite & (fill > d0 + np.float32(strip_above))
+        d0 = np.where(take, fill, d0)
+        c = np.where(take, np.float32(1.0), c)
     weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
     smooth = _fill(d0, weight, guide, sigma_s, sigma_r, order, ridge)
     a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
