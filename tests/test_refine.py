@@ -10,7 +10,7 @@ import torch
 
 from lightstereo import refine as refine_mod
 from lightstereo.predict import StereoPredictor, lr_consistency
-from lightstereo.refine import domain_transform, refine_disparity
+from lightstereo.refine import domain_transform, edge_strip_fill, refine_disparity
 
 
 def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -144,8 +144,58 @@ def test_bad_arguments_are_refused():
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, order=2)
     with pytest.raises(ValueError, match="ridge=0"):
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, ridge=0.0)
+    with pytest.raises(ValueError, match="strip_above"):
+        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, strip_above=float("nan"))
     with pytest.raises(ValueError, match="refine mode"):
         StereoPredictor("lightstereo_s", device="cpu", max_disp=48, refine="yes")
+
+
+def _wall_and_box(h=40, w=200, edge=0.5):
+    """A wall slanted in depth (disparity 70 - 0.2 x + 0.05 y) up to column 100, then a far box (20 px)
+    whose guide differs by ``edge``; in the strip (truth >= x) the answers stop at the column."""
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    truth = np.where(x < 100, 70 - 0.2 * x + 0.05 * y, 20.0)
+    guide = np.where(x < 100, 0.4, 0.4 + edge)[..., None].repeat(3, -1)
+    answer = np.where(truth >= x, x, truth)  # the network stays at the column there
+    return truth, answer, guide, answer >= x
+
+
+def test_the_strip_continues_its_surface_s_line_and_stops_at_the_guide_s_edges():
+    truth, answer, guide, strip = _wall_and_box()
+    assert strip[:, :50].all() and not strip[:, 60:].any()  # the wall's pixels left of x = d
+    weight = np.where(strip, 0.0, 1.0)
+    fill, found = edge_strip_fill(answer, weight, guide)
+    np.testing.assert_array_equal(found, strip)
+    np.testing.assert_allclose(fill[strip], truth[strip], atol=1e-3)  # a plane is a line in each row
+    np.testing.assert_array_equal(fill[~strip], answer.astype(np.float32)[~strip])
+    # Without the edge the box's pixels join the fit and bend the line.
+    blind, _ = edge_strip_fill(answer, weight, np.full_like(guide, 0.4))
+    assert np.abs(blind - truth)[strip].mean() > 1.0
+
+
+def test_the_strip_s_line_is_clamped_to_the_column_and_to_the_limit():
+    d = np.full((4, 60), 2.0)  # a far surface, matched
+    d[:, :10] = 12.0           # the strip reads past the edge
+    fill, strip = edge_strip_fill(d, np.where(d >= np.arange(60), 0.0, 1.0), np.zeros((4, 60)))
+    assert strip[:, :10].all()
+    np.testing.assert_allclose(fill[:, :10], np.maximum(2.0, np.arange(10))[None, :].repeat(4, 0))  # at least x
+    d2 = np.tile(np.linspace(150.0, 100.0, 120), (4, 1))  # a steep wall, extrapolated past 130 at the edge
+    fill, strip = edge_strip_fill(np.where(d2 >= np.arange(120), 0.0, d2), np.where(d2 >= np.arange(120), 0.0, 1.0),
+                                  np.zeros((4, 120)), limit=130.0)
+    assert fill.max() <= 130.0
+
+
+def test_refinement_takes_the_strip_s_line_where_it_is_above_the_answer():
+    truth, answer, guide, strip = _wall_and_box()
+    conf = np.where(strip, 0.3, 1.0).astype(np.float32)
+    off = refine_disparity(answer, conf, guide)
+    on = refine_disparity(answer, conf, guide, strip_above=3.0)
+    assert np.abs(off - truth)[strip].mean() > 5.0
+    assert np.abs(on - truth)[strip].mean() < 0.5
+    np.testing.assert_allclose(on[:, 120:], truth[:, 120:], atol=1e-3)
+    # A line no more than 3 px above the answer leaves the answer as it was.
+    close = np.where(strip, truth - 2.0, truth)
+    np.testing.assert_allclose(refine_disparity(close, np.ones_like(conf), guide, strip_above=3.0), close, atol=1e-4)
 
 
 def test_the_predictor_refines_only_when_asked(monkeypatch):
@@ -158,7 +208,8 @@ def test_the_predictor_refines_only_when_asked(monkeypatch):
     left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
     a, b = plain(left, right), refined(left, right)
-    expected = refine_disparity(a.disparity, a.confidence, left.astype(np.float32) / 255.0)
+    expected = refine_disparity(a.disparity, a.confidence, left.astype(np.float32) / 255.0,
+                                strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
     np.testing.assert_allclose(b.disparity, expected, rtol=0, atol=1e-4)
     np.testing.assert_array_equal(b.confidence, a.confidence)
     calls = []
