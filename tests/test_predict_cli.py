@@ -189,14 +189,29 @@ def test_refine_off_gives_the_network_answer_and_on_the_refined_one(tmp_path):
 def test_predict_refines_with_the_left_right_check_by_default_and_video_without(tmp_path):
     import argparse
 
+    import cv2
+
     from lightstereo.commands import demo, video
 
     assert CLI_REFINE == "lr" and VIDEO_REFINE == "on"
-    _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=6)
-    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "out"), *BASE]) == 0
-    got = read_pfm(tmp_path / "out" / "l_disp.pfm")
-    np.testing.assert_array_equal(got, _reference(tmp_path / "l.png", tmp_path / "r.png", refine="lr").disparity)
-    assert not np.array_equal(got, _reference(tmp_path / "l.png", tmp_path / "r.png", refine="on").disparity)
+    # The shipped weights on Cones at half its size: a pair where the check changes the answer.
+    assets = Path(lightstereo.__file__).parent / "assets" / "cones"
+    for name in ("im0", "im1"):
+        im = cv2.imread(str(assets / f"{name}.png"))
+        cv2.imwrite(str(tmp_path / f"{name}.png"), cv2.resize(im, (im.shape[1] // 2, im.shape[0] // 2),
+                                                               interpolation=cv2.INTER_AREA))
+    left, right = tmp_path / "im0.png", tmp_path / "im1.png"
+    assert main(["predict", str(left), str(right), "-o", str(tmp_path / "out"), "--device", "cpu",
+                 "--backend", "torch"]) == 0
+    got = read_pfm(tmp_path / "out" / "im0_disp.pfm")
+    refs = {}
+    for mode in ("lr", "on"):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            refs[mode] = lightstereo.StereoPredictor("lightstereo_s", device="cpu", backend="torch", refine=mode,
+                                                     denoise=CLI_DENOISE, rows="fix")(left, right).disparity
+    np.testing.assert_array_equal(got, refs["lr"])
+    assert not np.array_equal(got, refs["on"])
     parsers = {m: argparse.ArgumentParser() for m in (demo, video)}
     for module, parser in parsers.items():
         module.add_arguments(parser)

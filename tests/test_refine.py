@@ -266,7 +266,8 @@ def test_the_lr_mode_runs_the_mirrored_pass_and_masks_only_with_lr_check():
     right = np.roll(left, -4, axis=1)
     raw = plain(left, right)
     consistent = lr_consistency(raw.disparity, raw.disparity_right, refine_mod.REFINE_LR_THRESHOLD)
-    expected = refine_disparity(raw.disparity, raw.confidence, left.astype(np.float32) / 255.0, consistent=consistent)
+    expected = refine_disparity(raw.disparity, raw.confidence, left.astype(np.float32) / 255.0, consistent=consistent,
+                                strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
     a, b = lr(left, right), lr_checked(left, right)
     np.testing.assert_allclose(a.disparity, expected, rtol=0, atol=1e-4)
     np.testing.assert_array_equal(a.disparity, b.disparity)

@@ -29,8 +29,15 @@ With a left-right mask (``StereoPredictor(refine="lr")``, which runs the mirrore
 that fail the check (occluded background beside an object, most often) keep only a share of their
 confidence, so that their surface's consistent pixels fill them.
 
+The pixels whose match lies at or past the right view's left edge (disparity >= column) have
+nothing to match, and on plain walls the network reads them far too far: a strip as wide as the
+disparity. Before the fill, :func:`edge_strip_fill` continues their surface into it, a line per row
+(a plane is one) fitted to the matched pixels on their right; they then count as sure
+(``REFINE_STRIP_ABOVE``; ``StereoPredictor`` passes it, ``refine_disparity`` leaves it off unless given).
+
 The defaults were chosen on exploration seeds and kept by rules on the validation sets
-(docs/model_card_lineage.md, "Refinement" and "Following the surface's slope");
+(docs/model_card_lineage.md, "Refinement", "Following the surface's slope" and "Continuing the
+surface into the strip the right view does not see");
 ``lightstereo predict --refine off`` turns it off.
 """
 from __future__ import annotations
@@ -53,7 +60,7 @@ REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope
 REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
 REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
 REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
-REFINE_STRIP_ABOVE: float | None = None  # pixels whose match leaves the image take their row's line when above by this
+REFINE_STRIP_ABOVE: float | None = -math.inf  # pixels whose match leaves the image take their row's line (-inf: all)
 REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
 REFINE_STRIP_SUPPORT = 0.8    # ... fitted to the pixels inside the image with at least this confidence
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
