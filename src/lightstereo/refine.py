@@ -63,6 +63,7 @@ REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
 REFINE_STRIP_ABOVE: float | None = -math.inf  # pixels whose match leaves the image take their row's line (-inf: all)
 REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
 REFINE_STRIP_SUPPORT = 0.8    # ... fitted to the pixels inside the image with at least this confidence
+REFINE_STRIP_CONFIDENCE = 1.0  # ... and then weighs as this confidence in the refinement
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
@@ -278,7 +279,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
                                       limit=limit)
         take = strip & finite & (fill > d0 + np.float32(strip_above))
         d0 = np.where(take, fill, d0)
-        c = np.where(take, np.float32(1.0), c)
+        c = np.where(take, np.float32(REFINE_STRIP_CONFIDENCE), c)
     weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
     smooth = _fill(d0, weight, guide, sigma_s, sigma_r, order, ridge)
     a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
