@@ -187,7 +187,7 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     Nothing can be matched there, and the network reads such a strip too far on plain walls. A plane
     is a line in each row of a disparity map, so the surface the strip belongs to can be continued
     from where it is matched: a weighted least-squares line over the pixels to the right, their
-    weights ``weight`` (zero for the strip itself) times a decay of ``exp(-1 / sigma_s)`` per pixel
+    weights ``weight`` (the strip's own count for nothing) times a decay of ``exp(-1 / sigma_s)`` per pixel
     that falls at the guide's edges as the domain transform's does (``1 + sigma_s / sigma_r * |dI|``),
     computed in one right-to-left sweep of running sums. The line is clamped to at least the column
     (the match must leave the image) and to at most ``limit``; its slope is taken only over a support
@@ -214,7 +214,7 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     # Support beyond 6 sigma_s from the strip weighs under 0.25 %: the sweep starts there.
     start = min(w - 1, int(cols[-1]) + int(math.ceil(6 * sigma_s)))
     a = math.exp(-1.0 / sigma_s)
-    wt = np.asarray(weight, dtype=np.float64)
+    wt = np.where(strip, 0.0, np.asarray(weight, dtype=np.float64))
     s0 = s1 = s2 = s3 = s4 = np.zeros(h)  # sums of w, w u, w d, w u^2, w u d; u: pixels to the right
     for col in range(start, -1, -1):
         if col < start:
@@ -275,8 +275,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     d0 = np.where(finite, d, np.float32(0.0))
     if strip_above is not None:
         support = np.where(finite & (c >= REFINE_STRIP_SUPPORT), np.clip(c, 1e-3, 1.0) ** 4, 0.0)
-        fill, strip = edge_strip_fill(d0, np.where(d0 >= np.arange(d0.shape[1])[None, :], 0.0, support), guide,
-                                      limit=limit)
+        fill, strip = edge_strip_fill(d0, support, guide, limit=limit)
         take = strip & finite & (fill > d0 + np.float32(strip_above))
         d0 = np.where(take, fill, d0)
         c = np.where(take, np.float32(REFINE_STRIP_CONFIDENCE), c)
