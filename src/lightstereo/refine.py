@@ -32,8 +32,10 @@ confidence, so that their surface's consistent pixels fill them.
 The pixels whose match lies at or past the right view's left edge (disparity >= column) have
 nothing to match, and on plain walls the network reads them far too far: a strip as wide as the
 disparity. Before the fill, :func:`edge_strip_fill` continues their surface into it, a line per row
-(a plane is one) fitted to the matched pixels on their right; they then count as sure
-(``REFINE_STRIP_ABOVE``; ``StereoPredictor`` passes it, ``refine_disparity`` leaves it off unless given).
+(a plane is one) fitted to the matched pixels on their right; they then weigh as confidence
+``REFINE_STRIP_CONFIDENCE``, just below ``REFINE_KEEP_LOW``, so that the fill smooths their rows
+together (``REFINE_STRIP_ABOVE``; ``StereoPredictor`` passes it, ``refine_disparity`` leaves it off
+unless given).
 
 The defaults were chosen on exploration seeds and kept by rules on the validation sets
 (docs/model_card_lineage.md, "Refinement", "Following the surface's slope" and "Continuing the
@@ -50,7 +52,8 @@ import torch
 
 __all__ = ["refine_disparity", "domain_transform", "edge_strip_fill", "REFINE_SIGMA_S", "REFINE_SIGMA_R",
            "REFINE_POWER", "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD",
-           "REFINE_LR_FLOOR", "REFINE_STRIP_ABOVE", "REFINE_STRIP_SIGMA_S", "REFINE_STRIP_SUPPORT"]
+           "REFINE_LR_FLOOR", "REFINE_STRIP_ABOVE", "REFINE_STRIP_SIGMA_S", "REFINE_STRIP_SUPPORT",
+           "REFINE_STRIP_CONFIDENCE"]
 
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
@@ -250,7 +253,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     support is thin. ``strip_above`` (pixels; None: off): the pixels whose match leaves the image
     take their row's line (:func:`edge_strip_fill`, fitted to the pixels of at least
     ``REFINE_STRIP_SUPPORT`` confidence, at most ``limit``) where it is more than this above their
-    disparity, and count as sure. Returns float32 ``[H, W]``; pixels whose disparity is not finite
+    disparity, and then weigh as confidence ``REFINE_STRIP_CONFIDENCE``. Returns float32 ``[H, W]``; pixels whose disparity is not finite
     stay as they are and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
@@ -274,7 +277,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     finite = np.isfinite(d)
     d0 = np.where(finite, d, np.float32(0.0))
     if strip_above is not None:
-        support = np.where(finite & (c >= REFINE_STRIP_SUPPORT), np.clip(c, 1e-3, 1.0) ** 4, 0.0)
+        support = np.where(finite & (c >= REFINE_STRIP_SUPPORT), np.clip(c, 1e-3, 1.0) ** np.float32(power), 0.0)
         fill, strip = edge_strip_fill(d0, support, guide, limit=limit)
         take = strip & finite & (fill > d0 + np.float32(strip_above))
         d0 = np.where(take, fill, d0)

@@ -9,8 +9,8 @@ RIGHT is the right view's video, folder or glob, or leave it out and give --sbs 
 - with --save-frames, frames/{index:06d}_disp.png: uint16 round(256 * d), 0 = invalid (KITTI's encoding).
 
 Each frame's disparity is what `lightstereo predict` gives for the same pair and settings (the default
---scale is 1 here, auto in predict: give the same --scale to both; --rows and --denoise are measured on
-the first frame only, below). Decoding,
+--scale is 1 here, auto in predict: give the same --scale to both; --rows and --denoise are measured
+once per stream, on its first frames, below; --refine is on here, lr in predict). Decoding,
 inference and encoding overlap. A file that ends early (truncated), a camera that disconnects, or Ctrl-C
 end the run with what was written kept: the MP4 is finalised. A live camera drops frames while the
 network is busy, so the video shows the latest view; the frame numbers in frames/ then have gaps.
