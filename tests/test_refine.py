@@ -243,7 +243,7 @@ def test_a_failed_left_right_check_lowers_a_pixel_s_weight():
     image = np.full((32, 48), 120, np.uint8)
     disp = np.full((32, 48), 10.0, np.float32)
     disp[:, 20:24] = 30.0
-    conf = np.full((32, 48), 0.95, np.float32)
+    conf = np.full((32, 48), 0.99, np.float32)  # above REFINE_KEEP_LOW: mostly kept unless marked
     consistent = np.ones((32, 48), bool)
     consistent[:, 20:24] = False
     marked = refine_disparity(disp, conf, image, consistent=consistent)

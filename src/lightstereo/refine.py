@@ -38,8 +38,9 @@ together (``REFINE_STRIP_ABOVE``; ``StereoPredictor`` passes it, ``refine_dispar
 unless given).
 
 The defaults were chosen on exploration seeds and kept by rules on the validation sets
-(docs/model_card_lineage.md, "Refinement", "Following the surface's slope" and "Continuing the
-surface into the strip the right view does not see");
+(docs/model_card_lineage.md, "Refinement", "Following the surface's slope", "Continuing the
+surface into the strip the right view does not see" and "The left-right check's and the blend's
+constants, after the strip");
 ``lightstereo predict --refine off`` turns it off.
 """
 from __future__ import annotations
@@ -58,15 +59,15 @@ __all__ = ["refine_disparity", "domain_transform", "edge_strip_fill", "REFINE_SI
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
 REFINE_POWER = 4.0      # weight = confidence ** power
-REFINE_KEEP_LOW = 0.8   # confidence from which the network's own answer is blended back in, fully at 1
+REFINE_KEEP_LOW = 0.95  # confidence from which the network's own answer is blended back in, fully at 1
 REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope (a plane)
 REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
-REFINE_LR_THRESHOLD = 3.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
-REFINE_LR_FLOOR = 0.3      # ... keep this share of their confidence
+REFINE_LR_THRESHOLD = 2.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
+REFINE_LR_FLOOR = 0.1      # ... keep this share of their confidence
 REFINE_STRIP_ABOVE: float | None = -math.inf  # pixels whose match leaves the image take their row's line (-inf: all)
 REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
 REFINE_STRIP_SUPPORT = 0.8    # ... fitted to the pixels inside the image with at least this confidence
-REFINE_STRIP_CONFIDENCE = 0.79  # ... and then weighs as this confidence: below KEEP_LOW, the plane over them smooths their rows
+REFINE_STRIP_CONFIDENCE = 0.94  # ... and then weighs as this confidence: below KEEP_LOW, the plane over them smooths their rows
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
