@@ -66,7 +66,7 @@ REFINE_LR_THRESHOLD = 2.0  # refine="lr": pixels whose left-right check fails by
 REFINE_LR_FLOOR = 0.1      # ... keep this share of their confidence
 REFINE_STRIP_ABOVE: float | None = -math.inf  # pixels whose match leaves the image take their row's line (-inf: all)
 REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
-REFINE_STRIP_SUPPORT = 0.8    # ... fitted to the pixels inside the image with at least this confidence
+REFINE_STRIP_SUPPORT = 0.6    # ... fitted to the pixels inside the image with at least this confidence
 REFINE_STRIP_CONFIDENCE = 0.94  # ... and then weighs as this confidence: below KEEP_LOW, the plane over them smooths their rows
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
