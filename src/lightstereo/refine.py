@@ -279,7 +279,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     d0 = np.where(finite, d, np.float32(0.0))
     if strip_above is not None:
         support = np.where(finite & (c >= REFINE_STRIP_SUPPORT), np.clip(c, 1e-3, 1.0) ** np.float32(power), 0.0)
-        fill, strip = edge_strip_fill(d0, support, guide, limit=limit)
+        fill, strip = edge_strip_fill(d0, support, guide, sigma_s=REFINE_STRIP_SIGMA_S, limit=limit)
         take = strip & finite & (fill > d0 + np.float32(strip_above))
         d0 = np.where(take, fill, d0)
         c = np.where(take, np.float32(REFINE_STRIP_CONFIDENCE), c)

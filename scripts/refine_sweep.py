@@ -1,0 +1,179 @@
+#!/usr/bin/env python
+"""Explore the refinement's constants on cached network outputs: how the rules of "The left-right
+check's and the blend's constants, after the strip" and "The strip's support" (docs/model_card_lineage.md)
+were explored.
+
+The network's part of ``lightstereo predict`` (scale, denoising, both passes) does not depend on the
+refinement's constants, so it runs once per pair (``cache``) and only the refinement runs per setting
+(``sweep``): a setting over a few hundred pairs takes seconds instead of the network's minutes. The
+families are the validation sets' kinds on exploration seeds (no validation set's; ``--seed-offset``
+gives another draw of them), each run as ``predict`` runs it (``--refine lr --denoise auto``, its scale)::
+
+    python scripts/refine_sweep.py cache /tmp/cache                       # all families, about 4 min
+    python scripts/refine_sweep.py cache /tmp/cache_b --seed-offset 100000
+    python scripts/refine_sweep.py sweep /tmp/cache "" "LR_THRESHOLD=2;LR_FLOOR=0.1" "STRIP_SUPPORT=0.6"
+
+A setting is ``NAME=VALUE`` pairs joined by ``;``, each name a ``lightstereo.refine.REFINE_*`` constant
+without its prefix; ``""`` is the shipped refinement, which reproduces ``predict``'s maps exactly. Each
+line gives the families' figures (bad-2 per image, D1 pooled, bad-3 per image, as the validation sets
+are scored) and their mean.
+"""
+from __future__ import annotations
+
+import argparse
+import pickle
+import sys
+from pathlib import Path
+
+import numpy as np
+
+VGA = {"height": 480, "width": 640, "max_disp": 128, "layout": "room"}
+KITTI = {"height": 375, "width": 1242, "max_disp": 192, "layout": "driving", "road_disp": (55, 80)}
+# name: (seed, pairs, SyntheticStereo options, predict's scale, metric)
+FAMILIES = {
+    "room_vga": (4200001, 12, VGA, "auto", "bad2"),
+    "room_small": (4200002, 20, {"height": 256, "width": 448, "max_disp": 128, "layout": "room"}, 1.0, "bad2"),
+    "room_vga_n2": (4200003, 12, {**VGA, "sensor_noise": 2.0}, "auto", "bad2"),
+    "room_vga_n1j": (4200004, 12, {**VGA, "sensor_noise": 1.0, "jpeg_quality": 85}, "auto", "bad2"),
+    "room_vga_dy1": (4200005, 8, {**VGA, "right_dy": 1.0}, "auto", "bad2"),
+    "kitti": (4200006, 10, KITTI, 1.0, "d1"),
+    "driving_full": (4200007, 6, {"height": 375, "width": 1242, "max_disp": 192, "layout": "driving"}, 1.0, "d1"),
+    "clutter": (4200008, 10, {"height": 352, "width": 640, "max_disp": 192, "num_objects": [40, 90],
+                              "far_background": 0.2}, 1.0, "bad3"),
+    "room_vga_j": (4200009, 12, {**VGA, "jpeg_quality": 85}, "auto", "bad2"),
+    "room_vga_n2j": (4200010, 12, {**VGA, "sensor_noise": 2.0, "jpeg_quality": 85}, "auto", "bad2"),
+}
+
+
+def cache_pair(predictor, left, right) -> dict:
+    """What ``predict``'s refinement is given for one pair: the unrefined disparity, its confidence,
+    the mirrored pass's disparity and the (denoised) left view, as ``StereoPredictor(refine="lr")``
+    computes them."""
+    from lightstereo.predict import denoise_views, to_rgb_float
+
+    r = predictor(left, right)
+    guide = to_rgb_float(left)
+    if r.denoised:
+        guide = denoise_views(guide, to_rgb_float(right), r.denoised)[0]
+    return {"disp": r.disparity, "conf": r.confidence, "disp_right": r.disparity_right, "guide": guide,
+            "scale": r.scale, "denoised": r.denoised}
+
+
+def refined(rec: dict, max_disp: float) -> np.ndarray:
+    """The refinement of a cached pair with the constants as they are now (``predict``'s call)."""
+    from lightstereo import refine
+    from lightstereo.predict import lr_consistency
+
+    consistent = lr_consistency(rec["disp"], rec["disp_right"], refine.REFINE_LR_THRESHOLD)
+    return refine.refine_disparity(rec["disp"], rec["conf"], rec["guide"], sigma_s=refine.REFINE_SIGMA_S,
+                                   sigma_r=refine.REFINE_SIGMA_R, power=refine.REFINE_POWER,
+                                   keep_low=refine.REFINE_KEEP_LOW, consistent=consistent,
+                                   order=int(refine.REFINE_ORDER), ridge=refine.REFINE_RIDGE,
+                                   strip_above=refine.REFINE_STRIP_ABOVE, limit=max_disp)
+
+
+def figure(metric: str, preds: list[np.ndarray], truths: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """The family's figure as its validation set is scored: D1 pooled over pixels, bad-2/3 per image."""
+    per, bad, n = [], 0, 0
+    for pred, (gt, valid) in zip(preds, truths):
+        e = np.abs(pred - gt)[valid]
+        wrong = (e > 3) & (e > 0.05 * gt[valid]) if metric == "d1" else e > (2.0 if metric == "bad2" else 3.0)
+        per.append(100.0 * wrong.mean())
+        bad, n = bad + int(wrong.sum()), n + wrong.size
+    return 100.0 * bad / n if metric == "d1" else float(np.mean(per))
+
+
+def parse_setting(text: str) -> dict[str, float]:
+    from lightstereo import refine
+
+    setting = {}
+    for item in filter(None, (part.strip() for part in text.split(";"))):
+        name, sep, value = item.partition("=")
+        key = "REFINE_" + name.strip()
+        if not sep or not hasattr(refine, key):
+            raise ValueError(f"expected NAME=VALUE with NAME a lightstereo.refine.REFINE_* constant, got {item!r}")
+        try:
+            setting[key] = float(value)
+        except ValueError:
+            raise ValueError(f"{item!r}: the value must be a number") from None
+    return setting
+
+
+def cmd_cache(args) -> int:
+    from lightstereo.data.synthetic import SyntheticStereo
+    from lightstereo.predict import StereoPredictor
+
+    out = Path(args.folder)
+    out.mkdir(parents=True, exist_ok=True)
+    for name in args.families:
+        seed, n, options, scale, metric = FAMILIES[name]
+        scenes = SyntheticStereo(num_samples=min(n, args.pairs or n), seed=seed + args.seed_offset, **options)
+        predictor = StereoPredictor("lightstereo_s", weights=args.weights, backend="torch", scale=scale,
+                                    refine="off", denoise="auto", lr_check=True)
+        records, truths = [], []
+        for i in range(len(scenes)):
+            s = scenes[i]
+            records.append(cache_pair(predictor, s["left"], s["right"]))
+            truths.append((s["disp"].astype(np.float32), s["valid"].astype(bool)))
+        path = out / f"{name}.pkl"
+        tmp = path.with_suffix(".tmp")
+        with open(tmp, "wb") as f:
+            pickle.dump({"metric": metric, "max_disp": float(predictor.max_disp), "records": records,
+                         "truths": truths}, f)
+        tmp.replace(path)
+        print(f"{name}: {len(records)} pairs", flush=True)
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    from lightstereo import refine
+
+    folder = Path(args.folder)
+    caches = {p.stem: pickle.loads(p.read_bytes()) for p in sorted(folder.glob("*.pkl"))}
+    if not caches:
+        raise ValueError(f"no cached family in {folder} (run the cache command first)")
+    settings = [(text, parse_setting(text)) for text in args.settings]
+    shipped = {k: getattr(refine, k) for k in dir(refine) if k.startswith("REFINE_")}
+    print(f"{'setting':48s} | " + " ".join(f"{name[:12]:>12s}" for name in caches) + " |     mean")
+    try:
+        for text, setting in settings:
+            for key, value in {**shipped, **setting}.items():
+                setattr(refine, key, value)
+            figures = [figure(c["metric"], [refined(r, c["max_disp"]) for r in c["records"]], c["truths"])
+                       for c in caches.values()]
+            print(f"{text or '(shipped)':48s} | " + " ".join(f"{v:12.3f}" for v in figures)
+                  + f" | {np.mean(figures):8.3f}", flush=True)
+    finally:
+        for key, value in shipped.items():
+            setattr(refine, key, value)
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="command", required=True)
+    c = sub.add_parser("cache", help="run the network on the exploration families and keep what the refinement needs")
+    c.add_argument("folder")
+    c.add_argument("--families", default=",".join(FAMILIES), help="comma-separated, of " + ", ".join(FAMILIES))
+    c.add_argument("--seed-offset", type=int, default=0, help="added to every family's seed (another draw)")
+    c.add_argument("--pairs", type=int, default=None, help="at most this many pairs per family")
+    c.add_argument("--weights", default="synthetic")
+    s = sub.add_parser("sweep", help="score refinement settings on the cached families")
+    s.add_argument("folder")
+    s.add_argument("settings", nargs="+", help='NAME=VALUE;NAME=VALUE ("" for the shipped constants)')
+    args = ap.parse_args(argv)
+    try:
+        if args.command == "cache":
+            args.families = [f for f in args.families.split(",") if f]
+            unknown = [f for f in args.families if f not in FAMILIES]
+            if unknown:
+                raise ValueError(f"unknown family {unknown[0]!r} (known: {', '.join(FAMILIES)})")
+            return cmd_cache(args)
+        return cmd_sweep(args)
+    except (ValueError, OSError, pickle.UnpicklingError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

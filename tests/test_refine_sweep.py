@@ -1,0 +1,59 @@
+"""scripts/refine_sweep.py: cached network outputs refined again reproduce predict's maps; bad settings are one line."""
+import importlib.util
+import pickle
+import subprocess
+import sys
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "refine_sweep.py"
+
+
+def _module():
+    spec = importlib.util.spec_from_file_location("refine_sweep", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_cache_refined_with_the_shipped_constants_is_predict_s_map(tmp_path):
+    from lightstereo.data.synthetic import SyntheticStereo
+    from lightstereo.predict import StereoPredictor
+
+    done = subprocess.run([sys.executable, str(SCRIPT), "cache", str(tmp_path), "--families", "room_small",
+                           "--pairs", "1"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    cache = pickle.loads((tmp_path / "room_small.pkl").read_bytes())
+    sweep = _module()
+    seed, _, options, scale, _ = sweep.FAMILIES["room_small"]
+    pair = SyntheticStereo(num_samples=1, seed=seed, **options)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        expected = StereoPredictor("lightstereo_s", backend="torch", scale=scale, refine="lr",
+                                   denoise="auto")(pair["left"], pair["right"]).disparity
+    np.testing.assert_array_equal(sweep.refined(cache["records"][0], cache["max_disp"]), expected)
+    shipped = sweep.figure("bad2", [expected], [(pair["disp"], pair["valid"].astype(bool))])
+
+    done = subprocess.run([sys.executable, str(SCRIPT), "sweep", str(tmp_path), "", "LR_THRESHOLD=1e9;KEEP_LOW=0.5"],
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = [line.split("|") for line in done.stdout.splitlines()[1:]]
+    assert [r[0].strip() for r in rows] == ["(shipped)", "LR_THRESHOLD=1e9;KEEP_LOW=0.5"]
+    assert abs(float(rows[0][1]) - shipped) < 5e-4  # printed to 3 decimals
+    assert float(rows[1][1]) != float(rows[0][1])  # the constants were applied
+
+
+def test_bad_settings_and_folders_are_one_line(tmp_path):
+    for args, message in ((["sweep", str(tmp_path), ""], "no cached family"),
+                          (["cache", str(tmp_path), "--families", "moon"], "unknown family 'moon'")):
+        done = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True)
+        assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
+        assert done.stderr.startswith("error: ") and message in done.stderr
+    sweep = _module()
+    for text, message in (("NOPE=1", "NAME=VALUE"), ("KEEP_LOW", "NAME=VALUE"), ("KEEP_LOW=high", "a number")):
+        with pytest.raises(ValueError, match=message):
+            sweep.parse_setting(text)
+    assert sweep.parse_setting(" KEEP_LOW=0.9 ; LR_FLOOR=0.2 ") == {"REFINE_KEEP_LOW": 0.9, "REFINE_LR_FLOOR": 0.2}
