@@ -73,14 +73,14 @@ def refined(rec: dict, max_disp: float) -> np.ndarray:
 
 
 def figure(metric: str, preds: list[np.ndarray], truths: list[tuple[np.ndarray, np.ndarray]]) -> float:
-    """The family's figure as its validation set is scored: D1 pooled over pixels, bad-2/3 per image."""
-    per, bad, n = [], 0, 0
-    for pred, (gt, valid) in zip(preds, truths):
-        e = np.abs(pred - gt)[valid]
-        wrong = (e > 3) & (e > 0.05 * gt[valid]) if metric == "d1" else e > (2.0 if metric == "bad2" else 3.0)
-        per.append(100.0 * wrong.mean())
-        bad, n = bad + int(wrong.sum()), n + wrong.size
-    return 100.0 * bad / n if metric == "d1" else float(np.mean(per))
+    """The family's figure as ``lightstereo eval`` scores its validation set (``lightstereo.metrics``):
+    D1 pooled over pixels, bad-2 / bad-3 the mean over images."""
+    from lightstereo.metrics import image_sums, metrics_from_sums
+
+    sums = [image_sums(pred, gt, valid) for pred, (gt, valid) in zip(preds, truths)]
+    if metric == "d1":
+        return float(metrics_from_sums({k: sum(s[k] for s in sums) for k in sums[0]})["d1"])
+    return float(np.mean([metrics_from_sums(s)[metric] for s in sums]))
 
 
 def parse_setting(text: str) -> dict[str, float]:
