@@ -19,16 +19,18 @@ def _module():
     return module
 
 
-def test_the_cache_refined_with_the_shipped_constants_is_predict_s_map(tmp_path):
+@pytest.mark.parametrize("family", ["room_small", "room_vga_n2"])  # the second one is denoised first
+def test_the_cache_refined_with_the_shipped_constants_is_predict_s_map(tmp_path, family):
     from lightstereo.data.synthetic import SyntheticStereo
     from lightstereo.predict import StereoPredictor
 
-    done = subprocess.run([sys.executable, str(SCRIPT), "cache", str(tmp_path), "--families", "room_small",
+    done = subprocess.run([sys.executable, str(SCRIPT), "cache", str(tmp_path), "--families", family,
                            "--pairs", "1"], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
-    cache = pickle.loads((tmp_path / "room_small.pkl").read_bytes())
+    cache = pickle.loads((tmp_path / f"{family}.pkl").read_bytes())
+    assert (cache["records"][0]["denoised"] > 0) == (family == "room_vga_n2")
     sweep = _module()
-    seed, _, options, scale, _ = sweep.FAMILIES["room_small"]
+    seed, _, options, scale, _ = sweep.FAMILIES[family]
     pair = SyntheticStereo(num_samples=1, seed=seed, **options)[0]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")

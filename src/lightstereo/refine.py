@@ -254,8 +254,9 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     support is thin. ``strip_above`` (pixels; None: off): the pixels whose match leaves the image
     take their row's line (:func:`edge_strip_fill`, fitted to the pixels of at least
     ``REFINE_STRIP_SUPPORT`` confidence, at most ``limit``) where it is more than this above their
-    disparity, and then weigh as confidence ``REFINE_STRIP_CONFIDENCE``. Returns float32 ``[H, W]``; pixels whose disparity is not finite
-    stay as they are and weigh nothing."""
+    disparity, and then weigh as confidence ``REFINE_STRIP_CONFIDENCE``; the line's edges are the
+    guide's at ``sigma_r``, as the fill's. Returns float32 ``[H, W]``; pixels whose disparity is not
+    finite stay as they are and weigh nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
     img = np.asarray(image)
@@ -279,7 +280,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     d0 = np.where(finite, d, np.float32(0.0))
     if strip_above is not None:
         support = np.where(finite & (c >= REFINE_STRIP_SUPPORT), np.clip(c, 1e-3, 1.0) ** np.float32(power), 0.0)
-        fill, strip = edge_strip_fill(d0, support, guide, sigma_s=REFINE_STRIP_SIGMA_S, limit=limit)
+        fill, strip = edge_strip_fill(d0, support, guide, sigma_s=REFINE_STRIP_SIGMA_S, sigma_r=sigma_r, limit=limit)
         take = strip & finite & (fill > d0 + np.float32(strip_above))
         d0 = np.where(take, fill, d0)
         c = np.where(take, np.float32(REFINE_STRIP_CONFIDENCE), c)
