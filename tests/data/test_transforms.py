@@ -5,9 +5,9 @@ import numpy as np
 import pytest
 import torch
 
-from lightstereo.data.transforms import (CameraEffects, Compose, PadToMultiple, PhotometricJitter, RandomCrop, RandomErase,
-                                         RandomScale, ToTensor, Upsample, VerticalJitter, build_transforms,
-                                         sample_seed)
+from lightstereo.data.transforms import (CameraEffects, Compose, Denoise, PadToMultiple, PhotometricJitter, RandomCrop,
+                                         RandomErase, RandomScale, ToTensor, Upsample, VerticalJitter,
+                                         build_transforms, sample_seed)
 from lightstereo.models.lightstereo import IMAGENET_MEAN, IMAGENET_STD
 from lightstereo.padding import Padding
 
@@ -346,6 +346,61 @@ def test_build_transforms_upsamples_after_the_camera_effects():
     names = [type(s).__name__ for s in t.transforms]
     assert names == ["RandomCrop", "CameraEffects", "Upsample", "ToTensor", "PadToMultiple"]
     assert t.transforms[2].factor == (1.4, 2.0) and t.transforms[2].max_disp == 192.0
+
+
+def _plain_pair(noise: float, quality: int | None = None, h: int = 96, w: int = 160) -> dict:
+    """A slanted plane (12 px + 0.05 x) painted with a faint texture and a gentle ramp, each view with
+    its own Gaussian noise of ``noise`` grey levels (common to the channels), maybe JPEG'd."""
+    import cv2
+
+    y, x = np.mgrid[0:h, 0:w].astype(np.float64)
+    rng = np.random.default_rng(0)
+    views = []
+    for u in (x, (x + 12.0) / 0.95):
+        v = 127.5 + 0.1 * (_texture(u, y) - 127.5) + 0.2 * u[..., None]
+        v = np.clip(np.rint(v + noise * rng.standard_normal((h, w, 1))), 0, 255).astype(np.uint8)
+        if quality is not None:
+            v = cv2.imdecode(cv2.imencode(".jpg", v, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_COLOR)
+        views.append(v)
+    return {"left": views[0], "right": views[1], "disp": (12.0 + 0.05 * x).astype(np.float32),
+            "valid": np.ones((h, w), bool)}
+
+
+def test_denoise_smooths_noisy_plain_pairs_as_predict_does():
+    from lightstereo.predict import _between_gate, _left_gate, denoise_views, noise_statistics
+
+    for pair, gate in ((_plain_pair(2.0), "left"), (_plain_pair(2.0, quality=85), "between")):
+        left, right = pair["left"] / np.float32(255.0), pair["right"] / np.float32(255.0)
+        noise = _left_gate(left)
+        assert (noise > 0) == (gate == "left")  # JPEG hides the noise from the left view's own estimate
+        if gate == "between":
+            noise = _between_gate(left, right, pair["disp"])
+        assert 0.5 < noise < 2.5
+        out = Denoise()(pair, np.random.default_rng(0))
+        want = denoise_views(left, right, noise)
+        for key, view in zip(("left", "right"), want):
+            assert out[key].dtype == np.float32 and out[key].shape == pair[key].shape
+            np.testing.assert_allclose(out[key], view * 255.0, atol=1e-3)
+        assert out["disp"] is pair["disp"] and out["valid"] is pair["valid"]
+        if gate == "left":  # the noise the left view's estimate reads falls by more than half
+            assert noise_statistics(out["left"] / 255.0)[0] < 0.5 * noise
+    # Clean pairs, textured or plain, and pairs the draw skips pass as they are.
+    for pair in (slanted_pair(), _plain_pair(0.0), _plain_pair(0.0, quality=85)):
+        assert Denoise()(pair, np.random.default_rng(0)) is pair
+    noisy = _plain_pair(2.0)
+    assert Denoise(prob=0.0)(noisy, np.random.default_rng(0)) is noisy
+    # Pixels without ground truth do not reach the estimate between the views: none at all, no gate.
+    hidden = dict(_plain_pair(2.0, quality=85), valid=np.zeros((96, 160), bool))
+    assert Denoise()(hidden, np.random.default_rng(0)) is hidden
+    with pytest.raises(ValueError, match="denoise prob"):
+        Denoise(prob=-0.1)
+
+
+def test_build_transforms_denoises_after_the_camera_effects_and_before_upsampling():
+    t = build_transforms((32, 64), camera=True, denoise=True, upsample=True)
+    names = [type(s).__name__ for s in t.transforms]
+    assert names == ["RandomCrop", "CameraEffects", "Denoise", "Upsample", "ToTensor", "PadToMultiple"]
+    assert build_transforms((32, 64), denoise={"prob": 0.25}).transforms[1].prob == 0.25
 
 
 def test_to_tensor_normalises_with_imagenet_statistics():

@@ -620,16 +620,61 @@ class Upsample:
         return f"Upsample(factor={self.factor}, prob={self.prob}, max_disp={self.max_disp})"
 
 
+class Denoise:
+    """Smooth the pair as ``denoise="auto"`` smooths it before the network sees it.
+
+    With probability ``prob`` the pair meets ``predict``'s two noise gates: the left view's own
+    estimate (:func:`lightstereo.predict.noise_statistics`) and, when that does not gate, the
+    estimate between the views (:func:`lightstereo.predict.residual_noise`), read with the true
+    disparity where ``predict`` reads its first pass's. A gated pair has both views smoothed
+    within their edges for the gate's noise (:func:`lightstereo.predict.denoise_views`), as
+    ``predict`` would; any other pair is left as it is. Placed after the camera effects, so that
+    the network trains on noisy plain surfaces as ``predict`` shows them to it. The views become
+    float32 in [0, 255] (the smoothing is not rounded to 8 bits, as ``predict`` does not round it).
+
+    Args:
+        prob: probability of reading the gates at all.
+    """
+
+    def __init__(self, prob: float = 1.0) -> None:
+        if not 0.0 <= prob <= 1.0:
+            raise ValueError(f"denoise prob must be in [0, 1], got {prob}")
+        self.prob = float(prob)
+
+    def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
+        from ..predict import _between_gate, _left_gate, denoise_views
+
+        if rng.random() >= self.prob:
+            return sample
+        left, right = (np.asarray(sample[k], dtype=np.float32) / np.float32(255.0) for k in IMAGE_KEYS)
+        noise = _left_gate(left)
+        if not noise:
+            disp = np.asarray(sample["disp"], dtype=np.float32)
+            valid = np.isfinite(disp) & (disp > 0)
+            if "valid" in sample:
+                valid &= np.asarray(sample["valid"], dtype=bool)
+            noise = _between_gate(left, right, np.where(valid, disp, np.float32(np.nan)))
+        if not noise:
+            return sample
+        smooth = denoise_views(left, right, noise)
+        return dict(sample, left=smooth[0] * np.float32(255.0), right=smooth[1] * np.float32(255.0))
+
+    def __repr__(self) -> str:
+        return f"Denoise(prob={self.prob})"
+
+
 def build_transforms(crop: tuple[int, int] | None = (320, 736), *, color_jitter: dict | bool | None = None,
                      erase: dict | bool | None = None, scale: dict | bool | None = None,
                      vertical_jitter: dict | bool | None = None, camera: dict | bool | None = None,
-                     upsample: dict | bool | None = None, pad_multiple: int = 32) -> Compose:
+                     upsample: dict | bool | None = None, denoise: dict | bool | None = None,
+                     pad_multiple: int = 32) -> Compose:
     """The training pipeline from a recipe's ``augment`` section.
 
     Order: photometric jitter and erasing on the full image, then scaling, then cropping, vertical
-    jitter, camera effects (on the crop, as a sensor sees it), upsampling (as ``scale="auto"`` does),
-    normalisation, padding. Each optional stage is off when None/False, on with its defaults
-    when True, or configured by a dict of its keyword arguments.
+    jitter, camera effects (on the crop, as a sensor sees it), smoothing of noisy plain pairs (as
+    ``denoise="auto"`` does), upsampling (as ``scale="auto"`` does), normalisation, padding. Each
+    optional stage is off when None/False, on with its defaults when True, or configured by a dict
+    of its keyword arguments.
     """
     def kwargs(spec):
         return {} if spec is True else dict(spec)
@@ -650,6 +695,8 @@ def build_transforms(crop: tuple[int, int] | None = (320, 736), *, color_jitter:
         stages.append(VerticalJitter(**kwargs(vertical_jitter)))
     if camera:
         stages.append(CameraEffects(**kwargs(camera)))
+    if denoise:
+        stages.append(Denoise(**kwargs(denoise)))
     if upsample:
         stages.append(Upsample(**kwargs(upsample)))
     stages.append(ToTensor())
