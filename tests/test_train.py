@@ -309,6 +309,7 @@ def test_config_errors_are_one_line(tmp_path, capsys):
         (["--set", "data.augment.camera={blurr: 1}"], "data.augment: CameraEffects.__init__() got an unexpected"),
         (["--set", "data.augment.colour=true"], "data.augment: build_transforms() got an unexpected keyword"),
         (["--set", "data.augment.camera={noise_prob: 2}"], "noise_prob must be a probability"),
+        (["--set", "data.augment.denoise={prob: 2}"], "denoise prob must be in [0, 1]"),
     ]
     for extra, message in bad:
         capsys.readouterr()
