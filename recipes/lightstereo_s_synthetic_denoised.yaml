@@ -42,6 +42,10 @@
 #               run goes on only if the mean of its four noisy sets is at least 1.5 points below 22.931
 #               and the mean of its other nine at most 0.5 point above 17.490. Otherwise the run stops
 #               there, and candidates 2 and 3 are made from that checkpoint.
+#               (Written when it was scored: candidate 4, step 300: the four noisy sets 25.589, 6.392,
+#               31.814, 26.371, mean 22.542, 0.39 below 22.931 where 1.5 was asked; the other nine
+#               17.433, 0.06 below; score 19.005. The run was stopped, at step 304; candidate 2 is
+#               candidate 4.)
 model:
   name: lightstereo_s
   max_disp: 192
