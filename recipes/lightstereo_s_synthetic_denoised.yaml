@@ -46,6 +46,8 @@
 #               31.814, 26.371, mean 22.542, 0.39 below 22.931 where 1.5 was asked; the other nine
 #               17.433, 0.06 below; score 19.005. The run was stopped, at step 304; candidate 2 is
 #               candidate 4.)
+#   outcome     (written after the scores) 1: 19.164 (19.16386), 2 = 4: 19.005, 3: 18.864 (18.86419):
+#               0.29968 below candidate 1 where 0.3 was asked; candidate 1, the shipped file, stays shipped.
 model:
   name: lightstereo_s
   max_disp: 192
