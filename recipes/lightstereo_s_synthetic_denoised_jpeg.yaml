@@ -31,6 +31,8 @@
 #   half-way    H is scored when step 300 is written (training paused meanwhile). The run goes on only if
 #               H's score is at least 0.1 point below the start's (18.764 or lower). Otherwise it stops
 #               there and H is the stage's only candidate.
+#               (Written when it was scored: H, step 300: 18.690 (16.90, 10.06, 8.72, 16.14, 4.49, 48.84;
+#               22.98, 12.63; 25.25, 5.88, 31.10, 26.32; 13.66), 0.174 below the start; the run went on.)
 model:
   name: lightstereo_s
   max_disp: 192
