@@ -33,6 +33,9 @@
 #               there and H is the stage's only candidate.
 #               (Written when it was scored: H, step 300: 18.690 (16.90, 10.06, 8.72, 16.14, 4.49, 48.84;
 #               22.98, 12.63; 25.25, 5.88, 31.10, 26.32; 13.66), 0.174 below the start; the run went on.)
+#   outcome     (written after the scores) 1: 19.164, H: 18.690 (18.68964), E: 18.833 (18.83336); H is
+#               0.474 below candidate 1 and 0.174 below the start, no set more than 0.14 above candidate 1's
+#               (Motorcycle 9.05 -> 8.72): H, the mean of stage 40's mean and step 300, is shipped.
 model:
   name: lightstereo_s
   max_disp: 192
