@@ -1,6 +1,7 @@
 # LightStereo-S, eighteenth mixed stage: noisy plain crops smoothed as `predict` smooths them
 # (`denoise="auto"`), so that the network trains on what it is shown at inference; fine-tuned from
-# the shipped `synthetic` weights (stage 37's file).
+# the shipped `synthetic` weights as they were then (stage 37's file; `synthetic` names stage 41's
+# since, so give --set model.weights=s37.safetensors to run it again as it ran).
 #
 #   make the texture folder as lightstereo_s_synthetic_photos.yaml's header shows (data/textures_0ad)
 #   lightstereo train --config recipes/lightstereo_s_synthetic_denoised.yaml --out runs/s_denoised
