@@ -179,6 +179,8 @@ def main(argv=None) -> int:
     ap.add_argument("--scale", default="1", help="the predictor's inference scale (default 1: the network as is)")
     ap.add_argument("--refine", choices=("off", "on", "lr"), default="off",
                     help="the predictor's refinement (default off: the network as is; predict's default is on)")
+    ap.add_argument("--denoise", choices=("off", "auto"), default="off",
+                    help="the predictor's denoising of noisy plain pairs (default off; predict's default is auto)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
                          "second table with signed errors")
@@ -200,7 +202,7 @@ def main(argv=None) -> int:
         scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
                                  max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
         predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale,
-                                    refine=args.refine)
+                                    refine=args.refine, denoise=args.denoise)
     except (CLIError, FileNotFoundError, ValueError, KeyError, RuntimeError, TypeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
