@@ -71,6 +71,8 @@ For reporting (no rule has used them): ``room_vga_torcs`` (seed 2800047, at ``au
 ``driving_kitti_24_torcs`` (seed 2800048), ``room_vga`` and ``driving_kitti_24`` painted only with the
 788 TORCS textures of ``data/textures_torcs`` (made as the comment at their definition shows).
 
+``--fixed-scale 1`` runs those at scale 1 instead (the model card's scale-1 cells of the 640x480 rooms).
+
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
 The Cones pair is deliberately absent: it is a test, never a criterion.
@@ -171,6 +173,10 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--sets", default=",".join(FIRST_STAGE), help="comma-separated, of " + ", ".join(SETS))
     parser.add_argument("--synthetic-scale", default="1", help="--scale of the synthetic sets (rule: 1)")
     parser.add_argument("--motorcycle-scale", default="auto", help="--scale of Motorcycle (rule: auto)")
+    parser.add_argument("--fixed-scale", default=None,
+                        help="--scale of the sets that always run at one scale whatever --synthetic-scale says "
+                             "(the 640x480 rooms and default_16: auto unless given; 1 for the model card's "
+                             "scale-1 cells of the rooms)")
     parser.add_argument("--motorcycle-root", default=str(REPO / "data" / "motorcycle"))
     parser.add_argument("--rows", choices=("off", "fix"), default="off",
                         help="the network's rows mode (lightstereo eval --rows; the stages' rules: off)")
@@ -204,7 +210,8 @@ def main(argv: list[str] | None = None) -> int:
             ranges = [a.split("=", 1)[1] for a in data if a.startswith("max_disp=")]
             who_args += ["--max-disp", "64" if name == "motorcycle" else ranges[-1]]
         else:
-            scale = args.motorcycle_scale if name == "motorcycle" else FIXED_SCALE.get(name, args.synthetic_scale)
+            scale = args.motorcycle_scale if name == "motorcycle" else (
+                (args.fixed_scale or FIXED_SCALE[name]) if name in FIXED_SCALE else args.synthetic_scale)
             who_args += ["--scale", scale, "--rows", args.rows, "--refine", args.refine, "--denoise", args.denoise]
         result = run_eval([*data, *protocol, *who_args])
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
@@ -219,6 +226,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.json:
         record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
+                  "fixed_scale": args.fixed_scale or "auto",
                   "rows": args.rows, "refine": args.refine, "denoise": args.denoise}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0

@@ -70,6 +70,11 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
     calls.clear()
     assert score.main(["--weights", "w.safetensors", "--sets", "room_vga", "--refine", "on"]) == 0
     assert opt(calls["2800044"], "--refine") == "on"
+    calls.clear()  # the model card's scale-1 cells of the rooms: --fixed-scale moves them, and only them
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_32,room_vga", "--synthetic-scale", "auto",
+                       "--fixed-scale", "1", "--json", str(out)]) == 0
+    assert opt(calls["2800044"], "--scale") == "1" and opt(calls["2800042"], "--scale") == "auto"
+    assert json.loads(out.read_text())["fixed_scale"] == "1"
 
 
 def test_the_torcs_sets_are_their_base_sets_painted_from_the_folder_on_new_seeds(load_script):
