@@ -162,6 +162,31 @@ def test_vertical_jitter_moves_only_the_right_view():
     np.testing.assert_allclose(out["disp_right"][rows], pair["disp_right"][np.rint(src).astype(int)], atol=0.08)
 
 
+def test_vertical_jitter_tilt_moves_each_column_by_its_own_shift():
+    h, w = 64, 81
+    rows = np.arange(h, dtype=np.float32)[:, None]
+    ramp = np.repeat(rows * 3.0, w, axis=1)  # grey level 3 x row: a vertical shift reads off directly
+    pair = {"left": np.zeros((h, w, 3), np.uint8), "right": np.repeat(ramp[..., None], 3, axis=2),
+            "disp": np.full((h, w), 5.0, np.float32), "disp_right": np.repeat(rows, w, axis=1)}
+    out = VerticalJitter(max_shift=1.0, prob=1.0, max_tilt=2.0)(pair, np.random.default_rng(3))
+    rng = np.random.default_rng(3)
+    rng.random()
+    dy, tilt = rng.uniform(-1.0, 1.0), rng.uniform(-2.0, 2.0)
+    assert abs(tilt) > 0.5
+    np.testing.assert_array_equal(out["disp"], pair["disp"])
+    np.testing.assert_array_equal(out["left"], pair["left"])
+    inner = slice(8, h - 8)
+    for x in (0, w // 2, w - 1):
+        shift = dy + tilt * (x / (w - 1) - 0.5)  # new row y shows old row y - shift
+        np.testing.assert_allclose(out["right"][inner, x, 0], (rows[inner, 0] - shift) * 3.0, atol=1e-3)
+        np.testing.assert_allclose(out["disp_right"][inner, x], np.rint(rows[inner, 0] - shift), atol=1.01)
+    # The first and last columns differ by the tilt, the centre column moves by the shift alone.
+    edge = out["right"][inner, w - 1, 0] - out["right"][inner, 0, 0]
+    np.testing.assert_allclose(edge, -3.0 * tilt, atol=1e-3)
+    with pytest.raises(ValueError, match="max_tilt >= 0"):
+        VerticalJitter(max_tilt=-1.0)
+
+
 def test_photometric_identity_settings_and_hand_computed_gamma():
     pair = slanted_pair(16, 24)
     identity = PhotometricJitter(brightness=0, contrast=0, saturation=0, hue=0, gamma=(1, 1))

@@ -457,15 +457,24 @@ class VerticalJitter:
     """Shift the right view (and right-view keys) vertically by a small sub-pixel amount.
 
     Real rectification is imperfect by a pixel or two; training on slightly misaligned rows makes the
-    network tolerant of it. The left-view ground truth is untouched.
+    network tolerant of it. A residual rotation between the views moves the rows by an amount that
+    changes across the image, which no single shift (``lightstereo predict --rows fix``) undoes;
+    ``max_tilt`` trains on that too. The left-view ground truth is untouched: the views are moved
+    along the columns only, so no disparity changes.
 
     Args:
         max_shift: shift drawn from ``[-max_shift, max_shift]`` pixels.
         prob: probability of shifting.
+        max_tilt: the shift's change from the left edge to the right edge, drawn from
+            ``[-max_tilt, max_tilt]`` pixels (the rows tilt by that much across the width, the centre
+            column moves by the shift). 0 (the default) shifts every column alike.
     """
 
-    def __init__(self, max_shift: float = 2.0, prob: float = 0.5) -> None:
-        self.max_shift, self.prob = float(max_shift), prob
+    def __init__(self, max_shift: float = 2.0, prob: float = 0.5, max_tilt: float = 0.0) -> None:
+        if max_shift < 0 or max_tilt < 0 or not 0 <= prob <= 1:
+            raise ValueError(f"vertical_jitter needs max_shift >= 0, max_tilt >= 0 and prob in [0, 1], got "
+                             f"max_shift={max_shift}, max_tilt={max_tilt}, prob={prob}")
+        self.max_shift, self.prob, self.max_tilt = float(max_shift), prob, float(max_tilt)
 
     def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
         from ..rows import shift_rows
@@ -474,7 +483,9 @@ class VerticalJitter:
         if rng.random() >= self.prob:
             return sample
         dy = rng.uniform(-self.max_shift, self.max_shift)
-        m = np.array([[1, 0, 0], [0, 1, dy]], np.float32)
+        tilt = rng.uniform(-self.max_tilt, self.max_tilt) if self.max_tilt > 0 else 0.0
+        # Row y of column x comes down to y + dy + tilt * (x / (w - 1) - 1/2).
+        m = np.array([[1, 0, 0], [tilt / max(w - 1, 1), 1, dy - tilt / 2]], np.float32)
         out = dict(sample)
         for key, value in sample.items():
             if _is_right_view(key) and _is_spatial(value, (h, w)):
@@ -482,12 +493,17 @@ class VerticalJitter:
                     moved = cv2.warpAffine(value.astype(np.uint8), m, (w, h), flags=cv2.INTER_NEAREST,
                                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
                     out[key] = moved.astype(bool)
-                else:
+                elif tilt == 0.0:
                     out[key] = shift_rows(value, dy, nearest=key not in IMAGE_KEYS)
+                else:
+                    flags = cv2.INTER_LINEAR if key in IMAGE_KEYS else cv2.INTER_NEAREST
+                    out[key] = cv2.warpAffine(np.ascontiguousarray(value), m, (w, h), flags=flags,
+                                              borderMode=cv2.BORDER_REPLICATE)
         return out
 
     def __repr__(self) -> str:
-        return f"VerticalJitter(max_shift={self.max_shift}, prob={self.prob})"
+        tilt = f", max_tilt={self.max_tilt}" if self.max_tilt else ""
+        return f"VerticalJitter(max_shift={self.max_shift}, prob={self.prob}{tilt})"
 
 
 class ToTensor:
