@@ -23,8 +23,9 @@
 #
 # Choosing the file to ship (the rule, fixed before any figure of the new weights):
 #   candidates  1 = the shipped file as it is (stage 41's, copied before training to OUT/c1.safetensors;
-#                   its figures: stage 41's rule, score 18.690 (18.68964); the four noisy sets room_vga_n2 25.247, driving_kitti_24_n2 5.884,
-#                   room_vga_n2_jpeg85 31.096, room_vga_n1_jpeg85 26.321, mean 22.137),
+#                   its figures: stage 41's rule, score 18.690 (18.68964); the four noisy sets
+#                   room_vga_n2 25.247, driving_kitti_24_n2 5.884, room_vga_n2_jpeg85 31.096,
+#                   room_vga_n1_jpeg85 26.321, mean 22.137),
 #               H = the mean of 1 and the checkpoint of step 300 (half of train.steps):
 #                   lightstereo export-weights OUT/c1.safetensors OUT/checkpoints/step_0000300.ckpt OUT/cH.safetensors
 #                   --half --precise-bn 50,
@@ -41,6 +42,12 @@
 #               H's score is at least 0.1 point below candidate 1's (18.590 or lower) and the mean of its
 #               four noisy sets at least 0.5 point below 22.137. Otherwise it stops there and H is the
 #               stage's only candidate.
+#               (Written when it was scored: H, step 300: 18.694 (18.69408: 16.98, 9.67, 8.59, 16.39, 4.35,
+#               48.88; 22.81, 12.71; 25.37, 5.88, 31.35, 26.09; 13.96), 0.004 above candidate 1, its four
+#               noisy sets 22.172, 0.035 above: the check failed and the run was stopped. The pause meant
+#               for the scoring missed the trainer's process group, so it trained on to step 406 while H
+#               was scored; nothing after step 300 was used.)
+#   outcome     candidate 1, the shipped file, stays: H is its only rival and is not 0.3 below it.
 model:
   name: lightstereo_s
   max_disp: 192
