@@ -35,6 +35,10 @@
 #   score       the mean of the thirteen; lowest wins. M replaces candidate 1 only if its score is at least
 #               0.3 point below candidate 1's (18.389 or lower) and no set is more than 1.0 point above
 #               candidate 1's (Motorcycle: 0.5). Cones is used for no choice.
+#   outcome     (written after the scores) 1: 18.690, M: 19.121 (19.12104: 16.90 -> 17.42, 10.06 -> 10.25,
+#               8.72 -> 8.81, 16.14 -> 16.30, 4.49 -> 4.74, 48.84 -> 48.58; 22.98 -> 23.44, 12.63 -> 12.66;
+#               25.25 -> 26.12, 5.88 -> 6.22, 31.10 -> 32.15, 26.32 -> 27.37; 13.66 -> 14.49), 0.43 above
+#               candidate 1: the shipped file stays.
 model:
   name: lightstereo_s
   max_disp: 192
