@@ -133,19 +133,19 @@ def test_main_prints_the_roughness_line(eb, capsys):
     assert "roughness of plain surfaces" in out and out.strip().splitlines()[-1].endswith(" px")
 
 
-def test_refine_reaches_the_predictor(eb, capsys, monkeypatch):
+def test_refine_and_denoise_reach_the_predictor(eb, capsys, monkeypatch):
     import lightstereo.predict as predict_mod
 
     modes = []
     real = predict_mod.StereoPredictor.__init__
 
     def spy(self, *args, **kwargs):
-        modes.append(kwargs.get("refine", "off"))
+        modes.append((kwargs.get("refine", "off"), kwargs.get("denoise", "off")))
         real(self, *args, **kwargs)
 
     monkeypatch.setattr(predict_mod.StereoPredictor, "__init__", spy)
-    for mode in ("on", "off"):
+    for refine, denoise in (("on", "auto"), ("off", "off")):
         assert eb.main(["--samples", "1", "--height", "64", "--width", "96", "--max-disp", "32", "--layout", "room",
-                        "--refine", mode]) == 0
-    assert modes == ["on", "off"]
+                        "--refine", refine, "--denoise", denoise]) == 0
+    assert modes == [("on", "auto"), ("off", "off")]
     assert "roughness of plain surfaces" in capsys.readouterr().out
