@@ -477,8 +477,6 @@ class VerticalJitter:
         self.max_shift, self.prob, self.max_tilt = float(max_shift), prob, float(max_tilt)
 
     def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
-        from ..rows import shift_rows
-
         h, w = _check_pair(sample)
         if rng.random() >= self.prob:
             return sample
@@ -493,9 +491,7 @@ class VerticalJitter:
                     moved = cv2.warpAffine(value.astype(np.uint8), m, (w, h), flags=cv2.INTER_NEAREST,
                                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
                     out[key] = moved.astype(bool)
-                elif tilt == 0.0:
-                    out[key] = shift_rows(value, dy, nearest=key not in IMAGE_KEYS)
-                else:
+                else:  # as lightstereo.rows.shift_rows moves rows, column by column when tilted
                     flags = cv2.INTER_LINEAR if key in IMAGE_KEYS else cv2.INTER_NEAREST
                     out[key] = cv2.warpAffine(np.ascontiguousarray(value), m, (w, h), flags=flags,
                                               borderMode=cv2.BORDER_REPLICATE)
