@@ -36,6 +36,10 @@
 #               least 0.3 point below candidate 1's (18.389 or lower) and no set is more than 1.0 point
 #               above candidate 1's (Motorcycle: 0.5); when both do, the lower score. Cones is used for
 #               no choice.
+#   outcome     (written after the scores) 1: 18.690, L: 18.875 (18.87530: 16.86, 10.04, 8.50, 16.48, 4.76,
+#               48.34; 22.70, 12.71; 26.11, 6.32, 32.32, 26.82; 13.42), M: 18.803 (18.80320: 16.85, 9.95,
+#               8.60, 16.28, 4.61, 48.53; 22.88, 12.74; 25.84, 6.10, 31.70, 26.81; 13.54); neither is 0.3
+#               below candidate 1: the shipped file stays.
 model:
   name: lightstereo_s
   max_disp: 192
