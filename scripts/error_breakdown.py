@@ -12,6 +12,8 @@ at what the network gets wrong, so it runs on the validation scenes, never on th
     python scripts/error_breakdown.py --fine-bins 0,4,8,16,32,64,96,128   # plus signed errors by bin
     python scripts/error_breakdown.py --layout room --seed 2800044 --height 480 --width 640 --scale auto \
         --refine on                                   # the 640x480 rooms as predict runs them
+    python scripts/error_breakdown.py --layout room --seed 2800044 --samples 16 --height 480 --width 640 \
+        --scale auto --refine lr --denoise auto --data-option sensor_noise=2.0   # the same, noisy
     python scripts/error_breakdown.py --layout driving --road-disp 55,80 --seed 2800025 --samples 6 \
         --height 375 --width 1242 --max-disp 192 --fine-bins 0,10,20,40,80   # the driving_kitti set
     python scripts/error_breakdown.py --seed 2800022 --samples 6 --height 352 --width 640 --max-disp 192 \
