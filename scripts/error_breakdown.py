@@ -11,9 +11,9 @@ at what the network gets wrong, so it runs on the validation scenes, never on th
     python scripts/error_breakdown.py --weights runs/x/model.safetensors --samples 16
     python scripts/error_breakdown.py --fine-bins 0,4,8,16,32,64,96,128   # plus signed errors by bin
     python scripts/error_breakdown.py --layout room --seed 2800044 --height 480 --width 640 --scale auto \
-        --refine on                                   # the 640x480 rooms as predict runs them
+        --refine on                                   # the 640x480 rooms at auto, refined
     python scripts/error_breakdown.py --layout room --seed 2800044 --samples 16 --height 480 --width 640 \
-        --scale auto --refine lr --denoise auto --data-option sensor_noise=2.0   # the same, noisy
+        --scale auto --refine lr --denoise auto --data-option sensor_noise=2.0   # noisy, as predict runs them
     python scripts/error_breakdown.py --layout driving --road-disp 55,80 --seed 2800025 --samples 6 \
         --height 375 --width 1242 --max-disp 192 --fine-bins 0,10,20,40,80   # the driving_kitti set
     python scripts/error_breakdown.py --seed 2800022 --samples 6 --height 352 --width 640 --max-disp 192 \
@@ -180,7 +180,7 @@ def main(argv=None) -> int:
                     help="driving family: bottom-row disparity range on a 1242-wide frame (55,80: KITTI's rig)")
     ap.add_argument("--scale", default="1", help="the predictor's inference scale (default 1: the network as is)")
     ap.add_argument("--refine", choices=("off", "on", "lr"), default="off",
-                    help="the predictor's refinement (default off: the network as is; predict's default is on)")
+                    help="the predictor's refinement (default off: the network as is; predict's default is lr)")
     ap.add_argument("--denoise", choices=("off", "auto"), default="off",
                     help="the predictor's denoising of noisy plain pairs (default off; predict's default is auto)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
