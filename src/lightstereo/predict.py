@@ -36,7 +36,7 @@ if TYPE_CHECKING:
 
 __all__ = ["StereoPredictor", "StereoResult", "MIN_SIDE", "to_rgb_float", "estimate_peak_memory",
            "available_memory", "lr_consistency", "parse_scale", "scaled_size", "noise_statistics", "residual_noise",
-           "noisy_and_plain", "denoise_views", "parse_denoise"]
+           "noisy_and_plain", "left_noise_gate", "between_noise_gate", "denoise_views", "parse_denoise"]
 
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
 BACKENDS = ("torch",)
@@ -310,18 +310,18 @@ def noisy_and_plain(image: np.ndarray, right: np.ndarray | None = None, disparit
     ``AUTO_BETWEEN_RANGE`` and a plain share of at least ``AUTO_BETWEEN_PLAIN_ABOVE``."""
     if AUTO_NOISE_RANGE is None:
         return False
-    if _left_gate(image):
+    if left_noise_gate(image):
         return True
-    return right is not None and disparity is not None and bool(_between_gate(image, right, disparity))
+    return right is not None and disparity is not None and bool(between_noise_gate(image, right, disparity))
 
 
-def _left_gate(image: np.ndarray) -> float:
+def left_noise_gate(image: np.ndarray) -> float:
     """The noise of :func:`noise_statistics` when it gates (see ``AUTO_NOISE_RANGE``), else 0.0."""
     statistics = noise_statistics(image)
     return statistics[0] if _gated(*statistics) else 0.0
 
 
-def _between_gate(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -> float:
+def between_noise_gate(left: np.ndarray, right: np.ndarray, disparity: np.ndarray) -> float:
     """The noise of :func:`residual_noise` when it gates (see ``AUTO_BETWEEN_RANGE``), else 0.0."""
     statistics = residual_noise(left, right, disparity)
     return statistics[0] if _gated(*statistics, between=True) else 0.0
@@ -804,7 +804,7 @@ class StereoPredictor:
         fixed = not isinstance(self.denoise, str)  # a level given: no gate to read
         denoise = fixed or (self.denoise == "auto" and AUTO_NOISE_RANGE is not None)
         if denoise:
-            noise = float(self.denoise) if fixed else _left_gate(left_rgb)
+            noise = float(self.denoise) if fixed else left_noise_gate(left_rgb)
             if noise:
                 left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, noise)
         scale = self.scale
@@ -814,7 +814,7 @@ class StereoPredictor:
             # of the left-right check is still to run.
             disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
             if denoise and not noise:
-                noise = _between_gate(left_rgb, right_rgb, disp)  # JPEG does not hide this one
+                noise = between_noise_gate(left_rgb, right_rgb, disp)  # JPEG does not hide this one
                 if noise:
                     left_rgb, right_rgb = denoise_views(left_rgb, right_rgb, noise)
                     disp, conf, _ = self._predict_at(left_rgb, right_rgb, 1.0)
@@ -863,10 +863,10 @@ class StereoPredictor:
         _check_pair(left_rgb, right_rgb)
         if AUTO_NOISE_RANGE is None:
             return 0.0
-        noise = _left_gate(left_rgb)
+        noise = left_noise_gate(left_rgb)
         if not noise:
             right_rgb = self._rows_checked(left_rgb, right_rgb)[0]  # as the pair would be matched
-            noise = _between_gate(left_rgb, right_rgb, self._predict_at(left_rgb, right_rgb, 1.0)[0])
+            noise = between_noise_gate(left_rgb, right_rgb, self._predict_at(left_rgb, right_rgb, 1.0)[0])
         return float(noise)
 
     def auto_scale(self, disparity: np.ndarray) -> float:

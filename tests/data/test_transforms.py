@@ -392,14 +392,14 @@ def _plain_pair(noise: float, quality: int | None = None, h: int = 96, w: int = 
 
 
 def test_denoise_smooths_noisy_plain_pairs_as_predict_does():
-    from lightstereo.predict import _between_gate, _left_gate, denoise_views, noise_statistics
+    from lightstereo.predict import between_noise_gate, denoise_views, left_noise_gate, noise_statistics
 
     for pair, gate in ((_plain_pair(2.0), "left"), (_plain_pair(2.0, quality=85), "between")):
         left, right = pair["left"] / np.float32(255.0), pair["right"] / np.float32(255.0)
-        noise = _left_gate(left)
+        noise = left_noise_gate(left)
         assert (noise > 0) == (gate == "left")  # JPEG hides the noise from the left view's own estimate
         if gate == "between":
-            noise = _between_gate(left, right, pair["disp"])
+            noise = between_noise_gate(left, right, pair["disp"])
         assert 0.5 < noise < 2.5
         out = Denoise()(pair, np.random.default_rng(0))
         want = denoise_views(left, right, noise)

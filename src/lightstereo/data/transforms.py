@@ -654,18 +654,18 @@ class Denoise:
         self.prob = float(prob)
 
     def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
-        from ..predict import _between_gate, _left_gate, denoise_views
+        from ..predict import between_noise_gate, denoise_views, left_noise_gate
 
         if rng.random() >= self.prob:
             return sample
         left, right = (np.asarray(sample[k], dtype=np.float32) / np.float32(255.0) for k in IMAGE_KEYS)
-        noise = _left_gate(left)
+        noise = left_noise_gate(left)
         if not noise:
             disp = np.asarray(sample["disp"], dtype=np.float32)
             valid = np.isfinite(disp) & (disp > 0)
             if "valid" in sample:
                 valid &= np.asarray(sample["valid"], dtype=bool)
-            noise = _between_gate(left, right, np.where(valid, disp, np.float32(np.nan)))
+            noise = between_noise_gate(left, right, np.where(valid, disp, np.float32(np.nan)))
         if not noise:
             return sample
         smooth = denoise_views(left, right, noise)
