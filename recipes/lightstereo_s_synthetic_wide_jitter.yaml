@@ -37,6 +37,12 @@
 #               least 0.3 point below candidate 1's (18.389 or lower) and no set is more than 1.0 point
 #               above candidate 1's (Motorcycle: 0.5); when both do, the lower score. Cones is used for
 #               no choice.
+#   outcome     (written after the scores; a 2-core AVX2-only AMD EPYC, fp32, about 6 s per step, 300 steps)
+#               1: 18.690, M: 18.586 (18.58578: 16.93, 10.28, 8.64, 16.98, 4.70, 49.10; 22.46, 12.27;
+#               25.03, 6.06, 30.20, 25.45; 13.52), L: 18.821 (18.82134: 17.34, 10.24, 8.69, 17.39, 5.03,
+#               48.98; 22.45, 11.97; 25.95, 6.36, 30.65, 25.81; 13.82); neither is 0.3 below candidate 1:
+#               the shipped file stays. The misaligned sets, which this data aimed at, moved by only 0.5-0.7
+#               points (22.98 -> 22.45, 12.63 -> 11.97).
 model:
   name: lightstereo_s
   max_disp: 192
