@@ -42,7 +42,10 @@
 #               25.03, 6.06, 30.20, 25.45; 13.52), L: 18.821 (18.82134: 17.34, 10.24, 8.69, 17.39, 5.03,
 #               48.98; 22.45, 11.97; 25.95, 6.36, 30.65, 25.81; 13.82); neither is 0.3 below candidate 1:
 #               the shipped file stays. The misaligned sets, which this data aimed at, moved by only 0.5-0.7
-#               points (22.98 -> 22.45, 12.63 -> 11.97).
+#               points (22.98 -> 22.45, 12.63 -> 11.97). On the exploration rooms at scale 1, L scores 16.2 /
+#               25.8 / 44.9 % aligned / 1 / 2 px off (the shipped file 15.7 / 26.0 / 46.3): 300 steps of wider
+#               jitter did not teach the network to match across rows. Candidate 1 re-scored on this machine:
+#               18.690, every set as on the AVX512_BF16 machine that first scored it.
 model:
   name: lightstereo_s
   max_disp: 192
