@@ -14,12 +14,12 @@ from lightstereo.data.io import write_image
 from lightstereo.data.synthetic import SyntheticStereo
 from lightstereo import rows
 from lightstereo.predict import StereoPredictor
-from lightstereo.rows import FIX_DY, RowOffset, row_correction, row_offset, shift_rows
+from lightstereo.rows import FIX_DY, RowOffset, row_correction, row_offset, shift_rows, tilt_correction
 
 
-def _pair(dy: float, seed: int = 7):
+def _pair(dy: float, seed: int = 7, tilt: float = 0.0):
     return SyntheticStereo(num_samples=1, height=240, width=320, max_disp=48, seed=seed, layout="room",
-                           right_dy=dy)[0]
+                           right_dy=dy, right_tilt=tilt)[0]
 
 
 @pytest.mark.parametrize("dy", [0.0, 1.0, -0.6, 2.5])
@@ -35,6 +35,36 @@ def test_row_offset_recovers_a_known_shift(dy):
     # 16-bit frames (machine-vision cameras) are read on their own scale, not clipped to white
     wide = row_offset(s["left"].astype(np.uint16) * 257, s["right"].astype(np.uint16) * 257)
     assert wide is not None and abs(wide.dy - off.dy) < 1e-3
+
+
+@pytest.mark.parametrize("dy, tilt", [(0.0, 2.0), (0.5, -1.5), (-1.0, 3.0)])
+def test_row_offset_recovers_a_known_tilt_and_the_fix_undoes_it(dy, tilt):
+    s = _pair(dy, tilt=tilt)
+    off = row_offset(s["left"], s["right"])
+    assert off is not None and abs(off.tilt - tilt) < 0.3 and abs(off.dy - dy) < 0.15, off
+    assert abs(tilt_correction(off) + off.tilt) < 1e-9
+    fixed = shift_rows(s["right"], row_correction(off), tilt=tilt_correction(off))
+    after = row_offset(s["left"], fixed)
+    assert abs(after.tilt) < 0.3 and abs(after.dy) < 0.15, after
+    assert tilt_correction(after) == 0.0
+    # An untilted pair reads no tilt to fix.
+    assert tilt_correction(row_offset(*(_pair(dy)[k] for k in ("left", "right")))) == 0.0
+
+
+def test_tilt_correction_leaves_small_or_uncertain_tilts_alone():
+    assert tilt_correction(None) == 0.0
+    assert tilt_correction(RowOffset(0.0, 500, 0.1, 0.01, 2 * FIX_DY * 0.9, 0.01)) == 0.0   # edges within FIX_DY
+    assert tilt_correction(RowOffset(0.0, 500, 0.1, 0.01, 1.2, 0.25)) == 0.0                # within 6 stderr
+    assert tilt_correction(RowOffset(0.0, 500, 0.1, 0.01, -1.2, 0.05)) == 1.2
+    assert tilt_correction(RowOffset(0.0, 40, 0.1, 0.01, 2.0, float("inf"))) == 0.0         # no line fitted
+
+
+def test_shift_rows_tilts_column_by_column():
+    img = np.tile(np.arange(64, dtype=np.float32)[:, None], (1, 33))  # each row holds its own index
+    moved = shift_rows(img, 1.0, tilt=2.0)
+    # Column x comes from row y - (1 + 2 * (x / 32 - 1/2)): left edge unmoved, centre 1 px, right edge 2 px.
+    np.testing.assert_allclose(moved[10, [0, 16, 32]], [10.0, 9.0, 8.0], atol=1e-4)
+    np.testing.assert_array_equal(shift_rows(img, 1.0), shift_rows(img, 1.0, tilt=0.0))
 
 
 def test_row_offset_on_a_plain_room_with_camera_noise():
@@ -106,6 +136,13 @@ def test_predictor_fix_moves_the_right_view_and_off_does_nothing():
     assert err["fix"] < err["off"], err
     aligned = _predictor("fix")(*(_pair(0.0)[k] for k in ("left", "right")))
     assert aligned.row_shift == 0.0 and abs(aligned.row_offset.dy) <= FIX_DY  # nothing to fix: left alone
+    assert aligned.row_tilt == 0.0
+    # A residual rotation: the rows tilt by 2 px across the image; fix takes the tilt out too.
+    t = _pair(0.0, tilt=2.0)
+    tilted = {mode: _predictor(mode)(t["left"], t["right"]) for mode in ("fix", "off")}
+    assert abs(tilted["fix"].row_tilt + 2.0) < 0.3 and tilted["off"].row_tilt == 0.0
+    err = {m: float(np.abs(r.disparity - t["disp"])[t["disp"] > 0].mean()) for m, r in tilted.items()}
+    assert err["fix"] < err["off"], err
     with pytest.raises(ValueError, match="rows mode"):
         _predictor("auto")
 

@@ -489,6 +489,8 @@ class StereoResult:
         row_offset: the pair's measured vertical offset (:class:`lightstereo.rows.RowOffset`) when the
             predictor checks rows and enough corners tracked, else None.
         row_shift: the vertical shift applied to the right view before matching (px; 0.0: none).
+        row_tilt: the tilt applied with it (px from the left edge to the right, as
+            :func:`lightstereo.rows.shift_rows` takes it; 0.0: none).
         denoised: the noise (grey levels) for which both views were smoothed before the network
             (``denoise="auto"``, or the level given); 0.0: the views were matched as given.
     """
@@ -501,6 +503,7 @@ class StereoResult:
     scale: float = 1.0
     row_offset: RowOffset | None = None
     row_shift: float = 0.0
+    row_tilt: float = 0.0
     denoised: float = 0.0
 
     @property
@@ -798,7 +801,7 @@ class StereoPredictor:
         h, w = _check_pair(left_rgb, right_rgb)
         if self.check_memory_enabled:
             self.check_memory(h, w)
-        right_rgb, offset, row_shift = self._rows_checked(left_rgb, right_rgb)
+        right_rgb, offset, row_shift, row_tilt = self._rows_checked(left_rgb, right_rgb)
         mirrored = self.lr_check or self.refine == "lr"  # the right view's disparity is needed
         left_in, noise = left_rgb, 0.0  # the left view as given; the noise its pair was denoised for
         fixed = not isinstance(self.denoise, str)  # a level given: no gate to read
@@ -839,18 +842,23 @@ class StereoPredictor:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
         left_u8 = np.rint(left_in * 255.0).astype(np.uint8)
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
-                            scale=float(scale), row_offset=offset, row_shift=row_shift, denoised=float(noise))
+                            scale=float(scale), row_offset=offset, row_shift=row_shift, row_tilt=row_tilt,
+                            denoised=float(noise))
 
-    def _rows_checked(self, left_rgb: np.ndarray, right_rgb: np.ndarray) -> tuple[np.ndarray, RowOffset | None, float]:
+    def _rows_checked(self, left_rgb: np.ndarray,
+                      right_rgb: np.ndarray) -> tuple[np.ndarray, RowOffset | None, float, float]:
         """The right view as matched (moved back into line with ``rows="fix"``), the measured offset
-        (``rows`` not ``off``) and the shift applied."""
+        (``rows`` not ``off``), and the shift and tilt applied."""
         if self.rows == "off":
-            return right_rgb, None, 0.0
-        from .rows import row_correction, row_offset, shift_rows
+            return right_rgb, None, 0.0, 0.0
+        from .rows import row_correction, row_offset, shift_rows, tilt_correction
 
         offset = row_offset(left_rgb, right_rgb)
-        row_shift = row_correction(offset) if self.rows == "fix" else 0.0
-        return (shift_rows(right_rgb, row_shift) if row_shift else right_rgb), offset, row_shift
+        if self.rows != "fix":
+            return right_rgb, offset, 0.0, 0.0
+        row_shift, row_tilt = row_correction(offset), tilt_correction(offset)
+        moved = shift_rows(right_rgb, row_shift, tilt=row_tilt) if row_shift or row_tilt else right_rgb
+        return moved, offset, row_shift, row_tilt
 
     def noise_level(self, left, right) -> float:
         """The noise, in grey levels, that ``denoise="auto"`` would smooth this pair for (0.0: none):

@@ -3,18 +3,21 @@
 A stereo network matches along rows. Off by a pixel, the shipped weights lose much of their accuracy
 (see the model card: D1 6.5 -> 17.8 % on KITTI-geometry renders), and ``auto`` upsampling doubles
 what the network sees. Rigs calibrated by hand, or cheap cameras whose calibration has drifted, are
-often off by that much, mostly as a constant offset. :func:`row_offset` measures it without any
-network: corners of the left view tracked into the right one (pyramidal Lucas-Kanade, checked back
-to where they started), the median of their vertical displacement. Weak corners are kept (a plain
-room has few strong ones); the check back and the median reject the tracks that slip.
-:func:`row_correction` is the shift ``lightstereo predict --rows fix`` applies, and :func:`shift_rows`
-applies it.
+often off by that much, mostly as a constant offset, sometimes with a residual rotation that tilts
+the rows across the image. :func:`row_offset` measures both without any network: corners of the left
+view tracked into the right one (pyramidal Lucas-Kanade, checked back to where they started), the
+median of their vertical displacement, and the line that displacement follows across the columns
+(its change from the left edge to the right edge: the tilt). Weak corners are kept (a plain room has
+few strong ones); the check back and the median reject the tracks that slip. :func:`row_correction`
+and :func:`tilt_correction` are what ``lightstereo predict --rows fix`` applies, and
+:func:`shift_rows` applies them.
 
     off = row_offset(left, right)          # None when too few corners track
-    right = shift_rows(right, row_correction(off))
+    right = shift_rows(right, row_correction(off), tilt=tilt_correction(off))
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import cv2
@@ -26,15 +29,22 @@ MAX_SPREAD = 1.0         # px: tracks that disagree more than this (median absol
 WARN_DY = 0.5            # px: `predict --rows check` warns from here on
 FIX_DY = 0.25            # px: `predict --rows fix` leaves smaller offsets alone ...
 FIX_SIGMAS = 3.0         # ... and those within this many standard errors of 0
+TILT_ROUNDS = 3          # fits of the tilt's line, each on the tracks near the one before
+TILT_SIGMAS = 6.0        # `--rows fix` takes out tilts this many standard errors clear of 0: the tracks'
+#                          errors are correlated along surfaces, so the line's standard error is optimistic
 CORNER_QUALITY = 0.001   # of the strongest corner's response: plain rooms have few strong corners
 
 
 @dataclass(frozen=True)
 class RowOffset:
-    dy: float        # right-view row minus left-view row of the same point, px (median over tracks)
+    dy: float        # right-view row minus left-view row of the same point, px: the median over tracks, or
+    #                  the tilt's line at the centre column when the tilt is one to take out
     tracks: int      # corners that tracked both ways
     spread: float    # median absolute deviation of the tracks' offsets, px
     stderr: float = 0.0  # standard error of ``dy``, px (from ``spread`` and ``tracks``)
+    tilt: float = 0.0    # the offset's change from the left edge to the right edge, px (the line fitted
+    #                      to the tracks' offsets against their columns; ``dy`` is the centre column's)
+    tilt_stderr: float = 0.0  # standard error of ``tilt``, px
 
 
 def _grey8(img: np.ndarray) -> np.ndarray:
@@ -61,15 +71,16 @@ def _corners(grey: np.ndarray, max_corners: int = 800) -> np.ndarray | None:
     return cv2.goodFeaturesToTrack(grey, max_corners, CORNER_QUALITY, 5, blockSize=5)
 
 
-def _tracked_dy(gl: np.ndarray, gr: np.ndarray, pts: np.ndarray) -> np.ndarray:
-    """The vertical displacement of the corners ``pts`` of ``gl`` that track into ``gr`` and back."""
+def _tracked_dy(gl: np.ndarray, gr: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The right-view columns and the vertical displacements of the corners ``pts`` of ``gl`` that track
+    into ``gr`` and back (the right view's columns: a tilt moves the right view's rows by its own)."""
     lk = dict(winSize=(21, 21), maxLevel=5, criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
     fwd, st1, _ = cv2.calcOpticalFlowPyrLK(gl, gr, pts, None, **lk)
     back, st2, _ = cv2.calcOpticalFlowPyrLK(gr, gl, fwd, None, **lk)
     moved = (fwd - pts)[:, 0]
     ok = ((st1[:, 0] == 1) & (st2[:, 0] == 1) & (np.linalg.norm((back - pts)[:, 0], axis=1) < 0.5)
           & (np.abs(moved[:, 1]) < MAX_DY) & (moved[:, 0] <= 1.0))  # a match lies left of its point, or on it
-    return moved[ok, 1]
+    return fwd[ok, 0, 0], moved[ok, 1]
 
 
 def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> RowOffset | None:
@@ -81,6 +92,13 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     the left's brightness and contrast, and the run where more of them track both ways is used
     (views that differ only in content keep theirs: requantising costs plain walls their faint texture).
 
+    The tilt is the slope of a least-squares line through the tracks' offsets against their right-view
+    columns, times the width (fitted to those within ``3 * 1.4826 * spread`` of the median, at least
+    0.1 px, then ``TILT_ROUNDS - 1`` times more to those within 2.5 sigma of the line before). When
+    :func:`tilt_correction` would take it out, ``dy`` is where that line crosses the centre column;
+    otherwise the median. With the tracks on one side of the image only, or too few to fit, the tilt
+    is 0 with an infinite standard error.
+
     Returns None when fewer than ``MIN_TRACKS`` corners track there and back, or when they disagree
     by more than ``MAX_SPREAD`` px (a pair that is not rectified at all, or too plain to tell).
     """
@@ -90,7 +108,7 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     pts = _corners(gl, max_corners)
     if pts is None or len(pts) < MIN_TRACKS:
         return None
-    dy = max((_tracked_dy(gl, g, pts) for g in (gr, _exposure_matched(gr, gl))), key=len)
+    x, dy = max((_tracked_dy(gl, g, pts) for g in (gr, _exposure_matched(gr, gl))), key=lambda t: len(t[1]))
     if dy.size < MIN_TRACKS:
         return None
     med = float(np.median(dy))
@@ -99,7 +117,30 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
         return None
     # The median's standard error: 1.4826 MAD estimates sigma; the median is 1.25x noisier than a mean.
     stderr = 1.25 * 1.4826 * spread / np.sqrt(dy.size)
-    return RowOffset(med, int(dy.size), spread, float(stderr))
+    tilt, tilt_stderr, centre = _tilt(x / max(gl.shape[1] - 1, 1) - 0.5, dy, med, spread)
+    return RowOffset(centre if _real_tilt(tilt, tilt_stderr) else med, int(dy.size), spread, float(stderr), tilt,
+                     tilt_stderr)
+
+
+def _tilt(u: np.ndarray, dy: np.ndarray, med: float, spread: float) -> tuple[float, float, float]:
+    """The line ``dy = centre + tilt * u`` through the tracks near the median (``u``: the column as a
+    share of the width, -0.5 to 0.5): ``(tilt, its standard error, centre)``; ``(0, inf, med)``
+    when it cannot be fitted."""
+    u, dy = u.astype(np.float64), dy.astype(np.float64)
+    keep = np.abs(dy - med) <= max(3.0 * 1.4826 * spread, 0.1)
+    fit = (0.0, math.inf, med)
+    for _ in range(TILT_ROUNDS):  # least squares, then refitted on the tracks near the line
+        uk, dk = u[keep], dy[keep]
+        su = float(np.sum((uk - uk.mean()) ** 2)) if uk.size else 0.0
+        if uk.size < MIN_TRACKS or su < uk.size * 0.01:  # on a tenth of the width or less: no slope
+            break
+        tilt = float(np.sum((uk - uk.mean()) * (dk - dk.mean())) / su)
+        centre = float(dk.mean() - tilt * uk.mean())
+        residual = dy - centre - tilt * u
+        sigma = 1.4826 * float(np.median(np.abs(residual[keep])))
+        fit = (tilt, sigma / math.sqrt(su), centre)
+        keep = np.abs(residual) <= max(2.5 * sigma, 0.05)
+    return fit
 
 
 def row_correction(offset: RowOffset | None) -> float:
@@ -110,10 +151,23 @@ def row_correction(offset: RowOffset | None) -> float:
     return -offset.dy
 
 
-def shift_rows(img: np.ndarray, dy: float, nearest: bool = False) -> np.ndarray:
+def tilt_correction(offset: RowOffset | None) -> float:
+    """The tilt that undoes ``offset``'s (for :func:`shift_rows`), or 0.0 when there is no estimate, or
+    the edges are off the centre by no more than ``FIX_DY``, or it is within ``TILT_SIGMAS`` standard
+    errors of zero."""
+    return -offset.tilt if offset is not None and _real_tilt(offset.tilt, offset.tilt_stderr) else 0.0
+
+
+def _real_tilt(tilt: float, stderr: float) -> bool:
+    return abs(tilt) / 2 > FIX_DY and abs(tilt) > TILT_SIGMAS * stderr
+
+
+def shift_rows(img: np.ndarray, dy: float, nearest: bool = False, tilt: float = 0.0) -> np.ndarray:
     """``img`` moved down by ``dy`` pixels (negative: up), bilinear (``nearest``: nearest row, for
-    maps such as disparity), edges repeated; same dtype."""
+    maps such as disparity), edges repeated; same dtype. With ``tilt``, column ``x`` of a ``w``-wide
+    image moves by ``dy + tilt * (x / (w - 1) - 1/2)``: the rows tilt by ``tilt`` from the left edge
+    to the right, the centre column moves by ``dy``."""
     h, w = img.shape[:2]
-    m = np.array([[1, 0, 0], [0, 1, dy]], np.float32)
+    m = np.array([[1, 0, 0], [tilt / max(w - 1, 1), 1, dy - tilt / 2]], np.float32)
     flags = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
     return cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)

@@ -361,6 +361,18 @@ def test_right_dy_must_be_a_small_finite_shift():
     for bad in (float("nan"), 20.0):
         with pytest.raises(ValueError, match="right_dy"):
             SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, right_dy=bad)
+        with pytest.raises(ValueError, match="right_tilt"):
+            SyntheticStereo(num_samples=1, height=64, width=96, max_disp=32, right_tilt=bad)
+
+
+def test_right_tilt_moves_the_right_view_column_by_column():
+    kw = dict(num_samples=2, height=64, width=97, max_disp=32, seed=3)
+    a, b = SyntheticStereo(**kw)[1], SyntheticStereo(**kw, right_dy=1.0, right_tilt=2.0)[1]
+    for key in ("left", "disp", "occluded", "valid"):
+        assert np.array_equal(a[key], b[key]), key
+    # The left edge stays where it was, the centre column moves 1 px down and the right edge 2 px.
+    for x, k in ((0, 0), (48, 1), (96, 2)):
+        assert np.array_equal(a["disp_right"][: 64 - k, x], b["disp_right"][k:, x]), x
 
 
 def test_sensor_noise_is_grey_independent_between_views_and_leaves_the_scene():

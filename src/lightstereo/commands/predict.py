@@ -458,12 +458,16 @@ def run(args: argparse.Namespace) -> int:
             line += f", run at scale {result.scale:.2f}"
         if result.denoised:
             line += f", denoised ({result.denoised:.1f} grey levels of noise)"
-        if result.row_shift:
+        if result.row_shift or result.row_tilt:
             line += f", right view moved {result.row_shift:+.2f} px vertically"
-        elif args.rows == "check" and result.row_offset is not None and abs(result.row_offset.dy) > WARN_DY:
+            if result.row_tilt:
+                line += f" (tilted {result.row_tilt:+.2f} px across)"
+        elif args.rows == "check" and result.row_offset is not None and (
+                abs(result.row_offset.dy) > WARN_DY or abs(result.row_offset.tilt) / 2 > WARN_DY):
             tqdm.write(f"warning: {pair.stem}: the right view's rows are {result.row_offset.dy:+.2f} px off the "
-                       f"left's ({result.row_offset.tracks} tracked corners); the network matches along rows: check "
-                       f"the rectification, or run with --rows fix", file=sys.stderr)
+                       f"left's, tilted {result.row_offset.tilt:+.2f} px across ({result.row_offset.tracks} tracked "
+                       f"corners); the network matches along rows: check the rectification, or run with --rows fix",
+                       file=sys.stderr)
         line += f", {times[-1]:.2f} s"
         lines.append(line)
         if len(pairs) >= 2:

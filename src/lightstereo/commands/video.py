@@ -117,11 +117,12 @@ class RowFixer:
         self.mode = mode
         self.offset = None       # RowOffset once measured
         self.frame = None        # index of the frame it was measured on
-        self.shift = 0.0         # what shift_rows applies to each right frame
+        self.shift = 0.0         # what shift_rows applies to each right frame ...
+        self.tilt = 0.0          # ... with this tilt
         self.tried = 0
 
     def __call__(self, index: int, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        from ..rows import row_correction, row_offset, shift_rows
+        from ..rows import row_correction, row_offset, shift_rows, tilt_correction
 
         if self.mode != "off" and self.offset is None and self.tried < ROW_FRAMES:
             self.tried += 1
@@ -129,8 +130,8 @@ class RowFixer:
             if self.offset is not None:
                 self.frame = index
                 if self.mode == "fix":
-                    self.shift = row_correction(self.offset)
-        return shift_rows(right, self.shift) if self.shift else right
+                    self.shift, self.tilt = row_correction(self.offset), tilt_correction(self.offset)
+        return shift_rows(right, self.shift, tilt=self.tilt) if self.shift or self.tilt else right
 
     def summary(self) -> str | None:
         """One line on what was measured and done, or None with ``off``."""
@@ -139,8 +140,11 @@ class RowFixer:
         if self.offset is None:
             return f"rows: no estimate of the vertical offset in the first {self.tried} frame(s) (too few corners)"
         line = f"rows: the right view is {self.offset.dy:+.2f} px off (frame {self.frame}, {self.offset.tracks} corners)"
-        if self.shift:
-            return line + f"; every frame's right view moved {self.shift:+.2f} px vertically"
+        if self.tilt:
+            line += f", tilted {self.offset.tilt:+.2f} px across"
+        if self.shift or self.tilt:
+            return line + (f"; every frame's right view moved {self.shift:+.2f} px vertically"
+                           + (f", tilted {self.tilt:+.2f} px across" if self.tilt else ""))
         return line + ("; left alone" if self.mode == "fix" else "")
 
 

@@ -1169,6 +1169,9 @@ class SyntheticStereo:
         right_dy: the right view moved down by this many pixels (bilinear; negative: up), as by an
             imperfect rectification: the left view and its ground truth are unchanged, ``disp_right``
             moves with the view. The default 0 renders exactly the pairs of earlier releases.
+        right_tilt: the right view's shift also changes by this many pixels from the left edge to the
+            right (:func:`lightstereo.rows.shift_rows`'s ``tilt``; the centre column moves by
+            ``right_dy``), as a residual rotation between the views leaves them. Default 0.
         photo_dir: a folder of photographs of surfaces (any tree of PNG / JPEG / BMP / TIFF / WebP;
             ``scripts/prepare_textures.py`` makes one from game or PBR texture sets) that the photo
             textures of every family are also drawn from, in ``photo_share`` of the draws (and photo
@@ -1194,8 +1197,8 @@ class SyntheticStereo:
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
                  far_background: float = 0.0, layout: str | dict[str, float] = "default",
                  road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0,
-                 right_dy: float = 0.0, photo_dir: str | None = None, photo_share: float = 0.5,
-                 sensor_noise: float = 0.0, jpeg_quality: int | None = None) -> None:
+                 right_dy: float = 0.0, right_tilt: float = 0.0, photo_dir: str | None = None,
+                 photo_share: float = 0.5, sensor_noise: float = 0.0, jpeg_quality: int | None = None) -> None:
         if num_samples < 1 or height < 8 or width < 8 or max_disp < 4:
             raise ValueError(f"invalid synthetic dataset size: num_samples={num_samples}, "
                              f"{height}x{width}, max_disp={max_disp}")
@@ -1207,6 +1210,8 @@ class SyntheticStereo:
             raise ValueError(f"weak_facades must be a probability in [0, 1], got {weak_facades}")
         if not (math.isfinite(right_dy) and abs(right_dy) < height / 4):
             raise ValueError(f"right_dy must be a finite shift of less than a quarter of the height, got {right_dy}")
+        if not (math.isfinite(right_tilt) and abs(right_tilt) < height / 4):
+            raise ValueError(f"right_tilt must be a finite tilt of less than a quarter of the height, got {right_tilt}")
         if not (math.isfinite(sensor_noise) and 0.0 <= sensor_noise <= 64.0):
             raise ValueError(f"sensor_noise must be a standard deviation in [0, 64] grey levels, got {sensor_noise}")
         self.num_samples = num_samples
@@ -1223,6 +1228,7 @@ class SyntheticStereo:
         self.road_disp = (float(road_disp[0]), float(road_disp[1]))
         self.weak_facades = float(weak_facades)
         self.right_dy = float(right_dy)
+        self.right_tilt = float(right_tilt)
         self.sensor_noise = float(sensor_noise)
         if jpeg_quality is not None and not (isinstance(jpeg_quality, int) and 1 <= jpeg_quality <= 100):
             raise ValueError(f"jpeg_quality must be an integer in [1, 100] (or None), got {jpeg_quality!r}")
@@ -1270,11 +1276,11 @@ class SyntheticStereo:
             out["left"], out["right"] = _exposure_and_glare(rng, out["left"], out["right"])
         elif family == "room" and rng.random() < ROOM_GREY_SHARE:
             out["left"], out["right"] = _grey(out["left"]), _grey(out["right"])
-        if self.right_dy:
+        if self.right_dy or self.right_tilt:
             from ..rows import shift_rows
 
-            out["right"] = shift_rows(out["right"], self.right_dy)
-            out["disp_right"] = shift_rows(out["disp_right"], self.right_dy, nearest=True)
+            out["right"] = shift_rows(out["right"], self.right_dy, tilt=self.right_tilt)
+            out["disp_right"] = shift_rows(out["disp_right"], self.right_dy, nearest=True, tilt=self.right_tilt)
         if self.sensor_noise:
             noise_rng = np.random.default_rng([self.seed, index, _NOISE_STREAM])
             for view in ("left", "right"):

@@ -482,7 +482,9 @@ class VerticalJitter:
             return sample
         dy = rng.uniform(-self.max_shift, self.max_shift)
         tilt = rng.uniform(-self.max_tilt, self.max_tilt) if self.max_tilt > 0 else 0.0
-        # Row y of column x comes down to y + dy + tilt * (x / (w - 1) - 1/2).
+        from ..rows import shift_rows
+
+        # Row y of column x comes down to y + dy + tilt * (x / (w - 1) - 1/2), as shift_rows moves it.
         m = np.array([[1, 0, 0], [tilt / max(w - 1, 1), 1, dy - tilt / 2]], np.float32)
         out = dict(sample)
         for key, value in sample.items():
@@ -491,10 +493,8 @@ class VerticalJitter:
                     moved = cv2.warpAffine(value.astype(np.uint8), m, (w, h), flags=cv2.INTER_NEAREST,
                                            borderMode=cv2.BORDER_CONSTANT, borderValue=0)
                     out[key] = moved.astype(bool)
-                else:  # as lightstereo.rows.shift_rows moves rows, column by column when tilted
-                    flags = cv2.INTER_LINEAR if key in IMAGE_KEYS else cv2.INTER_NEAREST
-                    out[key] = cv2.warpAffine(np.ascontiguousarray(value), m, (w, h), flags=flags,
-                                              borderMode=cv2.BORDER_REPLICATE)
+                else:
+                    out[key] = shift_rows(value, dy, nearest=key not in IMAGE_KEYS, tilt=tilt)
         return out
 
     def __repr__(self) -> str:
