@@ -1,5 +1,6 @@
 """scripts/refine_sweep.py: cached network outputs refined again reproduce predict's maps; bad settings are one line."""
 import importlib.util
+import os
 import pickle
 import subprocess
 import sys
@@ -8,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "refine_sweep.py"
 
@@ -24,18 +26,25 @@ def test_the_cache_refined_with_the_shipped_constants_is_predict_s_map(tmp_path,
     from lightstereo.data.synthetic import SyntheticStereo
     from lightstereo.predict import StereoPredictor
 
+    # One thread on both sides: a convolution's sums come out in another order (to 1e-5) on another
+    # thread count, and earlier tests in this process (training, benchmarks) may have set theirs.
     done = subprocess.run([sys.executable, str(SCRIPT), "cache", str(tmp_path), "--families", family,
-                           "--pairs", "1"], capture_output=True, text=True)
+                           "--pairs", "1"], capture_output=True, text=True, env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert done.returncode == 0, done.stderr
     cache = pickle.loads((tmp_path / f"{family}.pkl").read_bytes())
     assert (cache["records"][0]["denoised"] > 0) == (family == "room_vga_n2")
     sweep = _module()
     seed, _, options, scale, _ = sweep.FAMILIES[family]
     pair = SyntheticStereo(num_samples=1, seed=seed, **options)[0]
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        expected = StereoPredictor("lightstereo_s", backend="torch", scale=scale, refine="lr",
-                                   denoise="auto")(pair["left"], pair["right"]).disparity
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            expected = StereoPredictor("lightstereo_s", backend="torch", scale=scale, refine="lr",
+                                       denoise="auto")(pair["left"], pair["right"]).disparity
+    finally:
+        torch.set_num_threads(threads)
     np.testing.assert_array_equal(sweep.refined(cache["records"][0], cache["max_disp"]), expected)
     shipped = sweep.figure("bad2", [expected], [(pair["disp"], pair["valid"].astype(bool))])
 
