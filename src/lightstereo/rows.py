@@ -43,7 +43,7 @@ class RowOffset:
     spread: float    # median absolute deviation of the tracks' offsets, px
     stderr: float = 0.0  # standard error of ``dy``, px (from ``spread`` and ``tracks``)
     tilt: float = 0.0    # the offset's change from the left edge to the right edge, px (the line fitted
-    #                      to the tracks' offsets against their columns; ``dy`` is the centre column's)
+    #                      to the tracks' offsets against their right-view columns)
     tilt_stderr: float = 0.0  # standard error of ``tilt``, px
 
 
