@@ -132,7 +132,7 @@ def _tilt(u: np.ndarray, dy: np.ndarray, med: float, spread: float) -> tuple[flo
     for _ in range(TILT_ROUNDS):  # least squares, then refitted on the tracks near the line
         uk, dk = u[keep], dy[keep]
         su = float(np.sum((uk - uk.mean()) ** 2)) if uk.size else 0.0
-        if uk.size < MIN_TRACKS or su < uk.size * 0.01:  # on a tenth of the width or less: no slope
+        if uk.size < MIN_TRACKS or su < uk.size * 0.01:  # columns' variance under 0.01 (a third of the width): no slope
             break
         tilt = float(np.sum((uk - uk.mean()) * (dk - dk.mean())) / su)
         centre = float(dk.mean() - tilt * uk.mean())
