@@ -14,7 +14,8 @@ from lightstereo.data.io import write_image
 from lightstereo.data.synthetic import SyntheticStereo
 from lightstereo import rows
 from lightstereo.predict import StereoPredictor
-from lightstereo.rows import FIX_DY, RowOffset, row_correction, row_offset, shift_rows, tilt_correction
+from lightstereo.rows import (FIX_DY, RowOffset, checked_correction, match_ratio, row_correction, row_offset,
+                              shift_rows, tilt_correction)
 
 
 def _pair(dy: float, seed: int = 7, tilt: float = 0.0):
@@ -88,7 +89,7 @@ def test_row_offset_when_the_views_differ_in_exposure():
     off = row_offset(s["left"], dark)
     assert off is not None and abs(off.dy - 1.0) < 0.1, off
     grey = rows._grey8(s["left"])
-    assert off.tracks > 2 * len(rows._tracked_dy(grey, rows._grey8(dark), rows._corners(grey))), off
+    assert off.tracks > 2 * len(rows._tracked_dy(grey, rows._grey8(dark), rows._corners(grey))[1]), off
 
 
 def test_row_correction_leaves_small_or_uncertain_offsets_alone():
@@ -96,6 +97,29 @@ def test_row_correction_leaves_small_or_uncertain_offsets_alone():
     assert row_correction(RowOffset(FIX_DY / 2, 500, 0.05, 0.003)) == 0.0      # small
     assert row_correction(RowOffset(0.6, 40, 0.9, 0.25)) == 0.0               # within 3 standard errors of 0
     assert row_correction(RowOffset(-0.6, 400, 0.1, 0.01)) == 0.6
+
+
+def test_checked_correction_refuses_a_slide_the_pixels_do_not_show():
+    # An aligned room whose tracked corners lie mostly on the long, shallow edges of a plain ceiling
+    # and floor: they slide along them together, and the tracks read a tilted offset that is not there.
+    s = SyntheticStereo(num_samples=1, height=240, width=320, max_disp=48, seed=266, layout="room")[0]
+    off = row_offset(s["left"], s["right"])
+    shift, tilt = row_correction(off), tilt_correction(off)
+    assert shift and tilt, off  # what the tracks alone would do
+    assert match_ratio(s["left"], s["right"], shift, tilt, off.disparity) > 1.05
+    assert checked_correction(s["left"], s["right"], off) == (0.0, 0.0)
+    # Offsets that are there are kept: the moved views match better.
+    for dy, tilt in ((1.0, 0.0), (-0.6, 0.0), (0.0, 2.0)):
+        t = _pair(dy, tilt=tilt)
+        off = row_offset(t["left"], t["right"])
+        kept = checked_correction(t["left"], t["right"], off)
+        assert kept == (row_correction(off), tilt_correction(off)) and kept != (0.0, 0.0), (dy, tilt, off)
+        assert match_ratio(t["left"], t["right"], *kept, off.disparity) < 0.95
+    assert checked_correction(s["left"], s["right"], None) == (0.0, 0.0)
+    # A pair wider than CHECK_WIDTH is checked shrunk: a 1.5 px offset of a 2600-wide pair still reads.
+    wide = SyntheticStereo(num_samples=1, height=160, width=2600, max_disp=96, seed=3, right_dy=1.5)[0]
+    assert match_ratio(wide["left"], wide["right"], -1.5, 0.0, 60.0) < 0.95
+    assert match_ratio(wide["left"], wide["right"], 1.5, 0.0, 60.0) > 1.05  # the wrong way: worse
 
 
 def test_shift_rows_undoes_the_offset():
@@ -176,6 +200,27 @@ def test_cli_fixes_misaligned_rows_by_default_and_check_warns(tmp_path, capsys):
                  "torch", "--scale", "1", "-o", str(tmp_path / "c")]) == 0
     captured = capsys.readouterr()
     assert "rows are" not in captured.err and "moved" not in captured.out
+
+
+def test_cli_and_video_say_when_the_views_refuse_the_tracks_offset(tmp_path, capsys):
+    # The aligned room whose tracks slide along its edges (test_checked_correction_...): predict's
+    # default fix leaves it alone and says why; the video command's rig fixer does the same.
+    from lightstereo.commands.video import RowFixer
+
+    s = SyntheticStereo(num_samples=1, height=240, width=320, max_disp=48, seed=266, layout="room")[0]
+    write_image(tmp_path / "l.png", s["left"])
+    write_image(tmp_path / "r.png", s["right"])
+    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "--device", "cpu", "--backend",
+                 "torch", "--scale", "1", "-o", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    assert "left alone: the views match worse moved" in out and "right view moved" not in out, out
+    fixer = RowFixer("fix")
+    assert fixer(0, s["left"], s["right"]) is s["right"] and (fixer.shift, fixer.tilt) == (0.0, 0.0)
+    assert fixer.summary().endswith("; left alone: the views match worse moved"), fixer.summary()
+    moved = _pair(1.0)
+    fixer = RowFixer("fix")
+    assert abs(fixer(0, moved["left"], moved["right"]).astype(float) - moved["right"]).max() > 10
+    assert abs(fixer.shift + 1.0) < 0.1 and "moved" in fixer.summary()
 
 
 def test_eval_rows_fix_scores_the_corrected_pair(tmp_path, capsys):

@@ -593,9 +593,10 @@ class StereoPredictor:
             needs the ``openvino`` backend, or ``auto`` where that picks OpenVINO.
         rows: ``off`` (default), ``check`` (measure each pair's vertical offset,
             :func:`lightstereo.rows.row_offset`, and report it in the result) or ``fix`` (also move the
-            right view back by :func:`lightstereo.rows.row_correction`: offsets over
-            ``lightstereo.rows.FIX_DY`` that are clear of the estimate's noise): the network matches
-            along rows, and a pixel of misalignment costs it much of its accuracy.
+            right view back by :func:`lightstereo.rows.checked_correction`: offsets over
+            ``lightstereo.rows.FIX_DY`` that are clear of the estimate's noise, and that make the
+            views match better): the network matches along rows, and a pixel of misalignment costs it
+            much of its accuracy.
         refine: ``off`` (default: the network's answer) or ``on``: unsure pixels take the
             disparity of the plane fitted to their surface's confident pixels
             (:func:`lightstereo.refine.refine_disparity`, about 130 ms per 640x480 map on two CPU
@@ -851,12 +852,12 @@ class StereoPredictor:
         (``rows`` not ``off``), and the shift and tilt applied."""
         if self.rows == "off":
             return right_rgb, None, 0.0, 0.0
-        from .rows import row_correction, row_offset, shift_rows, tilt_correction
+        from .rows import checked_correction, row_offset, shift_rows
 
         offset = row_offset(left_rgb, right_rgb)
         if self.rows != "fix":
             return right_rgb, offset, 0.0, 0.0
-        row_shift, row_tilt = row_correction(offset), tilt_correction(offset)
+        row_shift, row_tilt = checked_correction(left_rgb, right_rgb, offset)
         moved = shift_rows(right_rgb, row_shift, tilt=row_tilt) if row_shift or row_tilt else right_rgb
         return moved, offset, row_shift, row_tilt
 

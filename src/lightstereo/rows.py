@@ -8,12 +8,17 @@ the rows across the image. :func:`row_offset` measures both without any network:
 view tracked into the right one (pyramidal Lucas-Kanade, checked back to where they started), the
 median of their vertical displacement, and the line that displacement follows across the columns
 (its change from the left edge to the right edge: the tilt). Weak corners are kept (a plain room has
-few strong ones); the check back and the median reject the tracks that slip. :func:`row_correction`
-and :func:`tilt_correction` are what ``lightstereo predict --rows fix`` applies, and
-:func:`shift_rows` applies them.
+few strong ones); the check back and the median reject the tracks that slip. Some slip together:
+corners on a long, shallow edge (a ceiling's, a shelf's, the contours of a dark frame's few grey
+levels) slide along it, and if they are most of the tracks the median is a whole pixel off on a
+pair whose rows line up. :func:`checked_correction` is what ``lightstereo predict --rows fix``
+applies: :func:`row_correction` and :func:`tilt_correction`, kept only when the views moved by them
+match better along rows than the views as they came (:func:`match_ratio`: a semi-global
+matcher's residual, which a slide along an edge does not fool). :func:`shift_rows` applies them.
 
     off = row_offset(left, right)          # None when too few corners track
-    right = shift_rows(right, row_correction(off), tilt=tilt_correction(off))
+    shift, tilt = checked_correction(left, right, off)
+    right = shift_rows(right, shift, tilt=tilt)
 """
 from __future__ import annotations
 
@@ -33,6 +38,8 @@ TILT_ROUNDS = 3          # fits of the tilt's line, each on the tracks near the 
 TILT_SIGMAS = 6.0        # `--rows fix` takes out tilts this many standard errors clear of 0: the tracks'
 #                          errors are correlated along surfaces, so the line's standard error is optimistic
 CORNER_QUALITY = 0.001   # of the strongest corner's response: plain rooms have few strong corners
+CHECK_WIDTH = 1280       # px: wider pairs are checked at a whole fraction of their size
+CHECK_BLUR = 1.0         # px: the Gaussian both views are smoothed by before their residual is taken
 
 
 @dataclass(frozen=True)
@@ -45,6 +52,8 @@ class RowOffset:
     tilt: float = 0.0    # the offset's change from the left edge to the right edge, px (the line fitted
     #                      to the tracks' offsets against their right-view columns)
     tilt_stderr: float = 0.0  # standard error of ``tilt``, px
+    disparity: float = 0.0    # the tracks' horizontal disparity, px: their 98th percentile (how far a
+    #                           matcher must look along the rows)
 
 
 def _grey8(img: np.ndarray) -> np.ndarray:
@@ -71,16 +80,17 @@ def _corners(grey: np.ndarray, max_corners: int = 800) -> np.ndarray | None:
     return cv2.goodFeaturesToTrack(grey, max_corners, CORNER_QUALITY, 5, blockSize=5)
 
 
-def _tracked_dy(gl: np.ndarray, gr: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The right-view columns and the vertical displacements of the corners ``pts`` of ``gl`` that track
-    into ``gr`` and back (the right view's columns: a tilt moves the right view's rows by its own)."""
+def _tracked_dy(gl: np.ndarray, gr: np.ndarray, pts: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The right-view columns, the vertical displacements and the disparities of the corners ``pts``
+    of ``gl`` that track into ``gr`` and back (the right view's columns: a tilt moves the right view's
+    rows by its own)."""
     lk = dict(winSize=(21, 21), maxLevel=5, criteria=(cv2.TERM_CRITERIA_EPS | cv2.TERM_CRITERIA_COUNT, 30, 0.01))
     fwd, st1, _ = cv2.calcOpticalFlowPyrLK(gl, gr, pts, None, **lk)
     back, st2, _ = cv2.calcOpticalFlowPyrLK(gr, gl, fwd, None, **lk)
     moved = (fwd - pts)[:, 0]
     ok = ((st1[:, 0] == 1) & (st2[:, 0] == 1) & (np.linalg.norm((back - pts)[:, 0], axis=1) < 0.5)
           & (np.abs(moved[:, 1]) < MAX_DY) & (moved[:, 0] <= 1.0))  # a match lies left of its point, or on it
-    return fwd[ok, 0, 0], moved[ok, 1]
+    return fwd[ok, 0, 0], moved[ok, 1], -moved[ok, 0]
 
 
 def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> RowOffset | None:
@@ -108,7 +118,7 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     pts = _corners(gl, max_corners)
     if pts is None or len(pts) < MIN_TRACKS:
         return None
-    x, dy = max((_tracked_dy(gl, g, pts) for g in (gr, _exposure_matched(gr, gl))), key=lambda t: len(t[1]))
+    x, dy, disp = max((_tracked_dy(gl, g, pts) for g in (gr, _exposure_matched(gr, gl))), key=lambda t: len(t[1]))
     if dy.size < MIN_TRACKS:
         return None
     med = float(np.median(dy))
@@ -119,7 +129,7 @@ def row_offset(left: np.ndarray, right: np.ndarray, max_corners: int = 800) -> R
     stderr = 1.25 * 1.4826 * spread / np.sqrt(dy.size)
     tilt, tilt_stderr, centre = _tilt(x / max(gl.shape[1] - 1, 1) - 0.5, dy, med, spread)
     return RowOffset(centre if _real_tilt(tilt, tilt_stderr) else med, int(dy.size), spread, float(stderr), tilt,
-                     tilt_stderr)
+                     tilt_stderr, float(np.percentile(disp, 98)))
 
 
 def _tilt(u: np.ndarray, dy: np.ndarray, med: float, spread: float) -> tuple[float, float, float]:
@@ -156,6 +166,73 @@ def tilt_correction(offset: RowOffset | None) -> float:
     the edges are off the centre by no more than ``FIX_DY``, or it is within ``TILT_SIGMAS`` standard
     errors of zero."""
     return -offset.tilt if offset is not None and _real_tilt(offset.tilt, offset.tilt_stderr) else 0.0
+
+
+def checked_correction(left: np.ndarray, right: np.ndarray, offset: RowOffset | None) -> tuple[float, float]:
+    """``(shift, tilt)`` for :func:`shift_rows`: :func:`row_correction` and :func:`tilt_correction` of
+    ``offset``, or ``(0.0, 0.0)`` when the views moved by them do not match better along rows than the
+    views as they came (:func:`match_ratio` 1 or more). Corners that slide together along a shallow
+    edge give an offset the pixels themselves refuse. Costs two semi-global matchings, run only when
+    there is a correction to check."""
+    shift, tilt = row_correction(offset), tilt_correction(offset)
+    if not (shift or tilt):
+        return 0.0, 0.0
+    ratio = match_ratio(left, right, shift, tilt, offset.disparity)
+    return (shift, tilt) if not ratio >= 1.0 else (0.0, 0.0)  # NaN (nothing matched): the tracks' word
+
+
+def match_ratio(left: np.ndarray, right: np.ndarray, shift: float, tilt: float = 0.0,
+                max_disparity: float = 64.0) -> float:
+    """How well the views match along rows with ``right`` moved by ``shift`` and ``tilt``
+    (:func:`shift_rows`), against as they came: under 1, the moved views match better.
+
+    Each pair, moved and not, is matched by OpenCV's semi-global matcher, and each is warped by its
+    own disparities onto the left view; the measure is the mean absolute difference from the left
+    view of the moved pair's warp over the unmoved one's, taken where the matcher finds a disparity
+    in both. Both views are first smoothed by a Gaussian of ``CHECK_BLUR`` px (moving a view
+    resamples it, and smoothing both keeps that from reading as a better match on noisy frames), and
+    both warps are brought to the left view's exposure by one gain (the views of a rig often differ
+    in exposure). A slide along an edge that the tracks mistook for an offset moves the pixels off
+    their matches everywhere else. The matcher searches twice ``max_disparity`` and at least a fifth
+    of the width (corners track best on far texture: the nearest surfaces are often plain), up to
+    256 px. Pairs wider than ``CHECK_WIDTH`` are checked shrunk by a whole factor, the shift and the
+    tilt with them. NaN when the matcher finds too few disparities to compare."""
+    gl, gr = _grey8(left), _grey8(right)
+    k = -(-gl.shape[1] // CHECK_WIDTH)
+    if k > 1:
+        size = (gl.shape[1] // k, gl.shape[0] // k)
+        gl, gr = (cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in (gl, gr))
+        shift, tilt, max_disparity = shift / k, tilt / k, max_disparity / k
+    d0 = _sgbm(gl, gr, max_disparity)
+    d1 = _sgbm(gl, shift_rows(gr, shift, tilt=tilt), max_disparity)
+    both = (d0 >= 0) & (d1 >= 0)
+    if both.sum() < max(100, both.size // 100):
+        return math.nan
+    fl, fr = (cv2.GaussianBlur(g.astype(np.float32), (0, 0), CHECK_BLUR) for g in (gl, gr))
+    w0, w1 = _warped(fr, d0)[both], _warped(shift_rows(fr, shift, tilt=tilt), d1)[both]
+    ref = fl[both]
+    p5, p50, p95 = np.percentile(np.concatenate([w0, w1]), (5, 50, 95))
+    q5, q50, q95 = np.percentile(ref, (5, 50, 95))
+    gain = (q95 - q5) / max(p95 - p5, 1e-3)
+    r0 = float(np.mean(np.abs(ref - ((w0 - p50) * gain + q50))))
+    r1 = float(np.mean(np.abs(ref - ((w1 - p50) * gain + q50))))
+    return r1 / r0 if r0 > 0 else math.nan
+
+
+def _sgbm(gl: np.ndarray, gr: np.ndarray, max_disparity: float) -> np.ndarray:
+    """OpenCV's semi-global disparity of the uint8 views, px; negative where it finds none (its
+    uniqueness and left-right checks)."""
+    nd = int(min(256, 16 * math.ceil(max(2.0 * max_disparity + 16, gl.shape[1] / 5, 32) / 16)))
+    sgbm = cv2.StereoSGBM_create(0, nd, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1, uniquenessRatio=10)
+    return sgbm.compute(gl, gr).astype(np.float32) / 16.0
+
+
+def _warped(fr: np.ndarray, disp: np.ndarray) -> np.ndarray:
+    """``fr`` sampled at each left-view pixel's match: ``disp`` px to its left, same row."""
+    h, w = fr.shape
+    xs = np.arange(w, dtype=np.float32)[None] - disp
+    ys = np.broadcast_to(np.arange(h, dtype=np.float32)[:, None], (h, w))
+    return cv2.remap(fr, np.ascontiguousarray(xs), np.ascontiguousarray(ys), cv2.INTER_LINEAR)
 
 
 def _real_tilt(tilt: float, stderr: float) -> bool:

@@ -114,8 +114,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-depth", type=float, default=None, help="leave points farther than this out of the PLY")
     parser.add_argument("--rows", choices=("fix", "check", "off"), default="fix",
                         help="fix: measure how far the right view's rows are off the left's (tracked corners) and "
-                             "move it back when the offset is over 0.25 px and clear of the estimate's noise (a "
-                             "constant offset of an imperfect rectification); check: measure and warn from 0.5 px "
+                             "move it back when the offset is over 0.25 px, clear of the estimate's noise, and the views "
+                             "match better moved (an imperfect rectification's offset or tilt); check: measure and warn from 0.5 px "
                              "on, move nothing; off: neither (default: %(default)s)")
     parser.add_argument("--lr-check", action="store_true",
                         help="left-right consistency check: inconsistent pixels become invalid")
@@ -428,7 +428,7 @@ def run(args: argparse.Namespace) -> int:
 
     from tqdm import tqdm
 
-    from ..rows import WARN_DY
+    from ..rows import WARN_DY, row_correction, tilt_correction
 
     # No mkdir here: the writers create the folder with the first file, so a pair that fails to decode
     # (a truncated file passes the header check) leaves nothing behind.
@@ -462,6 +462,9 @@ def run(args: argparse.Namespace) -> int:
             line += f", right view moved {result.row_shift:+.2f} px vertically"
             if result.row_tilt:
                 line += f" (tilted {result.row_tilt:+.2f} px across)"
+        elif args.rows == "fix" and (row_correction(result.row_offset) or tilt_correction(result.row_offset)):
+            line += (f", rows measured {result.row_offset.dy:+.2f} px off (tilt {result.row_offset.tilt:+.2f}) "
+                     f"but left alone: the views match worse moved")
         elif args.rows == "check" and result.row_offset is not None and (
                 abs(result.row_offset.dy) > WARN_DY or abs(result.row_offset.tilt) / 2 > WARN_DY):
             tqdm.write(f"warning: {pair.stem}: the right view's rows are {result.row_offset.dy:+.2f} px off the "

@@ -111,7 +111,8 @@ NOISE_FRAMES = 3  # --denoise auto: frames whose noise is read; the lower median
 
 class RowFixer:
     """The rig's vertical offset, measured once (:func:`lightstereo.rows.row_offset` on the first frame
-    that gives one, of at most ``ROW_FRAMES``), and with ``fix`` every later right frame moved back by it."""
+    that gives one, of at most ``ROW_FRAMES``), and with ``fix`` every later right frame moved back by
+    it when that frame's views match better moved (:func:`lightstereo.rows.checked_correction`)."""
 
     def __init__(self, mode: str) -> None:
         self.mode = mode
@@ -122,7 +123,7 @@ class RowFixer:
         self.tried = 0
 
     def __call__(self, index: int, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        from ..rows import row_correction, row_offset, shift_rows, tilt_correction
+        from ..rows import checked_correction, row_offset, shift_rows
 
         if self.mode != "off" and self.offset is None and self.tried < ROW_FRAMES:
             self.tried += 1
@@ -130,7 +131,7 @@ class RowFixer:
             if self.offset is not None:
                 self.frame = index
                 if self.mode == "fix":
-                    self.shift, self.tilt = row_correction(self.offset), tilt_correction(self.offset)
+                    self.shift, self.tilt = checked_correction(left, right, self.offset)
         return shift_rows(right, self.shift, tilt=self.tilt) if self.shift or self.tilt else right
 
     def summary(self) -> str | None:
@@ -145,7 +146,12 @@ class RowFixer:
         if self.shift or self.tilt:
             return line + (f"; every frame's right view moved {self.shift:+.2f} px vertically"
                            + (f", tilted {self.tilt:+.2f} px across" if self.tilt else ""))
-        return line + ("; left alone" if self.mode == "fix" else "")
+        if self.mode != "fix":
+            return line
+        from ..rows import row_correction, tilt_correction
+
+        refused = row_correction(self.offset) or tilt_correction(self.offset)
+        return line + ("; left alone: the views match worse moved" if refused else "; left alone")
 
 
 class NoiseMeter:
