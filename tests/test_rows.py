@@ -116,6 +116,13 @@ def test_checked_correction_refuses_a_slide_the_pixels_do_not_show():
         assert kept == (row_correction(off), tilt_correction(off)) and kept != (0.0, 0.0), (dy, tilt, off)
         assert match_ratio(t["left"], t["right"], *kept, off.disparity) < 0.95
     assert checked_correction(s["left"], s["right"], None) == (0.0, 0.0)
+    # Tracks that scatter can fit a tilt that is not there: the shift alone is tried too and kept.
+    t = _pair(1.0)
+    bogus = RowOffset(1.0, 80, 0.8, 0.05, 1.5, 0.1, 20.0)
+    assert (row_correction(bogus), tilt_correction(bogus)) == (-1.0, -1.5)
+    assert checked_correction(t["left"], t["right"], bogus) == (-1.0, 0.0)
+    tilted = _pair(1.0, tilt=1.5)
+    assert checked_correction(tilted["left"], tilted["right"], bogus) == (-1.0, -1.5)
     # A pair wider than CHECK_WIDTH is checked shrunk: a 1.5 px offset of a 2600-wide pair still reads.
     wide = SyntheticStereo(num_samples=1, height=160, width=2600, max_disp=96, seed=3, right_dy=1.5)[0]
     assert match_ratio(wide["left"], wide["right"], -1.5, 0.0, 60.0) < 0.95

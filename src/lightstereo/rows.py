@@ -13,7 +13,7 @@ corners on a long, shallow edge (a ceiling's, a shelf's, the contours of a dark 
 levels) slide along it, and if they are most of the tracks the median is a whole pixel off on a
 pair whose rows line up. :func:`checked_correction` is what ``lightstereo predict --rows fix``
 applies: :func:`row_correction` and :func:`tilt_correction`, kept only when the views moved by them
-match better along rows than the views as they came (:func:`match_ratio`: a semi-global
+match better along rows than the views as they came (:func:`match_ratios`: a semi-global
 matcher's residual, which a slide along an edge does not fool). :func:`shift_rows` applies them.
 
     off = row_offset(left, right)          # None when too few corners track
@@ -170,21 +170,32 @@ def tilt_correction(offset: RowOffset | None) -> float:
 
 def checked_correction(left: np.ndarray, right: np.ndarray, offset: RowOffset | None) -> tuple[float, float]:
     """``(shift, tilt)`` for :func:`shift_rows`: :func:`row_correction` and :func:`tilt_correction` of
-    ``offset``, or ``(0.0, 0.0)`` when the views moved by them do not match better along rows than the
-    views as they came (:func:`match_ratio` 1 or more). Corners that slide together along a shallow
-    edge give an offset the pixels themselves refuse. Costs two semi-global matchings, run only when
-    there is a correction to check."""
+    ``offset`` when the views moved by them match better along rows than the views as they came
+    (:func:`match_ratios` under 1), else ``(0.0, 0.0)``. Corners that slide together along a shallow
+    edge give an offset the pixels themselves refuse. With a tilt, the shift alone is tried too and
+    the better of the two kept: tracks that scatter can fit a tilt that is not there. Costs a
+    semi-global matching per candidate and one of the pair as it came, run only when there is a
+    correction to check."""
     shift, tilt = row_correction(offset), tilt_correction(offset)
     if not (shift or tilt):
         return 0.0, 0.0
-    ratio = match_ratio(left, right, shift, tilt, offset.disparity)
-    return (shift, tilt) if not ratio >= 1.0 else (0.0, 0.0)  # NaN (nothing matched): the tracks' word
+    candidates = [(shift, tilt), (shift, 0.0)] if shift and tilt else [(shift, tilt)]
+    ratios = match_ratios(left, right, candidates, offset.disparity)
+    best = int(np.nanargmin(ratios)) if not np.isnan(ratios).all() else 0
+    return candidates[best] if not ratios[best] >= 1.0 else (0.0, 0.0)  # NaN (nothing matched): the tracks' word
 
 
 def match_ratio(left: np.ndarray, right: np.ndarray, shift: float, tilt: float = 0.0,
                 max_disparity: float = 64.0) -> float:
     """How well the views match along rows with ``right`` moved by ``shift`` and ``tilt``
-    (:func:`shift_rows`), against as they came: under 1, the moved views match better.
+    (:func:`shift_rows`), against as they came: under 1, the moved views match better. See
+    :func:`match_ratios`."""
+    return match_ratios(left, right, [(shift, tilt)], max_disparity)[0]
+
+
+def match_ratios(left: np.ndarray, right: np.ndarray, corrections: list[tuple[float, float]],
+                 max_disparity: float = 64.0) -> list[float]:
+    """:func:`match_ratio` for each ``(shift, tilt)`` of ``corrections``, the pair as it came matched once.
 
     Each pair, moved and not, is matched by OpenCV's semi-global matcher, and each is warped by its
     own disparities onto the left view; the measure is the mean absolute difference from the left
@@ -195,28 +206,32 @@ def match_ratio(left: np.ndarray, right: np.ndarray, shift: float, tilt: float =
     in exposure). A slide along an edge that the tracks mistook for an offset moves the pixels off
     their matches everywhere else. The matcher searches twice ``max_disparity`` and at least a fifth
     of the width (corners track best on far texture: the nearest surfaces are often plain), up to
-    256 px. Pairs wider than ``CHECK_WIDTH`` are checked shrunk by a whole factor, the shift and the
-    tilt with them. NaN when the matcher finds too few disparities to compare."""
+    256 px. Pairs wider than ``CHECK_WIDTH`` are checked shrunk by a whole factor, the shifts and the
+    tilts with them. NaN where the matcher finds too few disparities to compare."""
     gl, gr = _grey8(left), _grey8(right)
     k = -(-gl.shape[1] // CHECK_WIDTH)
     if k > 1:
         size = (gl.shape[1] // k, gl.shape[0] // k)
         gl, gr = (cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in (gl, gr))
-        shift, tilt, max_disparity = shift / k, tilt / k, max_disparity / k
-    d0 = _sgbm(gl, gr, max_disparity)
-    d1 = _sgbm(gl, shift_rows(gr, shift, tilt=tilt), max_disparity)
-    both = (d0 >= 0) & (d1 >= 0)
-    if both.sum() < max(100, both.size // 100):
-        return math.nan
+    d0 = _sgbm(gl, gr, max_disparity / k)
     fl, fr = (cv2.GaussianBlur(g.astype(np.float32), (0, 0), CHECK_BLUR) for g in (gl, gr))
-    w0, w1 = _warped(fr, d0)[both], _warped(shift_rows(fr, shift, tilt=tilt), d1)[both]
-    ref = fl[both]
-    p5, p50, p95 = np.percentile(np.concatenate([w0, w1]), (5, 50, 95))
-    q5, q50, q95 = np.percentile(ref, (5, 50, 95))
-    gain = (q95 - q5) / max(p95 - p5, 1e-3)
-    r0 = float(np.mean(np.abs(ref - ((w0 - p50) * gain + q50))))
-    r1 = float(np.mean(np.abs(ref - ((w1 - p50) * gain + q50))))
-    return r1 / r0 if r0 > 0 else math.nan
+    w0 = _warped(fr, d0)
+    ratios = []
+    for shift, tilt in corrections:
+        d1 = _sgbm(gl, shift_rows(gr, shift / k, tilt=tilt / k), max_disparity / k)
+        both = (d0 >= 0) & (d1 >= 0)
+        if both.sum() < max(100, both.size // 100):
+            ratios.append(math.nan)
+            continue
+        a, b = w0[both], _warped(shift_rows(fr, shift / k, tilt=tilt / k), d1)[both]
+        ref = fl[both]
+        p5, p50, p95 = np.percentile(np.concatenate([a, b]), (5, 50, 95))
+        q5, q50, q95 = np.percentile(ref, (5, 50, 95))
+        gain = (q95 - q5) / max(p95 - p5, 1e-3)
+        r0 = float(np.mean(np.abs(ref - ((a - p50) * gain + q50))))
+        r1 = float(np.mean(np.abs(ref - ((b - p50) * gain + q50))))
+        ratios.append(r1 / r0 if r0 > 0 else math.nan)
+    return ratios
 
 
 def _sgbm(gl: np.ndarray, gr: np.ndarray, max_disparity: float) -> np.ndarray:
