@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import re
 import warnings
 
@@ -123,6 +124,12 @@ def test_checked_correction_refuses_a_slide_the_pixels_do_not_show():
     assert checked_correction(t["left"], t["right"], bogus) == (-1.0, 0.0)
     tilted = _pair(1.0, tilt=1.5)
     assert checked_correction(tilted["left"], tilted["right"], bogus) == (-1.0, -1.5)
+    # Tracks whose slide rides on a real offset: a pixel off their shift matches clearly better, and
+    # the shift is refined there.
+    slid = RowOffset(2.0, 80, 0.1, 0.01, 0.0, math.inf, 20.0)
+    shift, tilt = checked_correction(t["left"], t["right"], slid)
+    assert abs(shift + 1.0) < 0.15 and tilt == 0.0, shift
+    assert checked_correction(s["left"], s["right"], RowOffset(1.0, 80, 0.1, 0.01, 0.0, math.inf, 10.0)) == (0.0, 0.0)
     # A pair wider than CHECK_WIDTH is checked shrunk: a 1.5 px offset of a 2600-wide pair still reads.
     wide = SyntheticStereo(num_samples=1, height=160, width=2600, max_disp=96, seed=3, right_dy=1.5)[0]
     assert match_ratio(wide["left"], wide["right"], -1.5, 0.0, 60.0) < 0.95
@@ -207,6 +214,19 @@ def test_cli_fixes_misaligned_rows_by_default_and_check_warns(tmp_path, capsys):
                  "torch", "--scale", "1", "-o", str(tmp_path / "c")]) == 0
     captured = capsys.readouterr()
     assert "rows are" not in captured.err and "moved" not in captured.out
+
+
+def test_checked_correction_on_a_dark_room_whose_tracks_slide():
+    # Exploration room seed 2900044, index 1 (640x480): dark and plain, its tracks slide along the
+    # ceiling's edge and read about +1 px more than there is. Aligned, the pixels refuse the offset;
+    # one pixel off, they bring the tracks' -1.96 px back to the -1 px that is there.
+    for dy, want in ((0.0, 0.0), (1.0, -1.0)):
+        s = SyntheticStereo(num_samples=2, height=480, width=640, max_disp=128, seed=2900044, layout="room",
+                            right_dy=dy)[1]
+        off = row_offset(s["left"], s["right"])
+        assert abs(row_correction(off) - (want - 0.97)) < 0.1, off
+        shift, tilt = checked_correction(s["left"], s["right"], off)
+        assert abs(shift - want) < 0.1 and tilt == 0.0, (dy, shift)
 
 
 def test_cli_and_video_say_when_the_views_refuse_the_tracks_offset(tmp_path, capsys):

@@ -39,6 +39,7 @@ TILT_SIGMAS = 6.0        # `--rows fix` takes out tilts this many standard error
 #                          errors are correlated along surfaces, so the line's standard error is optimistic
 CORNER_QUALITY = 0.001   # of the strongest corner's response: plain rooms have few strong corners
 CHECK_WIDTH = 1280       # px: wider pairs are checked at a whole fraction of their size
+SLIDE_GAIN = 0.9        # a shift a pixel off the tracks' replaces theirs when it matches this much better
 CHECK_BLUR = 1.0         # px: the Gaussian both views are smoothed by before their residual is taken
 
 
@@ -170,19 +171,38 @@ def tilt_correction(offset: RowOffset | None) -> float:
 
 def checked_correction(left: np.ndarray, right: np.ndarray, offset: RowOffset | None) -> tuple[float, float]:
     """``(shift, tilt)`` for :func:`shift_rows`: :func:`row_correction` and :func:`tilt_correction` of
-    ``offset`` when the views moved by them match better along rows than the views as they came
-    (:func:`match_ratios` under 1), else ``(0.0, 0.0)``. Corners that slide together along a shallow
-    edge give an offset the pixels themselves refuse. With a tilt, the shift alone is tried too and
-    the better of the two kept: tracks that scatter can fit a tilt that is not there. Costs a
-    semi-global matching per candidate and one of the pair as it came, run only when there is a
+    ``offset``, checked against the pixels (:func:`match_ratios`), or ``(0.0, 0.0)``.
+
+    The correction is applied only when the views moved by it match better along rows than the views
+    as they came: corners that slide together along a shallow edge give an offset the pixels refuse.
+    With a tilt, the shift alone is tried too and the better of the two kept (tracks that scatter can
+    fit a tilt that is not there). The shift is also tried a pixel either side: when the tracks'
+    slide rides on a real offset, one of those matches clearly better (a ratio under
+    ``SLIDE_GAIN`` times the tracks' own), and the shift is then refined between its neighbours half
+    a pixel away (the vertex of the parabola through the three). Costs a semi-global matching per
+    candidate (four, six with a tilt) and one of the pair as it came, run only when there is a
     correction to check."""
     shift, tilt = row_correction(offset), tilt_correction(offset)
     if not (shift or tilt):
         return 0.0, 0.0
-    candidates = [(shift, tilt), (shift, 0.0)] if shift and tilt else [(shift, tilt)]
-    ratios = match_ratios(left, right, candidates, offset.disparity)
-    best = int(np.nanargmin(ratios)) if not np.isnan(ratios).all() else 0
-    return candidates[best] if not ratios[best] >= 1.0 else (0.0, 0.0)  # NaN (nothing matched): the tracks' word
+    tried = [(shift, tilt), (shift, 0.0)] if shift and tilt else [(shift, tilt)]
+    tried += [(s + step, t) for s, t in tried for step in (-1.0, 1.0)]
+    ratios = match_ratios(left, right, tried, offset.disparity)
+    if np.isnan(ratios).all():
+        return shift, tilt  # nothing matched: the tracks' word
+    ratios = [math.inf if math.isnan(r) else r for r in ratios]
+    own = int(np.argmin(ratios[:len(tried) // 3]))      # the tracks' shift, with or without the tilt
+    best = int(np.argmin(ratios))
+    if ratios[best] >= SLIDE_GAIN * ratios[own]:
+        best = own
+    elif best >= len(tried) // 3:                       # a pixel off the tracks' shift: refine it
+        s, t = tried[best]
+        below, above = match_ratios(left, right, [(s - 0.5, t), (s + 0.5, t)], offset.disparity)
+        curve = below - 2.0 * ratios[best] + above
+        if curve > 0:
+            s += float(np.clip(0.25 * (below - above) / curve, -0.5, 0.5))
+        tried[best] = (s if abs(s) > FIX_DY else 0.0, t)  # back near 0: the tracks' offset was all slide
+    return tried[best] if ratios[best] < 1.0 else (0.0, 0.0)
 
 
 def match_ratio(left: np.ndarray, right: np.ndarray, shift: float, tilt: float = 0.0,
