@@ -275,6 +275,23 @@ def test_sgbm_recovers_a_constant_shift_and_marks_the_left_band_as_holes():
         sgbm_disparity(left, right, block_size=4)
 
 
+def test_sgbm_grey_settings_are_opencvs_own_and_bad_ones_are_refused():
+    # The row check's matcher (rows._sgbm): grey penalties, five directions, no speckle filter, the
+    # derivatives' cap OpenCV falls back to. It is OpenCV called with those numbers, and finds the shift.
+    left, right = (cv2.cvtColor(v, cv2.COLOR_RGB2GRAY) for v in _textured_pair(8))
+    disp = sgbm_disparity(left, right, max_disp=20, channels=1, mode="sgbm", speckle_window_size=0,
+                          pre_filter_cap=15)
+    raw = cv2.StereoSGBM_create(0, 32, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1, uniquenessRatio=10
+                                ).compute(left, right)
+    assert np.array_equal(np.nan_to_num(disp, nan=-1.0), raw.astype(np.float32) / 16.0)
+    assert np.nanmedian(disp[8:-8, 40:-8]) == pytest.approx(8.0, abs=0.1)
+    assert not np.array_equal(disp, sgbm_disparity(left, right, max_disp=20), equal_nan=True)
+    with pytest.raises(ValueError, match="mode"):
+        sgbm_disparity(left, right, mode="fast")
+    with pytest.raises(ValueError, match="channels"):
+        sgbm_disparity(left, right, channels=0)
+
+
 def test_model_path_pads_runs_and_crops_back(tmp_path):
     """The network path: a 40 x 72 pair (not multiples of 32) is predicted at its own size, and the JSON
     equals the metrics of the predictor run directly on the same pair."""

@@ -39,7 +39,7 @@ TILT_SIGMAS = 6.0        # `--rows fix` takes out tilts this many standard error
 #                          errors are correlated along surfaces, so the line's standard error is optimistic
 CORNER_QUALITY = 0.001   # of the strongest corner's response: plain rooms have few strong corners
 CHECK_WIDTH = 1280       # px: wider pairs are checked at a whole fraction of their size
-SLIDE_GAIN = 0.9        # a shift a pixel off the tracks' replaces theirs when it matches this much better
+SLIDE_GAIN = 0.9         # a shift a pixel off the tracks' replaces theirs when it matches this much better
 CHECK_BLUR = 1.0         # px: the Gaussian both views are smoothed by before their residual is taken
 
 
@@ -255,11 +255,16 @@ def match_ratios(left: np.ndarray, right: np.ndarray, corrections: list[tuple[fl
 
 
 def _sgbm(gl: np.ndarray, gr: np.ndarray, max_disparity: float) -> np.ndarray:
-    """OpenCV's semi-global disparity of the uint8 views, px; negative where it finds none (its
-    uniqueness and left-right checks)."""
-    nd = int(min(256, 16 * math.ceil(max(2.0 * max_disparity + 16, gl.shape[1] / 5, 32) / 16)))
-    sgbm = cv2.StereoSGBM_create(0, nd, 5, P1=8 * 25, P2=32 * 25, disp12MaxDiff=1, uniquenessRatio=10)
-    return sgbm.compute(gl, gr).astype(np.float32) / 16.0
+    """Semi-global disparity (:class:`lightstereo.sgbm.SGBM`) of the grey uint8 views, px; negative
+    where it finds none. Grey penalties, five directions, derivatives capped at 15 and no speckle
+    filter: with the baseline's colour settings (3-way, cap 63, speckles removed) the check refuses
+    more true corrections (room_vga_dy1 with ``--rows fix`` 16.32 against 15.98 %, driving_kitti_24_dy1
+    D1 6.75 against 5.83 %)."""
+    from .sgbm import SGBM
+
+    nd = int(min(256, max(2.0 * max_disparity + 16, gl.shape[1] / 5, 32)))
+    disp = SGBM(max_disp=nd, channels=1, mode="sgbm", speckle_window_size=0, pre_filter_cap=15)(gl, gr)
+    return np.nan_to_num(disp, nan=-1.0)
 
 
 def _warped(fr: np.ndarray, disp: np.ndarray) -> np.ndarray:

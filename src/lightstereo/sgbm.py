@@ -25,6 +25,9 @@ class SGBMConfig:
         speckle_range: disparity variation (pixels) allowed inside one connected component.
         disp12_max_diff: left-right consistency tolerance, pixels.
         pre_filter_cap: clipping of the pre-filtered image derivatives.
+        channels: the image channels the smoothness penalties are scaled for (3 for colour, 1 for grey).
+        mode: OpenCV's optimisation: ``"3way"`` (three passes, fast), ``"sgbm"`` (five directions) or
+            ``"hh"`` (eight directions, full-size buffers).
         pad_left: pad both views on the left by ``num_disparities`` columns (edge pixels repeated) and
             crop the result back. OpenCV leaves the leftmost ``num_disparities`` columns without a value,
             a band that grows with ``max_disp``; padding gives those pixels a search range. Off by
@@ -38,6 +41,8 @@ class SGBMConfig:
     speckle_range: int = 2
     disp12_max_diff: int = 1
     pre_filter_cap: int = 63
+    channels: int = 3
+    mode: str = "3way"
     pad_left: bool = False
 
     @property
@@ -46,7 +51,7 @@ class SGBMConfig:
 
 
 class SGBM:
-    """Callable ``(left, right) -> disparity`` with OpenCV's StereoSGBM (3-way mode).
+    """Callable ``(left, right) -> disparity`` with OpenCV's StereoSGBM (3-way mode by default).
 
     Args:
         config: the matcher's settings (:class:`SGBMConfig`); keyword arguments override its fields.
@@ -62,20 +67,26 @@ class SGBM:
             raise ValueError(f"SGBM block size must be odd and positive, got {cfg.block_size}")
         if cfg.max_disp < 1:
             raise ValueError(f"SGBM max_disp must be positive, got {cfg.max_disp}")
+        modes = {"3way": cv2.STEREO_SGBM_MODE_SGBM_3WAY, "sgbm": cv2.STEREO_SGBM_MODE_SGBM,
+                 "hh": cv2.STEREO_SGBM_MODE_HH}
+        if cfg.mode not in modes:
+            raise ValueError(f"SGBM mode must be one of {', '.join(modes)}, got {cfg.mode!r}")
+        if cfg.channels < 1:
+            raise ValueError(f"SGBM channels must be positive, got {cfg.channels}")
         self.config = cfg
         bs2 = cfg.block_size * cfg.block_size
         self._matcher = cv2.StereoSGBM_create(
             minDisparity=0,
             numDisparities=cfg.num_disparities,
             blockSize=cfg.block_size,
-            P1=8 * 3 * bs2,
-            P2=32 * 3 * bs2,
+            P1=8 * cfg.channels * bs2,
+            P2=32 * cfg.channels * bs2,
             disp12MaxDiff=cfg.disp12_max_diff,
             preFilterCap=cfg.pre_filter_cap,
             uniquenessRatio=cfg.uniqueness_ratio,
             speckleWindowSize=cfg.speckle_window_size,
             speckleRange=cfg.speckle_range,
-            mode=cv2.STEREO_SGBM_MODE_SGBM_3WAY,
+            mode=modes[cfg.mode],
         )
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> np.ndarray:
