@@ -266,3 +266,52 @@ def test_eval_rows_fix_scores_the_corrected_pair(tmp_path, capsys):
     assert main([*base, "--method", "sgbm", "--rows", "fix"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--rows applies to the network" in err[0]
+
+
+def test_searched_shift_finds_from_the_pixels_an_offset_the_corners_cannot_give():
+    # Exploration room seed 2900060, index 5 (640x480): too few corners track for an estimate. The
+    # pixels alone give the pixel it is off (to 0.1 px), and nothing when it is aligned.
+    for dy in (0.0, 1.0):
+        s = SyntheticStereo(num_samples=6, height=480, width=640, max_disp=128, seed=2900060, layout="room",
+                            right_dy=dy)[5]
+        assert row_offset(s["left"], s["right"]) is None
+        shift, tilt = checked_correction(s["left"], s["right"], None)
+        assert abs(shift + dy) < 0.1 and tilt == 0.0, (dy, shift)
+    # Views with nothing to match, or nothing in common, are left alone.
+    flat = np.full((96, 128, 3), 128, np.uint8)
+    assert rows.searched_shift(flat, flat) == 0.0
+    rng = np.random.default_rng(0)
+    a, b = (rng.integers(0, 256, (96, 128, 3), dtype=np.uint8) for _ in range(2))
+    assert rows.searched_shift(a, b) == 0.0
+
+
+def test_searched_shift_refuses_what_noise_on_a_plain_room_suggests():
+    # Exploration room seed 2900044, index 1, aligned, with 4 grey levels of sensor noise: no estimate
+    # from the corners, and every shift matches within a few percent of the pair as it came.
+    s = SyntheticStereo(num_samples=2, height=480, width=640, max_disp=128, seed=2900044, layout="room",
+                        sensor_noise=4.0)[1]
+    assert row_offset(s["left"], s["right"]) is None
+    ratios = rows.match_ratios(s["left"], s["right"], [(x, 0.0) for x in rows.SEARCH_SHIFTS], 64.0)
+    assert 0.9 < min(ratios) < 1.0  # the best is a little better, not clearly
+    assert rows.searched_shift(s["left"], s["right"]) == 0.0
+
+
+def test_cli_and_video_move_the_right_view_by_the_searched_shift(tmp_path, capsys):
+    from lightstereo.commands import video
+
+    s = SyntheticStereo(num_samples=6, height=480, width=640, max_disp=128, seed=2900060, layout="room",
+                        right_dy=1.0)[5]
+    write_image(tmp_path / "l.png", s["left"])
+    write_image(tmp_path / "r.png", s["right"])
+    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "--device", "cpu", "--backend",
+                 "torch", "--scale", "1", "-o", str(tmp_path / "o")]) == 0
+    out = capsys.readouterr().out
+    moved = re.search(r"right view moved ([-+0-9.]+) px vertically \(found from the pixels", out)
+    assert moved and abs(float(moved.group(1)) + 1.0) < 0.1, out
+    fixer = video.RowFixer("fix")
+    for index in range(video.ROW_FRAMES):
+        assert fixer.shift == 0.0
+        fixer(index, s["left"], s["right"])
+    assert fixer.offset is None and abs(fixer.shift + 1.0) < 0.1
+    assert f"the pixels of frame {video.ROW_FRAMES - 1} put it at" in fixer.summary()
+    assert video.RowFixer("check")(0, s["left"], s["right"]) is s["right"]

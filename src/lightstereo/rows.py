@@ -41,6 +41,8 @@ CORNER_QUALITY = 0.001   # of the strongest corner's response: plain rooms have 
 CHECK_WIDTH = 1280       # px: wider pairs are checked at a whole fraction of their size
 SLIDE_GAIN = 0.9         # a shift a pixel off the tracks' replaces theirs when it matches this much better
 CHECK_BLUR = 1.0         # px: the Gaussian both views are smoothed by before their residual is taken
+SEARCH_SHIFTS = (-2.0, -1.5, -1.0, -0.5, 0.5, 1.0, 1.5, 2.0)  # px: tried when the tracks give no estimate ...
+SEARCH_GAIN = 0.85       # ... and the best kept only when it matches this much better than the pair as it came
 
 
 @dataclass(frozen=True)
@@ -181,7 +183,10 @@ def checked_correction(left: np.ndarray, right: np.ndarray, offset: RowOffset | 
     ``SLIDE_GAIN`` times the tracks' own), and the shift is then refined between its neighbours half
     a pixel away (the vertex of the parabola through the three). Costs a semi-global matching per
     candidate (four, six with a tilt) and one of the pair as it came, run only when there is a
-    correction to check."""
+    correction to check. With no estimate (``offset`` None: too few corners track, or they disagree),
+    the shift is searched for in the pixels alone (:func:`searched_shift`)."""
+    if offset is None:
+        return searched_shift(left, right), 0.0
     shift, tilt = row_correction(offset), tilt_correction(offset)
     if not (shift or tilt):
         return 0.0, 0.0
@@ -203,6 +208,30 @@ def checked_correction(left: np.ndarray, right: np.ndarray, offset: RowOffset | 
             s += float(np.clip(0.25 * (below - above) / curve, -0.5, 0.5))
         tried[best] = (s if abs(s) > FIX_DY else 0.0, t)  # back near 0: the tracks' offset was all slide
     return tried[best] if ratios[best] < 1.0 else (0.0, 0.0)
+
+
+def searched_shift(left: np.ndarray, right: np.ndarray) -> float:
+    """The vertical shift for :func:`shift_rows` found from the pixels alone, for a pair whose corners
+    give no estimate (:func:`row_offset` None), or 0.0.
+
+    Each of ``SEARCH_SHIFTS`` is tried (:func:`match_ratios`, the matcher searching a fifth of the
+    width and more); the best is kept only when it matches under ``SEARCH_GAIN`` times as badly as the
+    pair as it came (a stricter bar than a tracked offset's 1: nothing else vouches for it; on noisy
+    plain rooms the ratios of every shift stay within a few percent of 1), then refined to the vertex
+    of the parabola through it and its neighbours half a pixel away (the pair as it came at 0). Nine
+    semi-global matchings: about 0.8 s at 640x480 and 2 s at 1242x375 on two CPU cores, run only
+    for pairs with no estimate."""
+    ratios = match_ratios(left, right, [(s, 0.0) for s in SEARCH_SHIFTS], _grey8(left).shape[1] / 10)
+    curve = dict(zip(SEARCH_SHIFTS, (math.inf if math.isnan(r) else r for r in ratios)))
+    best = min(curve, key=curve.get)
+    if not curve[best] < SEARCH_GAIN:
+        return 0.0
+    curve[0.0] = 1.0
+    below, above = curve.get(best - 0.5, math.inf), curve.get(best + 0.5, math.inf)
+    bend = below - 2.0 * curve[best] + above
+    shift = best + (float(np.clip(0.25 * (below - above) / bend, -0.25, 0.25)) if math.isfinite(bend) and bend > 0
+                    else 0.0)
+    return shift if abs(shift) > FIX_DY else 0.0
 
 
 def match_ratio(left: np.ndarray, right: np.ndarray, shift: float, tilt: float = 0.0,

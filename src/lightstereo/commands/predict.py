@@ -460,6 +460,8 @@ def run(args: argparse.Namespace) -> int:
             line += f", denoised ({result.denoised:.1f} grey levels of noise)"
         if result.row_shift or result.row_tilt:
             line += f", right view moved {result.row_shift:+.2f} px vertically"
+            if result.row_offset is None:
+                line += " (found from the pixels: too few corners tracked)"
             if result.row_tilt:
                 line += f" (tilted {result.row_tilt:+.2f} px across)"
         elif args.rows == "fix" and (row_correction(result.row_offset) or tilt_correction(result.row_offset)):

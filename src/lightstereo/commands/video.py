@@ -112,7 +112,9 @@ NOISE_FRAMES = 3  # --denoise auto: frames whose noise is read; the lower median
 class RowFixer:
     """The rig's vertical offset, measured once (:func:`lightstereo.rows.row_offset` on the first frame
     that gives one, of at most ``ROW_FRAMES``), and with ``fix`` every later right frame moved back by
-    it when that frame's views match better moved (:func:`lightstereo.rows.checked_correction`)."""
+    it when that frame's views match better moved (:func:`lightstereo.rows.checked_correction`). When
+    none of those frames gives an estimate, ``fix`` searches the last one's pixels for the shift
+    (:func:`lightstereo.rows.searched_shift`)."""
 
     def __init__(self, mode: str) -> None:
         self.mode = mode
@@ -123,7 +125,7 @@ class RowFixer:
         self.tried = 0
 
     def __call__(self, index: int, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        from ..rows import checked_correction, row_offset, shift_rows
+        from ..rows import checked_correction, row_offset, searched_shift, shift_rows
 
         if self.mode != "off" and self.offset is None and self.tried < ROW_FRAMES:
             self.tried += 1
@@ -132,6 +134,9 @@ class RowFixer:
                 self.frame = index
                 if self.mode == "fix":
                     self.shift, self.tilt = checked_correction(left, right, self.offset)
+            elif self.mode == "fix" and self.tried == ROW_FRAMES:
+                self.shift = searched_shift(left, right)
+                self.frame = index
         return shift_rows(right, self.shift, tilt=self.tilt) if self.shift or self.tilt else right
 
     def summary(self) -> str | None:
@@ -139,7 +144,11 @@ class RowFixer:
         if self.mode == "off":
             return None
         if self.offset is None:
-            return f"rows: no estimate of the vertical offset in the first {self.tried} frame(s) (too few corners)"
+            line = f"rows: no estimate of the vertical offset in the first {self.tried} frame(s) (too few corners)"
+            if self.shift:
+                line += (f"; the pixels of frame {self.frame} put it at {-self.shift:+.2f} px: every frame's right "
+                         f"view moved {self.shift:+.2f} px vertically")
+            return line
         line = f"rows: the right view is {self.offset.dy:+.2f} px off (frame {self.frame}, {self.offset.tracks} corners)"
         if self.tilt:
             line += f", tilted {self.offset.tilt:+.2f} px across"
