@@ -1,7 +1,7 @@
 """How well a rectified pair's rows line up: the vertical offset between the views, from tracked corners.
 
 A stereo network matches along rows. Off by a pixel, the shipped weights lose much of their accuracy
-(see the model card: D1 6.5 -> 17.8 % on KITTI-geometry renders), and ``auto`` upsampling doubles
+(see the model card: D1 5.8 -> 15.0 % on KITTI-geometry renders), and ``auto`` upsampling doubles
 what the network sees. Rigs calibrated by hand, or cheap cameras whose calibration has drifted, are
 often off by that much, mostly as a constant offset, sometimes with a residual rotation that tilts
 the rows across the image. :func:`row_offset` measures both without any network: corners of the left
@@ -14,7 +14,8 @@ levels) slide along it, and if they are most of the tracks the median is a whole
 pair whose rows line up. :func:`checked_correction` is what ``lightstereo predict --rows fix``
 applies: :func:`row_correction` and :func:`tilt_correction`, kept only when the views moved by them
 match better along rows than the views as they came (:func:`match_ratios`: a semi-global
-matcher's residual, which a slide along an edge does not fool). :func:`shift_rows` applies them.
+matcher's residual, which a slide along an edge does not fool); with no estimate from the corners,
+the shift is searched for in the pixels (:func:`searched_shift`). :func:`shift_rows` applies them.
 
     off = row_offset(left, right)          # None when too few corners track
     shift, tilt = checked_correction(left, right, off)
@@ -203,9 +204,7 @@ def checked_correction(left: np.ndarray, right: np.ndarray, offset: RowOffset | 
     elif best >= len(tried) // 3:                       # a pixel off the tracks' shift: refine it
         s, t = tried[best]
         below, above = match_ratios(left, right, [(s - 0.5, t), (s + 0.5, t)], offset.disparity)
-        curve = below - 2.0 * ratios[best] + above
-        if curve > 0:
-            s += float(np.clip(0.25 * (below - above) / curve, -0.5, 0.5))
+        s += _vertex(below, ratios[best], above, 0.5)
         tried[best] = (s if abs(s) > FIX_DY else 0.0, t)  # back near 0: the tracks' offset was all slide
     return tried[best] if ratios[best] < 1.0 else (0.0, 0.0)
 
@@ -227,11 +226,15 @@ def searched_shift(left: np.ndarray, right: np.ndarray) -> float:
     if not curve[best] < SEARCH_GAIN:
         return 0.0
     curve[0.0] = 1.0
-    below, above = curve.get(best - 0.5, math.inf), curve.get(best + 0.5, math.inf)
-    bend = below - 2.0 * curve[best] + above
-    shift = best + (float(np.clip(0.25 * (below - above) / bend, -0.25, 0.25)) if math.isfinite(bend) and bend > 0
-                    else 0.0)
+    shift = best + _vertex(curve.get(best - 0.5, math.inf), curve[best], curve.get(best + 0.5, math.inf), 0.25)
     return shift if abs(shift) > FIX_DY else 0.0
+
+
+def _vertex(below: float, mid: float, above: float, limit: float) -> float:
+    """Where the parabola through three ratios half a pixel apart bottoms out, px from the middle one,
+    clipped to ``limit``; 0.0 when it does not bend up."""
+    bend = below - 2.0 * mid + above
+    return float(np.clip(0.25 * (below - above) / bend, -limit, limit)) if math.isfinite(bend) and bend > 0 else 0.0
 
 
 def match_ratio(left: np.ndarray, right: np.ndarray, shift: float, tilt: float = 0.0,
