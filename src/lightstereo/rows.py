@@ -311,12 +311,16 @@ def _real_tilt(tilt: float, stderr: float) -> bool:
     return abs(tilt) / 2 > FIX_DY and abs(tilt) > TILT_SIGMAS * stderr
 
 
-def shift_rows(img: np.ndarray, dy: float, nearest: bool = False, tilt: float = 0.0) -> np.ndarray:
+def shift_rows(img: np.ndarray, dy: float, nearest: bool = False, tilt: float = 0.0,
+               fill: float | None = None) -> np.ndarray:
     """``img`` moved down by ``dy`` pixels (negative: up), bilinear (``nearest``: nearest row, for
-    maps such as disparity), edges repeated; same dtype. With ``tilt``, column ``x`` of a ``w``-wide
-    image moves by ``dy + tilt * (x / (w - 1) - 1/2)``: the rows tilt by ``tilt`` from the left edge
-    to the right, the centre column moves by ``dy``."""
+    maps such as disparity), edges repeated (``fill``: the rows moved in take that value instead);
+    same dtype. With ``tilt``, column ``x`` of a ``w``-wide image moves by
+    ``dy + tilt * (x / (w - 1) - 1/2)``: the rows tilt by ``tilt`` from the left edge to the right,
+    the centre column moves by ``dy``."""
     h, w = img.shape[:2]
     m = np.array([[1, 0, 0], [tilt / max(w - 1, 1), 1, dy - tilt / 2]], np.float32)
     flags = cv2.INTER_NEAREST if nearest else cv2.INTER_LINEAR
-    return cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), flags=flags, borderMode=cv2.BORDER_REPLICATE)
+    border = dict(borderMode=cv2.BORDER_REPLICATE) if fill is None else dict(borderMode=cv2.BORDER_CONSTANT,
+                                                                             borderValue=fill)
+    return cv2.warpAffine(np.ascontiguousarray(img), m, (w, h), flags=flags, **border)

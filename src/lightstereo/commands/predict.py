@@ -461,7 +461,7 @@ def run(args: argparse.Namespace) -> int:
         if result.row_shift or result.row_tilt:
             line += f", right view moved {result.row_shift:+.2f} px vertically"
             if result.row_offset is None:
-                line += " (found from the pixels: too few corners tracked)"
+                line += " (found from the pixels: the corners gave no estimate)"
             if result.row_tilt:
                 line += f" (tilted {result.row_tilt:+.2f} px across)"
         elif args.rows == "fix" and (row_correction(result.row_offset) or tilt_correction(result.row_offset)):

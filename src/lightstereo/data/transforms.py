@@ -484,15 +484,13 @@ class VerticalJitter:
         tilt = rng.uniform(-self.max_tilt, self.max_tilt) if self.max_tilt > 0 else 0.0
         from ..rows import shift_rows
 
-        # Row y of column x comes down to y + dy + tilt * (x / (w - 1) - 1/2), as shift_rows moves it.
-        m = np.array([[1, 0, 0], [tilt / max(w - 1, 1), 1, dy - tilt / 2]], np.float32)
+        # Row y of column x comes down to y + dy + tilt * (x / (w - 1) - 1/2). Masks mark nothing in
+        # the rows moved in; images and maps repeat their edge there.
         out = dict(sample)
         for key, value in sample.items():
             if _is_right_view(key) and _is_spatial(value, (h, w)):
                 if value.dtype == bool:
-                    moved = cv2.warpAffine(value.astype(np.uint8), m, (w, h), flags=cv2.INTER_NEAREST,
-                                           borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-                    out[key] = moved.astype(bool)
+                    out[key] = shift_rows(value.astype(np.uint8), dy, nearest=True, tilt=tilt, fill=0).astype(bool)
                 else:
                     out[key] = shift_rows(value, dy, nearest=key not in IMAGE_KEYS, tilt=tilt)
         return out
