@@ -184,10 +184,12 @@ def main(argv: list[str] | None = None) -> int:
                         help="the network's refinement (lightstereo eval --refine; the stages' rules: off)")
     parser.add_argument("--denoise", choices=("off", "auto"), default="off",
                         help="the network's denoising of noisy plain pairs (lightstereo eval --denoise)")
+    parser.add_argument("--fuse", choices=("off", "sgbm"), default="off",
+                        help="the network's fusion with SGBM (lightstereo eval --fuse)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
-    if args.method and (args.rows != "off" or args.refine != "off" or args.denoise != "off"):
-        parser.error("--rows, --refine and --denoise apply to the network, not to --method")
+    if args.method and (args.rows != "off" or args.refine != "off" or args.denoise != "off" or args.fuse != "off"):
+        parser.error("--rows, --refine, --denoise and --fuse apply to the network, not to --method")
     names = [s for s in args.sets.split(",") if s]
     unknown = [s for s in names if s not in SETS]
     if unknown:
@@ -212,7 +214,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             scale = args.motorcycle_scale if name == "motorcycle" else (
                 (args.fixed_scale or FIXED_SCALE[name]) if name in FIXED_SCALE else args.synthetic_scale)
-            who_args += ["--scale", scale, "--rows", args.rows, "--refine", args.refine, "--denoise", args.denoise]
+            who_args += ["--scale", scale, "--rows", args.rows, "--refine", args.refine, "--denoise", args.denoise,
+                         "--fuse", args.fuse]
         result = run_eval([*data, *protocol, *who_args])
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
         figures[name] = float(region[metric])
@@ -227,7 +230,8 @@ def main(argv: list[str] | None = None) -> int:
         record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
                   "fixed_scale": args.fixed_scale or "auto",
-                  "rows": args.rows, "refine": args.refine, "denoise": args.denoise}
+                  "rows": args.rows, "refine": args.refine, "denoise": args.denoise,
+                  "fuse": args.fuse}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0
 

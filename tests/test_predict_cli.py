@@ -14,7 +14,7 @@ import torch
 
 import lightstereo
 from lightstereo.cli import main
-from lightstereo.commands.predict import CLI_DENOISE, CLI_REFINE, VIDEO_REFINE, match_pairs
+from lightstereo.commands.predict import CLI_DENOISE, CLI_FUSE, CLI_REFINE, VIDEO_REFINE, match_pairs
 from lightstereo.data.io import read_image, read_pfm, write_image
 from lightstereo.utils import seed_everything
 
@@ -36,6 +36,7 @@ def _reference(left_path: Path, right_path: Path, weights=None, lr_check=False, 
     """What the CLI must have computed: the predictor built the way the CLI builds it (seed 0)."""
     kwargs.setdefault("refine", CLI_REFINE)
     kwargs.setdefault("denoise", CLI_DENOISE)
+    kwargs.setdefault("fuse", CLI_FUSE)
     seed_everything(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -209,7 +210,8 @@ def test_predict_refines_with_the_left_right_check_by_default_and_video_without(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             refs[mode] = lightstereo.StereoPredictor("lightstereo_s", device="cpu", backend="torch", refine=mode,
-                                                     denoise=CLI_DENOISE, rows="fix")(left, right).disparity
+                                                     denoise=CLI_DENOISE, fuse=CLI_FUSE,
+                                                     rows="fix")(left, right).disparity
     np.testing.assert_array_equal(got, refs["lr"])
     assert not np.array_equal(got, refs["on"])
     parsers = {m: argparse.ArgumentParser() for m in (demo, video)}
@@ -217,6 +219,32 @@ def test_predict_refines_with_the_left_right_check_by_default_and_video_without(
         module.add_arguments(parser)
     assert parsers[demo].parse_args([]).refine == "lr"
     assert parsers[video].parse_args(["in.mp4", "--sbs"]).refine == "on"  # a stream keeps one pass per frame
+
+
+def test_fuse_sgbm_takes_the_predictor_s_fused_map_and_says_how_much(tmp_path, capsys):
+    import argparse
+
+    from lightstereo.commands import video
+
+    _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=9)
+    maps = {}
+    for mode in ("off", "sgbm"):
+        out = tmp_path / mode
+        assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(out), *BASE,
+                     "--fuse", mode]) == 0
+        ref = _reference(tmp_path / "l.png", tmp_path / "r.png", fuse=mode)
+        maps[mode] = read_pfm(out / "l_disp.pfm")
+        np.testing.assert_array_equal(maps[mode], ref.disparity)
+        assert (ref.fused > 0.0) is (mode == "sgbm")  # the untrained network: SGBM wins somewhere
+    assert not np.array_equal(maps["off"], maps["sgbm"])
+    assert capsys.readouterr().out.count("% of pixels from SGBM") == 1
+    parser = argparse.ArgumentParser()
+    video.add_arguments(parser)
+    assert parser.parse_args(["in.mp4", "--sbs"]).fuse == "off"  # a stream skips the mirrored pass it needs
+    with pytest.raises(SystemExit) as exc:
+        main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "bad"),
+              "--fuse", "median"])
+    assert exc.value.code != 0 and not (tmp_path / "bad").exists()
 
 
 def test_denoise_auto_is_the_default_and_smooths_a_noisy_plain_pair(tmp_path, capsys):

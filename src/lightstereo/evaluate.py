@@ -142,7 +142,7 @@ def sgbm_predict_fn(max_disp: int = 192, **overrides) -> PredictFn:
 
 def model_predict_fn(model: str | None = None, weights: str | None = None, device: str = "auto",
                      max_disp: int | None = None, scale: float | str = 1.0, rows: str = "off",
-                     refine: str = "off", denoise: str | float = "off") -> PredictFn:
+                     refine: str = "off", denoise: str | float = "off", fuse: str = "off") -> PredictFn:
     """A LightStereo network as a method, through :class:`lightstereo.predict.StereoPredictor`.
 
     The predictor pads each pair to a multiple of 32 (top and right, as the authors do) and crops the
@@ -163,6 +163,7 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             :mod:`lightstereo.refine`).
         denoise: the predictor's denoising (``off``, the views as given, ``auto``, or a noise level in
             grey levels; see :func:`lightstereo.predict.denoise_views`).
+        fuse: the predictor's fusion with SGBM (``off`` or ``sgbm``; see :mod:`lightstereo.fuse`).
 
     Returns:
         ``predict_fn`` with a ``label`` attribute naming the network and weights.
@@ -179,11 +180,12 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         if max_disp is not None and max_disp != net.config.max_disp:
             raise ValueError(f"{weights} was trained with max_disp {net.config.max_disp}, not {max_disp}: "
                              f"leave --max-disp out")
-        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows, refine=refine, denoise=denoise)
+        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows, refine=refine, denoise=denoise,
+                                    fuse=fuse)
     else:
         predictor = StereoPredictor(model=model or "lightstereo_s", weights=weights, device=device,
                                     max_disp=192 if max_disp is None else max_disp, scale=scale, rows=rows,
-                                    refine=refine, denoise=denoise)
+                                    refine=refine, denoise=denoise, fuse=fuse)
 
     def predict(left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return np.asarray(predictor(left, right).disparity, dtype=np.float32)
@@ -200,6 +202,8 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         predict.label += ", denoised when noisy and plain"
     elif denoise != "off":
         predict.label += f", denoised for {float(denoise):g} grey levels of noise"
+    if fuse != "off":
+        predict.label += ", fused with SGBM"
     return predict
 
 

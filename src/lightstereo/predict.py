@@ -63,6 +63,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
+FUSE_MODES = ("off", "sgbm")  # StereoPredictor(fuse=...): see lightstereo.fuse
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
@@ -493,6 +494,7 @@ class StereoResult:
             :func:`lightstereo.rows.shift_rows` takes it; 0.0: none).
         denoised: the noise (grey levels) for which both views were smoothed before the network
             (``denoise="auto"``, or the level given); 0.0: the views were matched as given.
+        fused: the share of pixels whose disparity is SGBM's (``fuse="sgbm"``); 0.0: none.
     """
 
     disparity: np.ndarray
@@ -505,6 +507,7 @@ class StereoResult:
     row_shift: float = 0.0
     row_tilt: float = 0.0
     denoised: float = 0.0
+    fused: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -611,6 +614,10 @@ class StereoPredictor:
             network matches the noise as texture. A number: a camera's noise in grey levels, known
             or measured once (:meth:`noise_level`): every pair is smoothed for it, in one pass, and
             not upsampled. :attr:`StereoResult.left` stays the view as given.
+        fuse: ``off`` (default) or ``sgbm``: after any refinement, the pixels where a logistic model
+            of both matchers' answers trusts OpenCV's semi-global matching more take its disparity
+            (:func:`lightstereo.fuse.fuse_sgbm`, on the views as the network saw them; it needs the
+            mirrored pass of the left-right check, as ``refine="lr"`` does).
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -628,7 +635,7 @@ class StereoPredictor:
                  device: str | torch.device = "auto", max_disp: int = 192, backend: str = "torch",
                  lr_check: bool = False, lr_threshold: float = 1.0, check_memory: bool = True,
                  scale: float | str = "auto", precision: str | None = None, mode: str = "latency",
-                 rows: str = "off", refine: str = "off", denoise: str | float = "off") -> None:
+                 rows: str = "off", refine: str = "off", denoise: str | float = "off", fuse: str = "off") -> None:
         from .models import create_model
         from .models.lightstereo import canonical_name
         from .models.registry import default_weights
@@ -646,6 +653,9 @@ class StereoPredictor:
         if refine not in REFINE_MODES:
             raise ValueError(f"unknown refine mode {refine!r}; choose from {', '.join(REFINE_MODES)}")
         self.refine = refine
+        if fuse not in FUSE_MODES:
+            raise ValueError(f"unknown fuse mode {fuse!r}; choose from {', '.join(FUSE_MODES)}")
+        self.fuse = fuse
         self.denoise = parse_denoise(denoise)
         backends_module = None
         if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
@@ -803,7 +813,7 @@ class StereoPredictor:
         if self.check_memory_enabled:
             self.check_memory(h, w)
         right_rgb, offset, row_shift, row_tilt = self._rows_checked(left_rgb, right_rgb)
-        mirrored = self.lr_check or self.refine == "lr"  # the right view's disparity is needed
+        mirrored = self.lr_check or self.refine == "lr" or self.fuse != "off"  # the right view's disparity is needed
         left_in, noise = left_rgb, 0.0  # the left view as given; the noise its pair was denoised for
         fixed = not isinstance(self.denoise, str)  # a level given: no gate to read
         denoise = fixed or (self.denoise == "auto" and AUTO_NOISE_RANGE is not None)
@@ -832,19 +842,25 @@ class StereoPredictor:
             disp_right = self._predict_at(left_rgb, right_rgb, 1.0, left=False, right=True)[2] if mirrored else None
         else:
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=mirrored)
-        if self.refine != "off":
+        network, fused = disp, 0.0
+        if self.refine != "off" or self.fuse != "off":
             from .refine import REFINE_LR_THRESHOLD, REFINE_STRIP_ABOVE, refine_disparity
 
-            consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD) if self.refine == "lr" else None
-            disp = refine_disparity(disp, conf, left_rgb, consistent=consistent, strip_above=REFINE_STRIP_ABOVE,
-                                    limit=float(self.max_disp))
+            consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD) if mirrored else None
+            if self.refine != "off":
+                disp = refine_disparity(disp, conf, left_rgb, consistent=consistent if self.refine == "lr" else None,
+                                        strip_above=REFINE_STRIP_ABOVE, limit=float(self.max_disp))
+            if self.fuse == "sgbm":
+                from .fuse import fuse_sgbm
+
+                disp, fused = fuse_sgbm(disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
         left_u8 = np.rint(left_in * 255.0).astype(np.uint8)
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
                             scale=float(scale), row_offset=offset, row_shift=row_shift, row_tilt=row_tilt,
-                            denoised=float(noise))
+                            denoised=float(noise), fused=fused)
 
     def _rows_checked(self, left_rgb: np.ndarray,
                       right_rgb: np.ndarray) -> tuple[np.ndarray, RowOffset | None, float, float]:

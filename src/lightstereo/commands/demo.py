@@ -78,6 +78,7 @@ def run(args: argparse.Namespace) -> int:
     at = f", run at scale {result.scale:.2f}" if result.scale != 1.0 else ""
     at += {"on": ", refined", "lr": ", refined (left-right)"}.get(predictor.refine, "")
     at += f", denoised ({result.denoised:.1f} grey levels of noise)" if result.denoised else ""
+    at += f", {100.0 * result.fused:.1f}% of pixels from SGBM" if result.fused else ""
     print(f"Middlebury 2003 Cones, {w}x{h}, {predictor.config.name} (weights: {weights}) on {predictor.device}{at}")
     print(f"  all pixels with ground truth ({n_all}):   EPE {epe_all:.3f} px   bad-2 {bad2_all:.2f} %")
     print(f"  non-occluded pixels ({n_noc}):            EPE {epe_noc:.3f} px   bad-2 {bad2_noc:.2f} %")

@@ -51,6 +51,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--denoise", type=_denoise_argument, default="off", metavar="off|auto|LEVEL",
                         help="off (default: the views as given), auto: smooth noisy plain pairs first, as "
                              "predict --denoise auto does, or LEVEL: smooth every pair for that noise (grey levels)")
+    parser.add_argument("--fuse", choices=("off", "sgbm"), default="off",
+                        help="off (default: the network's answer), or sgbm: take OpenCV SGBM's disparity where "
+                             "it is more likely right, as predict --fuse sgbm does")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")
@@ -159,7 +162,8 @@ def run(args: argparse.Namespace) -> int:
             if use_cuda and dist_info.world_size > 1:
                 device = f"cuda:{dist_info.local_rank}"
             predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp, scale=args.scale,
-                                          rows=args.rows, refine=args.refine, denoise=args.denoise)
+                                          rows=args.rows, refine=args.refine, denoise=args.denoise,
+                                          fuse=args.fuse)
             method = predict_fn.label
 
         on_sample = _make_on_sample(args)

@@ -46,6 +46,7 @@ _SIDE_PATTERNS = (
 
 CLI_REFINE = "lr"  # chosen by the rules in docs/model_card_lineage.md, "Refinement" and "The left-right check as predict's default"
 VIDEO_REFINE = "on"  # video keeps the refinement without the mirrored pass: a stream's frame rate would pay 1.5-1.65x
+CLI_FUSE = "off"  # the rule in docs/model_card_lineage.md, "Fusing semi-global matching where it is right", decides
 CLI_DENOISE = "auto"  # chosen by the rule in docs/model_card_lineage.md, "Denoising noisy plain pairs, gated by either estimate"
 
 
@@ -81,6 +82,11 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "walls) has both views smoothed within their edges before the network, or the "
                              "network matches the noise; off: the views as given; LEVEL: the camera's noise in "
                              "grey levels, every pair smoothed for it (default: %(default)s)")
+    parser.add_argument("--fuse", choices=("sgbm", "off"), default=CLI_FUSE,
+                        help="sgbm: after the refinement, pixels where OpenCV's semi-global matching is more "
+                             "likely right than the network (a logistic model of both answers, lightstereo.fuse) "
+                             "take its disparity (about 0.1-0.2 s per pair on two cores); off: the network's "
+                             "(default: %(default)s)")
 
 
 def _denoise_argument(text: str):
@@ -397,7 +403,7 @@ def build_predictor(args: argparse.Namespace, lr_check: bool, mode: str = "laten
                                     backend=args.backend, lr_check=lr_check, scale=args.scale,
                                     precision=getattr(args, "precision", None), mode=mode,
                                     rows=getattr(args, "rows", "off"), refine=getattr(args, "refine", "off"),
-                                    denoise=getattr(args, "denoise", "off"))
+                                    denoise=getattr(args, "denoise", "off"), fuse=getattr(args, "fuse", "off"))
     for w in caught:
         print(f"warning: {w.message}", file=sys.stderr)
     return predictor
@@ -458,6 +464,8 @@ def run(args: argparse.Namespace) -> int:
             line += f", run at scale {result.scale:.2f}"
         if result.denoised:
             line += f", denoised ({result.denoised:.1f} grey levels of noise)"
+        if result.fused:
+            line += f", {100.0 * result.fused:.1f}% of pixels from SGBM"
         if result.row_shift or result.row_tilt:
             line += f", right view moved {result.row_shift:+.2f} px vertically"
             if result.row_offset is None:

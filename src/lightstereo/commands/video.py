@@ -85,7 +85,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_model_arguments(parser)
     # One factor for every frame keeps one input shape: compiled backends (OpenVINO, ONNX Runtime) build
     # once, and the colours do not jump with a per-frame factor. auto still works, frame by frame as in predict.
-    parser.set_defaults(scale="1", refine=VIDEO_REFINE)
+    # --fuse sgbm reads the left-right check, a second network pass per frame that --refine on skips: off here.
+    parser.set_defaults(scale="1", refine=VIDEO_REFINE, fuse="off")
     parser._option_string_actions["--scale"].help = (
         "resize each pair by FACTOR for the network, as in predict (default: 1); auto decides per frame, as "
         "predict does per pair, but each new factor is a new input shape, which a compiled backend "

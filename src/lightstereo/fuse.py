@@ -1,0 +1,155 @@
+"""Fusing the network's disparity with semi-global matching's, pixel by pixel.
+
+The network and OpenCV's semi-global block matching fail in different places. Where SGBM answers at
+all (its uniqueness and left-right checks pass), it is accurate on texture however large the disparity,
+and on a denoised plain surface it does not match the leftover noise; the network answers everywhere
+but, trained on synthetic scenes only, reads the top of its range low, confuses objects in dense clutter
+and follows noise on plain walls. On the exploration renders of the validation sets' kinds, taking SGBM
+at the pixels where it is closer to the truth would take their mean error from 19.8 to 11.7 points.
+
+:func:`fuse_sgbm` decides per pixel with a logistic model of what both matchers say there
+(:data:`FUSE_FEATURES`): the network's confidence and left-right consistency, how far SGBM's answer is
+from the network's, both answers, the image's texture, how rough SGBM's map is around the pixel and how
+much of its neighbourhood SGBM answered, how far the refinement moved the pixel, the noise the pair was
+smoothed for, whether the pixel's match leaves the right view, and how strongly SGBM's answers in the
+pair cluster on multiples of 8 px (:func:`grid_lock`). That last one is the mark of JPEG: both views
+carry the codec's 8x8 block edges in the same image columns, so at a disparity that is a multiple of 8
+the block edges of the two views coincide, and on plain surfaces SGBM matches them instead of the
+scene. The model was fitted by
+``scripts/fit_fusion.py`` on exploration renders (no validation set, no real pair) to tell the pixels
+where SGBM is right and the network wrong from those where it is the other way round; its constants
+are below. How it was chosen as ``predict``'s default: docs/model_card_lineage.md, "Fusing semi-global
+matching where it is right".
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from .sgbm import SGBM, SGBMConfig
+
+# The per-pixel features, in the order of the model's weights (fusion_features).
+FUSE_FEATURES = ("confidence", "consistent", "difference", "distance", "network", "sgbm", "texture",
+                 "roughness", "refined_by", "noise", "leaves", "answered", "grid_lock", "on_grid")
+# The logistic model, fitted by scripts/fit_fusion.py: features are standardised by FUSE_MEAN and
+# FUSE_SCALE, and SGBM is taken where FUSE_WEIGHTS . z + FUSE_BIAS > 0.
+FUSE_MEAN = np.array([
+    0.711257, 0.507967, -0.0597997, 1.13265, 0.289872, 0.302644, 1.58741, 0.215649, 1.88262, 0.346616,
+    0.202474, 0.900891, 0.440081, 0.136372])
+FUSE_SCALE = np.array([
+    0.169212, 0.499938, 1.68116, 1.24377, 0.196062, 0.243286, 1.2071, 1.06688, 2.15286, 0.639089, 0.401844,
+    0.15917, 0.629598, 0.463671])
+FUSE_WEIGHTS = np.array([
+    -0.565038, -0.120936, 1.00519, -1.13918, 1.15687, -0.832566, 0.605709, -0.0200379, 0.317291, -0.0547993,
+    -1.09005, 0.673861, -0.400609, -0.182542])
+FUSE_BIAS = -0.0591154
+
+_CLIP_DIFF = 32.0  # px: SGBM's answer further from the network's than this counts as this far
+_CLIP_PX = 8.0  # px: roughness and the refinement's move are counted up to this
+GRID_PERIOD = 8  # px: JPEG's block size
+_ON_GRID = 0.19  # px: an answer this close to a whole number of pixels counts as on it (SGBM's step is 1/16)
+_MAX_LOCK = 3.0  # grid_lock is counted up to this (e^3: twenty times as many answers on the grid)
+
+
+def sgbm_views(left: np.ndarray, right: np.ndarray, max_disp: int) -> np.ndarray:
+    """SGBM's disparity of a pair of float RGB views in [0, 1] (``[H, W, 3]``), as the fusion uses it:
+    OpenCV's 3-way SGBM on the colour views with the package's settings (:class:`lightstereo.sgbm.SGBM`),
+    searched to ``max_disp``, the left edge padded so that its columns get a search range too. NaN where
+    SGBM gives no answer."""
+    def u8(view: np.ndarray) -> np.ndarray:
+        return np.rint(np.clip(view, 0.0, 1.0) * 255.0).astype(np.uint8)
+
+    return SGBM(SGBMConfig(max_disp=int(max_disp), pad_left=True))(u8(left), u8(right))
+
+
+def grid_lock(sgbm: np.ndarray, period: int = GRID_PERIOD) -> float:
+    """How strongly SGBM's answers in a map cluster on multiples of ``period`` px: the log of the ratio of
+    its answers within 0.19 px of a multiple of ``period`` to the mean count within 0.19 px of each other
+    whole pixel in the period, clipped to [0, 3]. About 0 on a pair whose disparities fall where the scene
+    puts them; on clean rooms through JPEG at quality 85 (exploration renders) the ratio is 2-24, its
+    median 7-8.
+
+    Args:
+        sgbm: ``[H, W]`` SGBM's disparity, NaN where it gives none.
+        period: the grid, px.
+    """
+    answers = sgbm[np.isfinite(sgbm)]
+    phase = np.mod(answers, period)
+    whole = np.rint(phase)
+    near = np.abs(phase - whole) < _ON_GRID
+    counts = np.bincount(np.mod(whole[near].astype(np.int64), period), minlength=period)
+    ratio = (counts[0] + 1.0) / (counts[1:].mean() + 1.0)
+    return float(np.clip(np.log(ratio), 0.0, _MAX_LOCK))
+
+
+def fusion_features(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
+                    sgbm: np.ndarray, left: np.ndarray, noise: float, max_disp: float) -> tuple[np.ndarray, np.ndarray]:
+    """The model's features at every pixel.
+
+    Args:
+        disparity: ``[H, W]`` the disparity to fuse (the refined one, or the network's).
+        network: ``[H, W]`` the network's own disparity, before any refinement.
+        confidence: ``[H, W]`` the network's confidence in [0, 1].
+        consistent: ``[H, W]`` bool, the network's left-right check (:func:`lightstereo.predict.lr_consistency`).
+        sgbm: ``[H, W]`` SGBM's disparity, NaN where it gives none (:func:`sgbm_views`).
+        left: ``[H, W, 3]`` the left view matched (float RGB in [0, 1], denoised if the pair was).
+        noise: the grey levels the pair was smoothed for (0: not smoothed).
+        max_disp: the network's disparity range, px (answers are counted as fractions of it).
+
+    Returns:
+        ``[H, W, len(FUSE_FEATURES)]`` float32 features, and ``[H, W]`` bool: where SGBM answered.
+    """
+    import cv2
+
+    answered = np.isfinite(sgbm)
+    sg = np.where(answered, sgbm, 0.0).astype(np.float32)
+    disparity = disparity.astype(np.float32)
+    grey = cv2.cvtColor(np.ascontiguousarray(left, dtype=np.float32) * 255.0, cv2.COLOR_RGB2GRAY)
+    gradient = np.hypot(cv2.Sobel(grey, cv2.CV_32F, 1, 0, ksize=3), cv2.Sobel(grey, cv2.CV_32F, 0, 1, ksize=3))
+    texture = np.log1p(cv2.blur(gradient, (7, 7)))
+    roughness = np.minimum(np.abs(sg - cv2.medianBlur(sg, 5)), _CLIP_PX)
+    difference = np.clip(sg - disparity, -_CLIP_DIFF, _CLIP_DIFF) / 8.0
+    columns = np.arange(disparity.shape[1], dtype=np.float32)[None, :]
+    lock = grid_lock(sgbm)
+    on_grid = answered & (np.abs(sg - GRID_PERIOD * np.rint(sg / GRID_PERIOD)) < _ON_GRID)
+    features = np.stack([
+        confidence.astype(np.float32),
+        consistent.astype(np.float32),
+        difference,
+        np.abs(difference),
+        disparity / float(max_disp),
+        sg / float(max_disp),
+        texture,
+        roughness,
+        np.minimum(np.abs(network.astype(np.float32) - disparity), _CLIP_PX),
+        np.full(disparity.shape, float(noise), dtype=np.float32),
+        (columns - disparity < 0).astype(np.float32),
+        cv2.blur(answered.astype(np.float32), (9, 9)),
+        np.full(disparity.shape, lock, dtype=np.float32),
+        on_grid.astype(np.float32) * lock,
+    ], axis=-1)
+    return features, answered
+
+
+def sgbm_wins(features: np.ndarray) -> np.ndarray:
+    """Where the model takes SGBM's answer: ``features`` ``[..., len(FUSE_FEATURES)]`` -> bool ``[...]``."""
+    z = (features.astype(np.float64) - FUSE_MEAN) / FUSE_SCALE
+    return z @ FUSE_WEIGHTS + FUSE_BIAS > 0.0
+
+
+def fuse_sgbm(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
+              left: np.ndarray, right: np.ndarray, noise: float, max_disp: int) -> tuple[np.ndarray, float]:
+    """The disparity with SGBM's answer at the pixels where the model trusts it more.
+
+    Args:
+        disparity, network, confidence, consistent, noise, max_disp: as :func:`fusion_features` takes them.
+        left, right: the views matched (float RGB in [0, 1], denoised and row-corrected as the network saw
+            them, at the size of ``disparity``).
+
+    Returns:
+        The fused float32 ``[H, W]`` disparity, and the share of its pixels taken from SGBM.
+    """
+    sgbm = sgbm_views(left, right, max_disp)
+    features, answered = fusion_features(disparity, network, confidence, consistent, sgbm, left, noise, max_disp)
+    taken = answered & sgbm_wins(features)
+    fused = np.where(taken, sgbm, disparity).astype(np.float32)
+    return fused, float(taken.mean())

@@ -1,0 +1,170 @@
+"""lightstereo.fuse: the features, where the shipped model takes SGBM, and the predictor's fuse mode."""
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+import pytest
+import torch
+
+from lightstereo import fuse as fuse_mod
+from lightstereo import refine as refine_mod
+from lightstereo.fuse import FUSE_FEATURES, fuse_sgbm, fusion_features, grid_lock, sgbm_views
+from lightstereo.predict import StereoPredictor, lr_consistency, to_rgb_float
+from lightstereo.refine import refine_disparity
+
+
+def _textured_pair(shift: int = 6, shape=(96, 160), seed: int = 3):
+    """A random-texture pair with a constant disparity, smoothed so that SGBM matches it cleanly."""
+    import cv2
+
+    rng = np.random.default_rng(seed)
+    h, w = shape
+    wide = cv2.GaussianBlur(rng.integers(0, 256, (h, w + shift, 3), dtype=np.uint8), (3, 3), 0)
+    left, right = wide[:, :w], wide[:, shift:]  # left(x) = right(x - shift): the left view's disparity is shift
+    return np.ascontiguousarray(left), np.ascontiguousarray(right)
+
+
+def test_the_features_are_what_they_say():
+    left, right = _textured_pair()
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    sgbm = sgbm_views(l, r, 32)
+    assert np.isfinite(sgbm).mean() > 0.8 and np.nanmedian(np.abs(sgbm - 6.0)) < 0.5  # SGBM matches it
+    disp = np.full(sgbm.shape, 10.0, np.float32)
+    network = disp + 1.5
+    conf = np.full(sgbm.shape, 0.4, np.float32)
+    consistent = np.zeros(sgbm.shape, bool)
+    consistent[:, ::2] = True
+    f, answered = fusion_features(disp, network, conf, consistent, sgbm, l, 2.0, 32)
+    assert f.shape == (*sgbm.shape, len(FUSE_FEATURES)) and f.dtype == np.float32
+    np.testing.assert_array_equal(answered, np.isfinite(sgbm))
+    col = {name: f[..., i] for i, name in enumerate(FUSE_FEATURES)}
+    np.testing.assert_array_equal(col["confidence"], np.float32(0.4))
+    np.testing.assert_array_equal(col["consistent"], consistent.astype(np.float32))
+    a = answered
+    np.testing.assert_allclose(col["difference"][a], (sgbm[a] - 10.0) / 8.0, atol=1e-6)
+    np.testing.assert_allclose(col["distance"], np.abs(col["difference"]))
+    np.testing.assert_allclose(col["network"], 10.0 / 32)
+    np.testing.assert_allclose(col["sgbm"][a], sgbm[a] / 32, atol=1e-6)
+    np.testing.assert_allclose(col["refined_by"], 1.5)
+    np.testing.assert_array_equal(col["noise"], 2.0)
+    # The match of a pixel at column x < 10 leaves the right view.
+    np.testing.assert_array_equal(col["leaves"][:, :10], 1.0)
+    np.testing.assert_array_equal(col["leaves"][:, 10:], 0.0)
+    assert col["texture"].min() > 1.0  # a textured view
+    assert 0.0 <= col["answered"].min() and col["answered"].max() <= 1.0
+    # SGBM's answers near 6 px, not on the 8 px grid: no lock, and no pixel on the grid.
+    assert col["grid_lock"].max() == pytest.approx(grid_lock(sgbm)) and grid_lock(sgbm) < 0.5
+    on = np.abs(np.where(a, sgbm, 4.0) % 8 - 4.0) > 4.0 - 0.19
+    np.testing.assert_allclose(col["on_grid"], on * grid_lock(sgbm))
+
+
+def test_grid_lock_counts_answers_on_multiples_of_eight_against_the_other_whole_pixels():
+    rng = np.random.default_rng(0)
+    spread = np.round(rng.uniform(0.0, 64.0, (60, 80)) * 16) / 16  # SGBM's 1/16 px steps, no preference
+    assert grid_lock(spread) < 0.2
+    locked = spread.copy()
+    locked[:, :40] = 8.0 * rng.integers(1, 8, (60, 40))  # half the answers on the grid
+    assert grid_lock(locked) > 2.0
+    # Answers SGBM does not give do not count, and the figure is clipped to [0, 3].
+    holes = locked.copy()
+    holes[:, 40:] = np.nan
+    assert grid_lock(holes) == 3.0
+    assert grid_lock(np.full((4, 4), np.nan)) == 0.0
+    assert grid_lock(spread + 3.0) < 0.2 and grid_lock(np.full((10, 10), 3.0)) == 0.0  # a whole pixel, off the grid
+
+
+def test_sgbm_locks_onto_the_block_grid_of_jpeg_views_and_the_lock_is_read():
+    # Plain rooms through JPEG at quality 85: both views carry 8x8 block edges in the same columns, and
+    # SGBM's answers on plain surfaces pile up on multiples of 8 px. The same renders uncompressed do not.
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    locks = {}
+    for quality in (None, 85):
+        scenes = SyntheticStereo(num_samples=3, layout="room", height=480, width=640, max_disp=128,
+                                 seed=4300003, jpeg_quality=quality)
+        locks[quality] = np.array([grid_lock(sgbm_views(to_rgb_float(s["left"]), to_rgb_float(s["right"]), 128))
+                                   for s in (scenes[0], scenes[1], scenes[2])])
+    assert locks[None].max() < 0.6 and locks[85].min() > 1.0, locks
+
+
+def test_the_shipped_model_takes_sgbm_where_the_network_is_unsure_and_wrong():
+    left, right = _textured_pair()
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    h, w = left.shape[:2]
+    disp = np.full((h, w), 6.0, np.float32)
+    conf = np.full((h, w), 0.95, np.float32)
+    consistent = np.ones((h, w), bool)
+    # A block the network read 14 px too near, unsure and failing its left-right check.
+    disp[30:60, 60:110] = 20.0
+    conf[30:60, 60:110] = 0.3
+    consistent[30:60, 60:110] = False
+    fused, share = fuse_sgbm(disp, disp, conf, consistent, l, r, 0.0, 32)
+    block, rest = (slice(30, 60), slice(60, 110)), np.ones((h, w), bool)
+    rest[block] = False
+    assert np.mean(np.abs(fused[block] - 6.0) <= 1.0) > 0.9  # SGBM's answer where the network was wrong
+    assert np.mean(np.abs(disp[block] - 6.0) <= 1.0) == 0.0
+    # Elsewhere both agree, so the answer stays within a pixel whichever is taken.
+    assert np.mean(np.abs(fused[rest] - 6.0) <= 1.0) > 0.98
+    assert np.mean(fused != disp) <= share <= 1.0  # the share counts pixels taken, also where both agree
+    # A pixel SGBM does not answer keeps the network's value.
+    sgbm = sgbm_views(l, r, 32)
+    holes = ~np.isfinite(sgbm)
+    np.testing.assert_array_equal(fused[holes], disp[holes])
+
+
+def test_a_model_that_never_takes_sgbm_leaves_the_disparity(monkeypatch):
+    left, right = _textured_pair(seed=5)
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    disp = np.full(left.shape[:2], 3.0, np.float32)
+    monkeypatch.setattr(fuse_mod, "FUSE_BIAS", -1e9)
+    fused, share = fuse_sgbm(disp, disp, np.zeros_like(disp), np.zeros(disp.shape, bool), l, r, 0.0, 32)
+    np.testing.assert_array_equal(fused, disp)
+    assert share == 0.0
+
+
+def test_the_predictor_fuses_only_when_asked_and_after_the_refinement():
+    torch.manual_seed(0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        plain = StereoPredictor("lightstereo_s", device="cpu", max_disp=48, scale=1.0, refine="lr")
+    fused = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="lr", fuse="sgbm")
+    left, right = _textured_pair(shift=4, shape=(64, 96), seed=8)
+    a, b = plain(left, right), fused(left, right)
+    assert a.fused == 0.0
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    # The same maps, built by hand: the network's pass, its refinement, then the fusion.
+    raw = StereoPredictor(plain.model, device="cpu", scale=1.0, lr_check=True)(left, right)
+    consistent = lr_consistency(raw.disparity, raw.disparity_right, refine_mod.REFINE_LR_THRESHOLD)
+    refined = refine_disparity(raw.disparity, raw.confidence, l, consistent=consistent,
+                               strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
+    np.testing.assert_allclose(a.disparity, refined, rtol=0, atol=1e-4)
+    expected, share = fuse_sgbm(refined, raw.disparity, raw.confidence, consistent, l, r, 0.0, 48)
+    np.testing.assert_allclose(b.disparity, expected, rtol=0, atol=1e-3)
+    assert b.fused == pytest.approx(share, abs=1e-3)
+    assert b.fused > 0.0  # an untrained network: SGBM is the better matcher almost everywhere here
+    np.testing.assert_array_equal(b.confidence, a.confidence)
+    with pytest.raises(ValueError, match="unknown fuse mode"):
+        StereoPredictor(plain.model, device="cpu", fuse="median")
+
+
+def test_fusion_lowers_the_shipped_weights_error_on_clutter_and_noisy_rooms():
+    # Renders of no validation set (seeds of neither exploration draw the model was fitted on or checked
+    # on), small so that the suite stays fast. Measured at this size, bad-2 refined -> fused: clutter
+    # 52.4 -> 38.4 % (56.9 -> 48.9, 47.9 -> 28.0), noisy rooms 49.9 -> 45.4 % (43.4 -> 42.2, 56.3 -> 48.6).
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    sets = [SyntheticStereo(num_samples=2, height=160, width=288, max_disp=96, num_objects=[30, 60], seed=4300001),
+            SyntheticStereo(num_samples=2, layout="room", height=192, width=256, max_disp=64, seed=4300002,
+                            sensor_noise=2.0)]
+    refined = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", scale=1.0, refine="lr",
+                              denoise="auto")
+    fused = StereoPredictor(refined.model, device="cpu", scale=1.0, refine="lr", denoise="auto", fuse="sgbm")
+    for scenes in sets:
+        bad = {"lr": [], "sgbm": []}
+        for i in range(len(scenes)):
+            s = scenes[i]
+            for mode, predictor in (("lr", refined), ("sgbm", fused)):
+                err = np.abs(predictor(s["left"], s["right"]).disparity - s["disp"])[s["valid"]]
+                bad[mode].append(100.0 * float(np.mean(err > 2.0)))
+        assert np.mean(bad["sgbm"]) < np.mean(bad["lr"]) - 1.0, bad
