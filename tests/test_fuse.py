@@ -151,7 +151,7 @@ def test_the_predictor_fuses_only_when_asked_and_after_the_refinement():
 def test_fusion_lowers_the_shipped_weights_error_on_clutter_and_noisy_rooms():
     # Renders of no validation set (seeds of neither exploration draw the model was fitted on or checked
     # on), small so that the suite stays fast. Measured at this size, bad-2 refined -> fused: clutter
-    # 52.4 -> 38.4 % (56.9 -> 48.9, 47.9 -> 28.0), noisy rooms 49.9 -> 45.4 % (43.4 -> 42.2, 56.3 -> 48.6).
+    # 52.4 -> 38.3 % (56.9 -> 48.8, 47.9 -> 27.8), noisy rooms 49.8 -> 45.3 % (43.4 -> 40.9, 56.3 -> 49.7).
     from lightstereo.data.synthetic import SyntheticStereo
 
     sets = [SyntheticStereo(num_samples=2, height=160, width=288, max_disp=96, num_objects=[30, 60], seed=4300001),
