@@ -81,6 +81,16 @@ def test_bench_times_the_denoising_beside_the_network(capsys):
     assert "the two noise gates" in line and "the filter of both views" in line
 
 
+def test_bench_times_the_fusion_beside_the_network(capsys):
+    rc = main(["bench", "--weights", "random", "--max-disp", "96", "--height", "64", "--width", "96",
+               "--backends", "torch", "--repeat", "2", "--warmup", "0", "--fuse"])
+    out = capsys.readouterr().out
+    assert rc == 0 and not any(x.startswith(("refinement", "denoising")) for x in out.splitlines())
+    line = next(x for x in out.splitlines() if x.startswith("fusion with SGBM"))
+    median, ratio = re.search(r"median ([0-9.]+) ms.*, ([0-9.]+)x the eager", line).groups()
+    assert float(median) > 0 and float(ratio) > 0
+
+
 def test_count_macs_by_hand():
     got = count_macs(_Tiny(), 16, 16)
     conv = (8 * 8 * 8) * 3 * 9  # out 8x8x8, C_in 3, 3x3

@@ -168,3 +168,18 @@ def test_fusion_lowers_the_shipped_weights_error_on_clutter_and_noisy_rooms():
                 err = np.abs(predictor(s["left"], s["right"]).disparity - s["disp"])[s["valid"]]
                 bad[mode].append(100.0 * float(np.mean(err > 2.0)))
         assert np.mean(bad["sgbm"]) < np.mean(bad["lr"]) - 1.0, bad
+
+
+def test_auto_fuses_only_the_weights_the_model_was_fitted_to():
+    from lightstereo.models.registry import PACKAGE_WEIGHTS, weights_entry
+
+    shipped = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", fuse="auto")
+    assert shipped.fuse == "sgbm"
+    by_file = PACKAGE_WEIGHTS / weights_entry("synthetic").filename
+    assert StereoPredictor("lightstereo_s", weights=str(by_file), device="cpu", fuse="auto").fuse == "sgbm"
+    # A model instance (whatever it holds) and any other network are left as they answer.
+    assert StereoPredictor(shipped.model, device="cpu", fuse="auto").fuse == "off"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        assert StereoPredictor("lightstereo_m", device="cpu", fuse="auto").fuse == "off"
+    assert StereoPredictor("lightstereo_s", weights="synthetic", device="cpu").fuse == "off"  # the class's default

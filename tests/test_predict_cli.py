@@ -238,6 +238,8 @@ def test_fuse_sgbm_takes_the_predictor_s_fused_map_and_says_how_much(tmp_path, c
         assert (ref.fused > 0.0) is (mode == "sgbm")  # the untrained network: SGBM wins somewhere
     assert not np.array_equal(maps["off"], maps["sgbm"])
     assert capsys.readouterr().out.count("% of pixels from SGBM") == 1
+    # predict's default, auto, fuses the package's weights only (test_fuse has the predictor's side).
+    assert CLI_FUSE == "auto"
     parser = argparse.ArgumentParser()
     video.add_arguments(parser)
     assert parser.parse_args(["in.mp4", "--sbs"]).fuse == "off"  # a stream skips the mirrored pass it needs

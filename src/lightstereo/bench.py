@@ -465,7 +465,8 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
               batch: int = 1, backends: list[str] = ("torch",), precisions: list[str] | None = None,
               threads: int | None = None, repeat: int = 10, warmup: int = 2, device: str | torch.device = "cpu",
               stages: bool = False, cache_dir=None, modes: tuple[str, ...] = ("latency",),
-              profile: bool = False, refine: bool = False, denoise: bool = False, log=print) -> dict:
+              profile: bool = False, refine: bool = False, denoise: bool = False, fuse: bool = False,
+              log=print) -> dict:
     """Benchmark the rows of :func:`plan_rows`; returns the JSON-able report (``machine``, ``model``, ``rows``).
 
     Args:
@@ -492,6 +493,9 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
             :func:`lightstereo.predict.residual_noise` with the eager network's map, ``gates``) and the
             filter of both views for 2 grey levels of noise (:func:`lightstereo.predict.denoise_views`,
             ``filter``), each with its ratio to the eager row's median.
+        fuse: also time ``predict --fuse sgbm``'s work on the first pair (``fuse`` key): SGBM on both
+            views, the model's features and its choice (:func:`lightstereo.fuse.fuse_sgbm`), on the eager
+            network's map standing in for the refined one.
         log: progress printer (None for silence).
     """
     from .export import check_size, real_pair
@@ -547,13 +551,15 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
         if base and "median_ms" in r:
             r["speedup_vs_eager"] = base["median_ms"] / r["median_ms"]
     report["rows"] = rows
-    if refine or denoise:
+    if refine or denoise or fuse:
         views = _network_map(model_dev, lt[:1], rt[:1], pair)
         if refine:
             report["refine"] = _time_refine(views, repeat, warmup)
         if denoise:
             report["denoise"] = _time_denoise(views, repeat, warmup)
-        for timed in [report.get("refine"), *report.get("denoise", {}).values()]:
+        if fuse:
+            report["fuse"] = _time_fuse(views, int(model.config.max_disp), repeat, warmup)
+        for timed in [report.get("refine"), report.get("fuse"), *report.get("denoise", {}).values()]:
             if timed is not None and base:
                 timed["ratio_to_eager"] = timed["median_ms"] / base["median_ms"]
     if stages:
@@ -601,6 +607,15 @@ def _time_denoise(views: dict, repeat: int, warmup: int) -> dict:
             "filter": _timed(lambda: denoise_views(views["left"], views["right"], 2.0), repeat, warmup)}
 
 
+def _time_fuse(views: dict, max_disp: int, repeat: int, warmup: int) -> dict:
+    """Milliseconds of ``--fuse sgbm``'s work on one pair: SGBM, the features and the model's choice."""
+    from .fuse import fuse_sgbm
+
+    consistent = np.ones(views["disp"].shape, dtype=bool)
+    return _timed(lambda: fuse_sgbm(views["disp"], views["disp"], views["conf"], consistent, views["left"],
+                                    views["right"], 0.0, max_disp), repeat, warmup)
+
+
 # ---------------------------------------------------------------------------------------- tables
 
 def format_report(report: dict) -> str:
@@ -645,6 +660,11 @@ def format_report(report: dict) -> str:
         ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
         lines += ["", f"refinement (--refine on, after the network, one map): median {r['median_ms']:.1f} ms, p10 "
                       f"{r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
+    if "fuse" in report:
+        r = report["fuse"]
+        ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
+        lines += ["", f"fusion with SGBM (--fuse sgbm, one pair: SGBM, features, choice): median {r['median_ms']:.1f} "
+                      f"ms, p10 {r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
     if "denoise" in report:
         parts = []
         for key, what in (("gates", "the two noise gates"), ("filter", "the filter of both views")):

@@ -63,7 +63,8 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
-FUSE_MODES = ("off", "sgbm")  # StereoPredictor(fuse=...): see lightstereo.fuse
+FUSE_MODES = ("off", "sgbm", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
+FUSED_WEIGHTS = ("lightstereo_s", "synthetic")  # the weights whose errors the fusion's model was fitted to
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
@@ -617,7 +618,9 @@ class StereoPredictor:
         fuse: ``off`` (default) or ``sgbm``: after any refinement, the pixels where a logistic model
             of both matchers' answers trusts OpenCV's semi-global matching more take its disparity
             (:func:`lightstereo.fuse.fuse_sgbm`, on the views as the network saw them; it needs the
-            mirrored pass of the left-right check, as ``refine="lr"`` does).
+            mirrored pass of the left-right check, as ``refine="lr"`` does). ``auto``: ``sgbm`` with
+            the package's ``synthetic`` weights, whose errors the model was fitted to, ``off`` with
+            any other network (the authors' checkpoints, your own, a model instance).
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -655,7 +658,6 @@ class StereoPredictor:
         self.refine = refine
         if fuse not in FUSE_MODES:
             raise ValueError(f"unknown fuse mode {fuse!r}; choose from {', '.join(FUSE_MODES)}")
-        self.fuse = fuse
         self.denoise = parse_denoise(denoise)
         backends_module = None
         if backend not in BACKENDS or precision not in (None, "fp32") or mode != "latency":
@@ -688,6 +690,9 @@ class StereoPredictor:
             net = create_model(name, weights=weights, max_disp=max_disp)
         self.model = net.eval().to(self.device)
         self.config = self.model.config
+        if fuse == "auto":
+            fuse = "sgbm" if self._runs_weights(*FUSED_WEIGHTS) else "off"
+        self.fuse = fuse
         self.max_disp = self.config.max_disp
         self.lr_check = bool(lr_check)
         self.lr_threshold = float(lr_threshold)
@@ -861,6 +866,18 @@ class StereoPredictor:
         return StereoResult(disparity=disp, confidence=conf, valid=valid, left=left_u8, disparity_right=disp_right,
                             scale=float(scale), row_offset=offset, row_shift=row_shift, row_tilt=row_tilt,
                             denoised=float(noise), fused=fused)
+
+    def _runs_weights(self, model: str, tag: str) -> bool:
+        """Whether the network is ``model`` with the package's weights ``tag`` (by tag or by its file)."""
+        from .models.registry import PACKAGE_WEIGHTS, weights_entry
+
+        entry = weights_entry(tag)
+        if self.weights is None or entry is None or self.config.name != model or self.config.max_disp != entry.max_disp:
+            return False
+        if str(self.weights) == tag:
+            return True
+        path = Path(self.weights)
+        return path.is_file() and path.resolve() == (PACKAGE_WEIGHTS / entry.filename).resolve()
 
     def _rows_checked(self, left_rgb: np.ndarray,
                       right_rgb: np.ndarray) -> tuple[np.ndarray, RowOffset | None, float, float]:

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--denoise", action="store_true",
                         help="also time predict --denoise auto's work on one pair: its two noise gates and the "
                              "filter of both views")
+    parser.add_argument("--fuse", action="store_true",
+                        help="also time predict --fuse sgbm's work on one pair: SGBM, the model's features and "
+                             "its choice")
     parser.add_argument("--json", default=None, help="write the report as JSON here")
     parser.add_argument("--cache-dir", default=None, help="backends' cache (default $LIGHTSTEREO_CACHE or "
                                                          "~/.cache/lightstereo)")
@@ -76,7 +79,7 @@ def run(args: argparse.Namespace) -> int:
                        batch=args.batch, backends=backends, precisions=precisions, threads=args.threads,
                        repeat=args.repeat, warmup=args.warmup, device=device, stages=args.stages,
                        cache_dir=args.cache_dir, modes=tuple(modes), profile=args.profile,
-                       refine=args.refine, denoise=args.denoise)
+                       refine=args.refine, denoise=args.denoise, fuse=args.fuse)
     print(format_report(report))
     if args.json:
         with atomic_path(args.json) as tmp:

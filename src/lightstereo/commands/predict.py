@@ -46,7 +46,7 @@ _SIDE_PATTERNS = (
 
 CLI_REFINE = "lr"  # chosen by the rules in docs/model_card_lineage.md, "Refinement" and "The left-right check as predict's default"
 VIDEO_REFINE = "on"  # video keeps the refinement without the mirrored pass: a stream's frame rate would pay 1.5-1.65x
-CLI_FUSE = "off"  # the rule in docs/model_card_lineage.md, "Fusing semi-global matching where it is right", decides
+CLI_FUSE = "auto"  # chosen by the second rule in docs/model_card_lineage.md, "Fusing semi-global matching where it is right"
 CLI_DENOISE = "auto"  # chosen by the rule in docs/model_card_lineage.md, "Denoising noisy plain pairs, gated by either estimate"
 
 
@@ -82,11 +82,12 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "walls) has both views smoothed within their edges before the network, or the "
                              "network matches the noise; off: the views as given; LEVEL: the camera's noise in "
                              "grey levels, every pair smoothed for it (default: %(default)s)")
-    parser.add_argument("--fuse", choices=("sgbm", "off"), default=CLI_FUSE,
+    parser.add_argument("--fuse", choices=("auto", "sgbm", "off"), default=CLI_FUSE,
                         help="sgbm: after the refinement, pixels where OpenCV's semi-global matching is more "
                              "likely right than the network (a logistic model of both answers, lightstereo.fuse) "
-                             "take its disparity (about 0.1-0.2 s per pair on two cores); off: the network's "
-                             "(default: %(default)s)")
+                             "take its disparity (about 0.1-0.2 s per 640x480 pair on two cores); off: the "
+                             "network's; auto: sgbm with the package's synthetic weights, whose errors the model "
+                             "was fitted to, off with other weights (default: %(default)s)")
 
 
 def _denoise_argument(text: str):
