@@ -87,7 +87,8 @@ def test_sbs_video_matches_predict_and_ground_truth(tmp_path, capsys):
         write_image(tmp_path / "left" / f"{i:06d}.png", left)
         write_image(tmp_path / "right" / f"{i:06d}.png", right)
     assert main(["predict", str(tmp_path / "left"), str(tmp_path / "right"), "-o", str(tmp_path / "pred"),
-                 "--device", "cpu", "--backend", "torch", "--scale", "auto", "--refine", VIDEO_REFINE]) == 0
+                 "--device", "cpu", "--backend", "torch", "--scale", "auto", "--refine", VIDEO_REFINE,
+                 "--fuse", "off"]) == 0
     capsys.readouterr()
     for i, s in enumerate(samples):
         d_video, v_video = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
@@ -485,7 +486,7 @@ def test_video_with_calib_equals_predict_with_calib(tmp_path, capsys):
             write_image(tmp_path / "raw" / f"{i:06d}_right.png", right)
         assert main(["predict", str(tmp_path / "raw" / "*_left.png"), str(tmp_path / "raw" / "*_right.png"),
                      "--calib", str(tmp_path / "stereo.yaml"), "-o", str(tmp_path / "pred"), *FAST,
-                     "--refine", VIDEO_REFINE]) == 0
+                     "--refine", VIDEO_REFINE, "--fuse", "off"]) == 0
     capsys.readouterr()
     for i in range(2):
         d_video, _ = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
