@@ -13,7 +13,7 @@ at what the network gets wrong, so it runs on the validation scenes, never on th
     python scripts/error_breakdown.py --layout room --seed 2800044 --height 480 --width 640 --scale auto \
         --refine on                                   # the 640x480 rooms at auto, refined
     python scripts/error_breakdown.py --layout room --seed 2800044 --samples 16 --height 480 --width 640 \
-        --scale auto --refine lr --denoise auto --data-option sensor_noise=2.0   # noisy, as predict runs them
+        --scale auto --refine lr --denoise auto --fuse sgbm --data-option sensor_noise=2.0   # noisy, as predict runs them
     python scripts/error_breakdown.py --layout driving --road-disp 55,80 --seed 2800025 --samples 6 \
         --height 375 --width 1242 --max-disp 192 --fine-bins 0,10,20,40,80   # the driving_kitti set
     python scripts/error_breakdown.py --seed 2800022 --samples 6 --height 352 --width 640 --max-disp 192 \
@@ -183,6 +183,9 @@ def main(argv=None) -> int:
                     help="the predictor's refinement (default off: the network as is; predict's default is lr)")
     ap.add_argument("--denoise", choices=("off", "auto"), default="off",
                     help="the predictor's denoising of noisy plain pairs (default off; predict's default is auto)")
+    ap.add_argument("--fuse", choices=("off", "sgbm"), default="off",
+                    help="the predictor's fusion with SGBM (default off; predict's default, auto, is sgbm with "
+                         "the shipped weights)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
                          "second table with signed errors")
@@ -204,7 +207,7 @@ def main(argv=None) -> int:
         scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
                                  max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
         predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale,
-                                    refine=args.refine, denoise=args.denoise)
+                                    refine=args.refine, denoise=args.denoise, fuse=args.fuse)
     except (CLIError, FileNotFoundError, ValueError, KeyError, RuntimeError, TypeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -3,8 +3,9 @@
 
 The first pair of an exploration seed (3900001, no validation set's): a 640x480 room with 2 grey
 levels of sensor noise, run with the shipped weights at ``auto`` (torch): the left view, the truth,
-the network's answer (``--refine off --denoise off``), refined (``--refine on --denoise off``), and as
-``lightstereo predict`` runs it by default (``CLI_REFINE``, ``CLI_DENOISE``)::
+the network's answer (``--refine off --denoise off --fuse off``), refined (``--refine on --denoise off
+--fuse off``), denoised and refined as ``lightstereo predict`` does by default but not fused (``--fuse
+off``), and as ``predict`` runs it by default (``CLI_REFINE``, ``CLI_DENOISE``, ``CLI_FUSE``)::
 
     python scripts/readme_room_picture.py docs/img/refine_room.jpg
 """
@@ -30,7 +31,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: could not write {args.out}: its folder does not exist", file=sys.stderr)
         return 1
 
-    from lightstereo.commands.predict import CLI_DENOISE, CLI_REFINE
+    from lightstereo.commands.predict import CLI_DENOISE, CLI_FUSE, CLI_REFINE
     from lightstereo.data.synthetic import SyntheticStereo
     from lightstereo.predict import StereoPredictor
     from lightstereo.viz import colorize_disparity, side_by_side
@@ -38,15 +39,16 @@ def main(argv: list[str] | None = None) -> int:
     pair = SyntheticStereo(num_samples=1, seed=SEED, layout="room", height=480, width=640, max_disp=128,
                            sensor_noise=2.0)[0]
     truth, valid = pair["disp"], pair["valid"].astype(bool)
-    runs = {"network": ("off", "off"), "refined": ("on", "off"),
-            f"denoised, refine {CLI_REFINE} (default)": (CLI_REFINE, CLI_DENOISE)}
+    runs = {"network": ("off", "off", "off"), "refined": ("on", "off", "off"),
+            f"denoised, refine {CLI_REFINE}": (CLI_REFINE, CLI_DENOISE, "off"),
+            "and fused (default)": (CLI_REFINE, CLI_DENOISE, CLI_FUSE)}
     lo, hi = float(truth[valid].min()), float(truth[valid].max())
     panels, labels = [pair["left"], colorize_disparity(truth, lo, hi, valid=valid)], ["left view (2 grey levels of noise)", "truth"]
-    for label, (refine, denoise) in runs.items():
+    for label, (refine, denoise, fuse) in runs.items():
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             predictor = StereoPredictor("lightstereo_s", weights="synthetic", backend="torch", scale="auto",
-                                        refine=refine, denoise=denoise)
+                                        refine=refine, denoise=denoise, fuse=fuse)
         disp = predictor(pair["left"], pair["right"]).disparity
         bad2 = 100.0 * float(np.mean(np.abs(disp - truth)[valid] > 2.0))
         print(f"{label}: bad-2 {bad2:.1f} %")

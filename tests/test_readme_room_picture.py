@@ -9,15 +9,15 @@ import cv2
 SCRIPT = Path(__file__).resolve().parents[1] / "scripts" / "readme_room_picture.py"
 
 
-def test_it_writes_five_panels_and_the_default_beats_the_network(tmp_path):
+def test_it_writes_six_panels_and_the_default_beats_the_network(tmp_path):
     out = tmp_path / "room.jpg"
     done = subprocess.run([sys.executable, str(SCRIPT), str(out)], capture_output=True, text=True)
     assert done.returncode == 0, done.stderr
     picture = cv2.imread(str(out))
-    assert picture.shape == (240, 5 * 320 + 4 * 4, 3)  # five 320x240 panels, 4 px apart
+    assert picture.shape == (240, 6 * 320 + 5 * 4, 3)  # six 320x240 panels, 4 px apart
     bad2 = [float(x) for x in re.findall(r"bad-2 (\d+\.\d) %", done.stdout)]
-    assert len(bad2) == 3, done.stdout  # the network, refined, predict's default
-    assert bad2[2] < bad2[1] < bad2[0]
+    assert len(bad2) == 4, done.stdout  # the network, refined, denoised and refined, predict's default
+    assert bad2[2] < bad2[1] < bad2[0] and bad2[3] < bad2[0]
 
 
 def test_an_unwritable_path_is_one_line(tmp_path):
