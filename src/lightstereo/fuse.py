@@ -15,11 +15,11 @@ smoothed for, whether the pixel's match leaves the right view, and how strongly 
 pair cluster on multiples of 8 px (:func:`grid_lock`). That last one is the mark of JPEG: both views
 carry the codec's 8x8 block edges in the same image columns, so at a disparity that is a multiple of 8
 the block edges of the two views coincide, and on plain surfaces SGBM matches them instead of the
-scene. The model was fitted by
-``scripts/fit_fusion.py`` on exploration renders (no validation set, no real pair) to tell the pixels
-where SGBM is right and the network wrong from those where it is the other way round; its constants
-are below. How it was chosen as ``predict``'s default: docs/model_card_lineage.md, "Fusing semi-global
-matching where it is right".
+scene. The model was fitted by ``scripts/fit_fusion.py`` on exploration renders (no validation set, no
+real pair) to tell the pixels where SGBM is right and the network wrong from those where it is the
+other way round; its constants are below. How it was chosen as ``predict``'s default (``--fuse auto``,
+with the package's ``synthetic`` weights), and what it costs in smoothness on plain surfaces:
+docs/model_card_lineage.md, "Fusing semi-global matching where it is right".
 """
 from __future__ import annotations
 
