@@ -184,7 +184,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="the network's refinement (lightstereo eval --refine; the stages' rules: off)")
     parser.add_argument("--denoise", choices=("off", "auto"), default="off",
                         help="the network's denoising of noisy plain pairs (lightstereo eval --denoise)")
-    parser.add_argument("--fuse", choices=("off", "sgbm"), default="off",
+    parser.add_argument("--fuse", choices=("off", "sgbm", "seed"), default="off",
                         help="the network's fusion with SGBM (lightstereo eval --fuse)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)

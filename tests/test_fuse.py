@@ -9,7 +9,8 @@ import torch
 
 from lightstereo import fuse as fuse_mod
 from lightstereo import refine as refine_mod
-from lightstereo.fuse import FUSE_FEATURES, fuse_sgbm, fusion_features, grid_lock, sgbm_views
+from lightstereo.fuse import (FUSE_FEATURES, SEED_CONFIDENCE, fuse_seeded, fuse_sgbm, fusion_features, grid_lock,
+                              sgbm_taken, sgbm_views)
 from lightstereo.predict import StereoPredictor, lr_consistency, to_rgb_float
 from lightstereo.refine import refine_disparity
 
@@ -144,6 +145,15 @@ def test_the_predictor_fuses_only_when_asked_and_after_the_refinement():
     assert b.fused == pytest.approx(share, abs=1e-3)
     assert b.fused > 0.0  # an untrained network: SGBM is the better matcher almost everywhere here
     np.testing.assert_array_equal(b.confidence, a.confidence)
+    # seed: the same pixels' SGBM answers, refined again from the network's map with them as seeds.
+    seeded = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="lr", fuse="seed")(left, right)
+    expected, share = fuse_seeded(refined, raw.disparity, raw.confidence, consistent, l, r, 0.0, 48)
+    np.testing.assert_allclose(seeded.disparity, expected, rtol=0, atol=1e-3)
+    assert seeded.fused == pytest.approx(b.fused, abs=1e-3)
+    sgbm, taken = sgbm_taken(refined, raw.disparity, raw.confidence, consistent, l, r, 0.0, 48)
+    by_hand = refine_disparity(np.where(taken, sgbm, raw.disparity), np.where(taken, SEED_CONFIDENCE, raw.confidence),
+                               l, consistent=consistent | taken, strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
+    np.testing.assert_allclose(expected, by_hand, rtol=0, atol=1e-5)
     with pytest.raises(ValueError, match="unknown fuse mode"):
         StereoPredictor(plain.model, device="cpu", fuse="median")
 
@@ -183,3 +193,33 @@ def test_auto_fuses_only_the_weights_the_model_was_fitted_to():
         warnings.simplefilter("ignore")
         assert StereoPredictor("lightstereo_m", device="cpu", fuse="auto").fuse == "off"
     assert StereoPredictor("lightstereo_s", weights="synthetic", device="cpu").fuse == "off"  # the class's default
+
+
+def _roughness(disparity: np.ndarray, scene: dict) -> float:
+    """Mean |e - its 15x15 local mean| of the error e over the non-occluded pixels (scripts/error_breakdown.py's
+    measure, without its texture and edge masks)."""
+    import cv2
+
+    region = (scene["valid"] & ~scene["occluded"]).astype(np.float64)
+    error = (disparity - scene["disp"]) * region
+    local = cv2.boxFilter(error, -1, (15, 15), normalize=False) / np.maximum(
+        cv2.boxFilter(region, -1, (15, 15), normalize=False), 1.0)
+    return float(np.abs(error - local)[region > 0].mean())
+
+
+def test_seeded_fusion_keeps_noisy_walls_as_smooth_as_the_refinement_and_pasting_does_not():
+    # Renders of no validation set. Measured at this size, roughness off / sgbm / seed: 0.178 / 0.732 /
+    # 0.224 px and 0.171 / 0.818 / 0.162 px.
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    scenes = SyntheticStereo(num_samples=2, layout="room", height=192, width=256, max_disp=64, seed=4300002,
+                             sensor_noise=2.0)
+    off = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", scale=1.0, refine="lr",
+                          denoise="auto")
+    modes = {m: StereoPredictor(off.model, device="cpu", scale=1.0, refine="lr", denoise="auto", fuse=m)
+             for m in ("sgbm", "seed")}
+    for i in range(len(scenes)):
+        s = scenes[i]
+        rough = {"off": _roughness(off(s["left"], s["right"]).disparity, s)}
+        rough.update({m: _roughness(p(s["left"], s["right"]).disparity, s) for m, p in modes.items()})
+        assert rough["seed"] < 0.5 * rough["sgbm"] and rough["seed"] < 1.5 * rough["off"], rough

@@ -163,7 +163,7 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             :mod:`lightstereo.refine`).
         denoise: the predictor's denoising (``off``, the views as given, ``auto``, or a noise level in
             grey levels; see :func:`lightstereo.predict.denoise_views`).
-        fuse: the predictor's fusion with SGBM (``off`` or ``sgbm``; see :mod:`lightstereo.fuse`).
+        fuse: the predictor's fusion with SGBM (``off``, ``sgbm`` or ``seed``; see :mod:`lightstereo.fuse`).
 
     Returns:
         ``predict_fn`` with a ``label`` attribute naming the network and weights.
@@ -203,7 +203,7 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
     elif denoise != "off":
         predict.label += f", denoised for {float(denoise):g} grey levels of noise"
     if fuse != "off":
-        predict.label += ", fused with SGBM"
+        predict.label += ", fused with SGBM" + (" (seeds)" if fuse == "seed" else "")
     return predict
 
 

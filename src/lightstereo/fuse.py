@@ -136,6 +136,15 @@ def sgbm_wins(features: np.ndarray) -> np.ndarray:
     return z @ FUSE_WEIGHTS + FUSE_BIAS > 0.0
 
 
+def sgbm_taken(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
+               left: np.ndarray, right: np.ndarray, noise: float, max_disp: int) -> tuple[np.ndarray, np.ndarray]:
+    """SGBM's disparity of the views and where the model takes it: ``([H, W]`` float32 with NaN where SGBM
+    gives no answer, ``[H, W]`` bool). Arguments as :func:`fuse_sgbm` takes them."""
+    sgbm = sgbm_views(left, right, max_disp)
+    features, answered = fusion_features(disparity, network, confidence, consistent, sgbm, left, noise, max_disp)
+    return sgbm, answered & sgbm_wins(features)
+
+
 def fuse_sgbm(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
               left: np.ndarray, right: np.ndarray, noise: float, max_disp: int) -> tuple[np.ndarray, float]:
     """The disparity with SGBM's answer at the pixels where the model trusts it more.
@@ -148,8 +157,33 @@ def fuse_sgbm(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray
     Returns:
         The fused float32 ``[H, W]`` disparity, and the share of its pixels taken from SGBM.
     """
-    sgbm = sgbm_views(left, right, max_disp)
-    features, answered = fusion_features(disparity, network, confidence, consistent, sgbm, left, noise, max_disp)
-    taken = answered & sgbm_wins(features)
+    sgbm, taken = sgbm_taken(disparity, network, confidence, consistent, left, right, noise, max_disp)
     fused = np.where(taken, sgbm, disparity).astype(np.float32)
     return fused, float(taken.mean())
+
+
+SEED_CONFIDENCE = 0.9  # the confidence SGBM's answers enter the refinement with (fuse_seeded)
+
+
+def fuse_seeded(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
+                left: np.ndarray, right: np.ndarray, noise: float, max_disp: int) -> tuple[np.ndarray, float]:
+    """SGBM's answers as seeds of the refinement instead of pasted pixels.
+
+    The same model chooses the same pixels as :func:`fuse_sgbm`; there SGBM's answer replaces the
+    network's own disparity with confidence :data:`SEED_CONFIDENCE`, passing the left-right check, and
+    the network's map is refined again from that (:func:`lightstereo.refine.refine_disparity`, as
+    ``predict --refine lr`` runs it). The seeds then weigh in the refinement's plane fits instead of
+    standing as SGBM left them, so plain surfaces stay smooth. Measured on the exploration draws only
+    (docs/model_card_lineage.md, "A second fusion model"): far better than pasting on noisy and JPEG'd
+    rooms, worse on driving and dense clutter.
+
+    Args and returns: as :func:`fuse_sgbm` (``disparity``: the refined map the model reads).
+    """
+    from .refine import REFINE_STRIP_ABOVE, refine_disparity
+
+    sgbm, taken = sgbm_taken(disparity, network, confidence, consistent, left, right, noise, max_disp)
+    seeded = np.where(taken, sgbm, network).astype(np.float32)
+    weights = np.where(taken, np.float32(SEED_CONFIDENCE), confidence).astype(np.float32)
+    refined = refine_disparity(seeded, weights, left, consistent=consistent | taken, strip_above=REFINE_STRIP_ABOVE,
+                               limit=float(max_disp))
+    return refined, float(taken.mean())

@@ -63,7 +63,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
-FUSE_MODES = ("off", "sgbm", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
+FUSE_MODES = ("off", "sgbm", "seed", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
 FUSED_WEIGHTS = ("lightstereo_s", "synthetic")  # the weights whose errors the fusion's model was fitted to
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
@@ -618,7 +618,9 @@ class StereoPredictor:
         fuse: ``off`` (default) or ``sgbm``: after any refinement, the pixels where a logistic model
             of both matchers' answers trusts OpenCV's semi-global matching more take its disparity
             (:func:`lightstereo.fuse.fuse_sgbm`, on the views as the network saw them; it needs the
-            mirrored pass of the left-right check, as ``refine="lr"`` does). ``auto``: ``sgbm`` with
+            mirrored pass of the left-right check, as ``refine="lr"`` does). ``seed``: the same pixels'
+            SGBM answers enter a second refinement as confident seeds instead of being pasted
+            (:func:`lightstereo.fuse.fuse_seeded`: smooth plain surfaces). ``auto``: ``sgbm`` with
             the package's ``synthetic`` weights, whose errors the model was fitted to, ``off`` with
             any other network (the authors' checkpoints, your own, a model instance).
 
@@ -855,10 +857,11 @@ class StereoPredictor:
             if self.refine != "off":
                 disp = refine_disparity(disp, conf, left_rgb, consistent=consistent if self.refine == "lr" else None,
                                         strip_above=REFINE_STRIP_ABOVE, limit=float(self.max_disp))
-            if self.fuse == "sgbm":
-                from .fuse import fuse_sgbm
+            if self.fuse != "off":
+                from .fuse import fuse_seeded, fuse_sgbm
 
-                disp, fused = fuse_sgbm(disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
+                combine = fuse_seeded if self.fuse == "seed" else fuse_sgbm
+                disp, fused = combine(disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)
