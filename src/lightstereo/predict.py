@@ -495,7 +495,7 @@ class StereoResult:
             :func:`lightstereo.rows.shift_rows` takes it; 0.0: none).
         denoised: the noise (grey levels) for which both views were smoothed before the network
             (``denoise="auto"``, or the level given); 0.0: the views were matched as given.
-        fused: the share of pixels whose disparity is SGBM's (``fuse="sgbm"``); 0.0: none.
+        fused: the share of pixels whose disparity is SGBM's (``fuse="sgbm"`` or ``"seed"``); 0.0: none.
     """
 
     disparity: np.ndarray
