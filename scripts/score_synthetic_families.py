@@ -184,8 +184,11 @@ def main(argv: list[str] | None = None) -> int:
                         help="the network's refinement (lightstereo eval --refine; the stages' rules: off)")
     parser.add_argument("--denoise", choices=("off", "auto"), default="off",
                         help="the network's denoising of noisy plain pairs (lightstereo eval --denoise)")
-    parser.add_argument("--fuse", choices=("off", "sgbm", "seed"), default="off",
+    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid"), default="off",
                         help="the network's fusion with SGBM (lightstereo eval --fuse)")
+    parser.add_argument("--seed-offset", type=int, default=0,
+                        help="add this to every synthetic set's seed: fresh draws of the same sets (a later "
+                             "rule's; 0: the sets as above)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
     if args.method and (args.rows != "off" or args.refine != "off" or args.denoise != "off" or args.fuse != "off"):
@@ -206,6 +209,8 @@ def main(argv: list[str] | None = None) -> int:
         data, protocol, metric = SETS[name]
         if name == "motorcycle":
             data = [*data, "--root", args.motorcycle_root]
+        elif args.seed_offset:
+            data = [f"seed={int(a[5:]) + args.seed_offset}" if a.startswith("seed=") else a for a in data]
         who_args = ["--weights", args.weights] if args.weights else ["--method", args.method]
         if args.method == "sgbm":
             # SGBM searches the set's own range (its renders' max_disp; Motorcycle's disparities end near 60 px).
@@ -231,7 +236,7 @@ def main(argv: list[str] | None = None) -> int:
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
                   "fixed_scale": args.fixed_scale or "auto",
                   "rows": args.rows, "refine": args.refine, "denoise": args.denoise,
-                  "fuse": args.fuse}
+                  "fuse": args.fuse, "seed_offset": args.seed_offset}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0
 

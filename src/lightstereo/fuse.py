@@ -179,11 +179,44 @@ def fuse_seeded(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
 
     Args and returns: as :func:`fuse_sgbm` (``disparity``: the refined map the model reads).
     """
+    sgbm, taken = sgbm_taken(disparity, network, confidence, consistent, left, right, noise, max_disp)
+    return _refined_from_seeds(sgbm, taken, network, confidence, consistent, left, max_disp), float(taken.mean())
+
+
+def _refined_from_seeds(sgbm: np.ndarray, taken: np.ndarray, network: np.ndarray, confidence: np.ndarray,
+                        consistent: np.ndarray, left: np.ndarray, max_disp: int) -> np.ndarray:
+    """The network's map refined again with SGBM's answers at ``taken`` as confident, consistent seeds."""
     from .refine import REFINE_STRIP_ABOVE, refine_disparity
 
-    sgbm, taken = sgbm_taken(disparity, network, confidence, consistent, left, right, noise, max_disp)
     seeded = np.where(taken, sgbm, network).astype(np.float32)
     weights = np.where(taken, np.float32(SEED_CONFIDENCE), confidence).astype(np.float32)
-    refined = refine_disparity(seeded, weights, left, consistent=consistent | taken, strip_above=REFINE_STRIP_ABOVE,
-                               limit=float(max_disp))
-    return refined, float(taken.mean())
+    return refine_disparity(seeded, weights, left, consistent=consistent | taken, strip_above=REFINE_STRIP_ABOVE,
+                            limit=float(max_disp))
+
+
+HYBRID_LOCK = 1.0  # a pair whose grid_lock reaches this is fused by seeds (e: 2.7 times as many answers on the grid)
+HYBRID_AGREE = 2.0  # px: a pasted pixel whose seeded refinement is this close to SGBM's answer takes the refinement's
+
+
+def fuse_hybrid(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
+                left: np.ndarray, right: np.ndarray, noise: float, max_disp: int) -> tuple[np.ndarray, float]:
+    """Seeds or pasting, chosen per pair, with the pasted pixels smoothed where the two agree.
+
+    A pair that was denoised (``noise > 0``) or whose SGBM answers are locked on JPEG's block grid
+    (:func:`grid_lock` at least :data:`HYBRID_LOCK`) is fused by seeds (:func:`fuse_seeded`): there
+    SGBM's pasted answers follow the leftover noise or the block edges. Any other pair takes SGBM's
+    answers where the model chooses them (:func:`fuse_sgbm`), except where the seeded refinement is
+    within :data:`HYBRID_AGREE` px of SGBM's answer: there the refinement's value stands, so a plain
+    wall or road is not a patchwork of SGBM's and the network's slightly different planes, while the
+    pixels SGBM corrects by more keep its answer. Measured on the exploration draws, then chosen by
+    its rule: docs/model_card_lineage.md, "A third fusion model".
+
+    Args and returns: as :func:`fuse_sgbm`.
+    """
+    sgbm, taken = sgbm_taken(disparity, network, confidence, consistent, left, right, noise, max_disp)
+    seeded = _refined_from_seeds(sgbm, taken, network, confidence, consistent, left, max_disp)
+    if noise > 0.0 or grid_lock(sgbm) >= HYBRID_LOCK:
+        return seeded, float(taken.mean())
+    apart = taken & (np.abs(seeded - sgbm) > HYBRID_AGREE)  # NaN (no answer) is never apart, nor taken
+    fused = np.where(apart, sgbm, np.where(taken, seeded, disparity)).astype(np.float32)
+    return fused, float(taken.mean())

@@ -63,7 +63,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
-FUSE_MODES = ("off", "sgbm", "seed", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
+FUSE_MODES = ("off", "sgbm", "seed", "hybrid", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
 FUSED_WEIGHTS = ("lightstereo_s", "synthetic")  # the weights whose errors the fusion's model was fitted to
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
@@ -858,9 +858,9 @@ class StereoPredictor:
                 disp = refine_disparity(disp, conf, left_rgb, consistent=consistent if self.refine == "lr" else None,
                                         strip_above=REFINE_STRIP_ABOVE, limit=float(self.max_disp))
             if self.fuse != "off":
-                from .fuse import fuse_seeded, fuse_sgbm
+                from .fuse import fuse_hybrid, fuse_seeded, fuse_sgbm
 
-                combine = fuse_seeded if self.fuse == "seed" else fuse_sgbm
+                combine = {"sgbm": fuse_sgbm, "seed": fuse_seeded, "hybrid": fuse_hybrid}[self.fuse]
                 disp, fused = combine(disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:

@@ -51,7 +51,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--denoise", type=_denoise_argument, default="off", metavar="off|auto|LEVEL",
                         help="off (default: the views as given), auto: smooth noisy plain pairs first, as "
                              "predict --denoise auto does, or LEVEL: smooth every pair for that noise (grey levels)")
-    parser.add_argument("--fuse", choices=("off", "sgbm", "seed"), default="off",
+    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid"), default="off",
                         help="off (default: the network's answer), sgbm: take OpenCV SGBM's disparity where "
                              "it is more likely right, as predict --fuse sgbm does, or seed: refine again from "
                              "those answers, as predict --fuse seed does")

@@ -82,7 +82,7 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "walls) has both views smoothed within their edges before the network, or the "
                              "network matches the noise; off: the views as given; LEVEL: the camera's noise in "
                              "grey levels, every pair smoothed for it (default: %(default)s)")
-    parser.add_argument("--fuse", choices=("auto", "sgbm", "seed", "off"), default=CLI_FUSE,
+    parser.add_argument("--fuse", choices=("auto", "sgbm", "seed", "hybrid", "off"), default=CLI_FUSE,
                         help="sgbm: after the refinement, pixels where OpenCV's semi-global matching is more "
                              "likely right than the network (a logistic model of both answers, lightstereo.fuse) "
                              "take its disparity (about 0.1-0.2 s per 640x480 pair on two cores); seed: those "
