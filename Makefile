@@ -18,7 +18,7 @@ demo: $(STAMP)
 	$(VENV)/bin/lightstereo demo -o demo_out
 
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist worksteal
+	$(PY) -m pytest -q -n 2 --dist worksteal --durations=10
 
 clean:
 	rm -rf $(VENV) demo_out .pytest_cache

@@ -9,8 +9,8 @@ import torch
 
 from lightstereo import fuse as fuse_mod
 from lightstereo import refine as refine_mod
-from lightstereo.fuse import (FUSE_FEATURES, SEED_CONFIDENCE, fuse_seeded, fuse_sgbm, fusion_features, grid_lock,
-                              sgbm_taken, sgbm_views)
+from lightstereo.fuse import (FUSE_FEATURES, HYBRID_AGREE, SEED_CONFIDENCE, fuse_hybrid, fuse_seeded, fuse_sgbm,
+                              fusion_features, grid_lock, sgbm_taken, sgbm_views)
 from lightstereo.predict import StereoPredictor, lr_consistency, to_rgb_float
 from lightstereo.refine import refine_disparity
 
@@ -114,6 +114,37 @@ def test_the_shipped_model_takes_sgbm_where_the_network_is_unsure_and_wrong():
     np.testing.assert_array_equal(fused[holes], disp[holes])
 
 
+def test_hybrid_seeds_denoised_or_locked_pairs_and_elsewhere_pastes_with_the_agreeing_pixels_smoothed(monkeypatch):
+    left, right = _textured_pair()
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    h, w = left.shape[:2]
+    network = np.full((h, w), 6.5, np.float32)
+    conf = np.full((h, w), 0.95, np.float32)
+    consistent = np.ones((h, w), bool)
+    network[30:60, 60:110], conf[30:60, 60:110], consistent[30:60, 60:110] = 20.0, 0.3, False  # read 14 px too near
+    disp = network - 0.25  # the refined map the model reads
+    sgbm, taken = sgbm_taken(disp, network, conf, consistent, l, r, 0.0, 32)
+    assert grid_lock(sgbm) < 1.0 and taken.mean() > 0.5
+    seeded, share = fuse_seeded(disp, network, conf, consistent, l, r, 0.0, 32)
+    # A clean pair, not locked on the grid: SGBM's answers pasted where the model takes them, except where
+    # the seeded refinement is within HYBRID_AGREE px of them; pixels it does not take keep the refined map.
+    # Here the seeds carry the refinement to SGBM's answers everywhere; a tighter agreement pastes some.
+    for agree, pasted in ((HYBRID_AGREE, False), (0.05, True)):
+        monkeypatch.setattr(fuse_mod, "HYBRID_AGREE", agree)
+        fused, hybrid_share = fuse_hybrid(disp, network, conf, consistent, l, r, 0.0, 32)
+        apart = taken & (np.abs(seeded - sgbm) > agree)
+        np.testing.assert_array_equal(fused, np.where(apart, sgbm, np.where(taken, seeded, disp)))
+        assert hybrid_share == share and bool(apart.any()) is pasted and (taken & ~apart).mean() > 0.5
+        np.testing.assert_array_equal(fused[~taken], disp[~taken])
+        assert np.mean(np.abs(fused[30:60, 60:110] - 6.0) <= 1.0) > 0.9  # the wrong block is corrected
+    # A denoised pair is fused by seeds, whatever SGBM's map looks like ...
+    np.testing.assert_array_equal(fuse_hybrid(disp, network, conf, consistent, l, r, 2.0, 32)[0],
+                                  fuse_seeded(disp, network, conf, consistent, l, r, 2.0, 32)[0])
+    # ... and so is a pair whose lock reaches HYBRID_LOCK.
+    monkeypatch.setattr(fuse_mod, "HYBRID_LOCK", 0.0)
+    np.testing.assert_array_equal(fuse_hybrid(disp, network, conf, consistent, l, r, 0.0, 32)[0], seeded)
+
+
 def test_a_model_that_never_takes_sgbm_leaves_the_disparity(monkeypatch):
     left, right = _textured_pair(seed=5)
     l, r = to_rgb_float(left), to_rgb_float(right)
@@ -154,6 +185,9 @@ def test_the_predictor_fuses_only_when_asked_and_after_the_refinement():
     by_hand = refine_disparity(np.where(taken, sgbm, raw.disparity), np.where(taken, SEED_CONFIDENCE, raw.confidence),
                                l, consistent=consistent | taken, strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
     np.testing.assert_allclose(expected, by_hand, rtol=0, atol=1e-5)
+    hybrid = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="lr", fuse="hybrid")(left, right)
+    expected, share = fuse_hybrid(refined, raw.disparity, raw.confidence, consistent, l, r, 0.0, 48)
+    np.testing.assert_allclose(hybrid.disparity, expected, rtol=0, atol=1e-3)
     with pytest.raises(ValueError, match="unknown fuse mode"):
         StereoPredictor(plain.model, device="cpu", fuse="median")
 

@@ -493,9 +493,10 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
             :func:`lightstereo.predict.residual_noise` with the eager network's map, ``gates``) and the
             filter of both views for 2 grey levels of noise (:func:`lightstereo.predict.denoise_views`,
             ``filter``), each with its ratio to the eager row's median.
-        fuse: also time ``predict --fuse sgbm``'s work on the first pair (``fuse`` key): SGBM on both
-            views, the model's features and its choice (:func:`lightstereo.fuse.fuse_sgbm`), on the eager
-            network's map standing in for the refined one.
+        fuse: also time the work of ``predict``'s default fusion with the shipped weights
+            (:data:`lightstereo.predict.AUTO_FUSE`) on the first pair (``fuse`` key, its ``mode`` too):
+            SGBM on both views, the model's features and its choice, and what the mode does with them
+            (:data:`lightstereo.fuse.FUSERS`), on the eager network's map standing in for the refined one.
         log: progress printer (None for silence).
     """
     from .export import check_size, real_pair
@@ -608,12 +609,16 @@ def _time_denoise(views: dict, repeat: int, warmup: int) -> dict:
 
 
 def _time_fuse(views: dict, max_disp: int, repeat: int, warmup: int) -> dict:
-    """Milliseconds of ``--fuse sgbm``'s work on one pair: SGBM, the features and the model's choice."""
-    from .fuse import fuse_sgbm
+    """Milliseconds of ``predict --fuse auto``'s work on one pair with the shipped weights (the mode
+    :data:`lightstereo.predict.AUTO_FUSE`): SGBM, the features, the model's choice and the mode's use of it."""
+    from .fuse import FUSERS
+    from .predict import AUTO_FUSE
 
     consistent = np.ones(views["disp"].shape, dtype=bool)
-    return _timed(lambda: fuse_sgbm(views["disp"], views["disp"], views["conf"], consistent, views["left"],
-                                    views["right"], 0.0, max_disp), repeat, warmup)
+    fuser = FUSERS[AUTO_FUSE]
+    timed = _timed(lambda: fuser(views["disp"], views["disp"], views["conf"], consistent, views["left"],
+                                 views["right"], 0.0, max_disp), repeat, warmup)
+    return {**timed, "mode": AUTO_FUSE}
 
 
 # ---------------------------------------------------------------------------------------- tables
@@ -663,7 +668,8 @@ def format_report(report: dict) -> str:
     if "fuse" in report:
         r = report["fuse"]
         ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
-        lines += ["", f"fusion with SGBM (--fuse sgbm, one pair: SGBM, features, choice): median {r['median_ms']:.1f} "
+        lines += ["", f"fusion with SGBM (--fuse {r['mode']}, one pair: SGBM, features, choice"
+                      f"{', seeded refinement' if r['mode'] != 'sgbm' else ''}): median {r['median_ms']:.1f} "
                       f"ms, p10 {r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
     if "denoise" in report:
         parts = []

@@ -220,3 +220,6 @@ def fuse_hybrid(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
     apart = taken & (np.abs(seeded - sgbm) > HYBRID_AGREE)  # NaN (no answer) is never apart, nor taken
     fused = np.where(apart, sgbm, np.where(taken, seeded, disparity)).astype(np.float32)
     return fused, float(taken.mean())
+
+
+FUSERS = {"sgbm": fuse_sgbm, "seed": fuse_seeded, "hybrid": fuse_hybrid}  # StereoPredictor(fuse=...)'s functions

@@ -65,6 +65,7 @@ ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstere
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
 FUSE_MODES = ("off", "sgbm", "seed", "hybrid", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
 FUSED_WEIGHTS = ("lightstereo_s", "synthetic")  # the weights whose errors the fusion's model was fitted to
+AUTO_FUSE = "sgbm"  # what fuse="auto" runs with them: chosen by the fusion rules of docs/model_card_lineage.md
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
@@ -495,7 +496,8 @@ class StereoResult:
             :func:`lightstereo.rows.shift_rows` takes it; 0.0: none).
         denoised: the noise (grey levels) for which both views were smoothed before the network
             (``denoise="auto"``, or the level given); 0.0: the views were matched as given.
-        fused: the share of pixels whose disparity is SGBM's (``fuse="sgbm"`` or ``"seed"``); 0.0: none.
+        fused: the share of pixels where the fusion took SGBM's answer (any ``fuse`` but ``off``; in
+            ``seed`` and ``hybrid`` modes as a seed too); 0.0: none.
     """
 
     disparity: np.ndarray
@@ -620,9 +622,12 @@ class StereoPredictor:
             (:func:`lightstereo.fuse.fuse_sgbm`, on the views as the network saw them; it needs the
             mirrored pass of the left-right check, as ``refine="lr"`` does). ``seed``: the same pixels'
             SGBM answers enter a second refinement as confident seeds instead of being pasted
-            (:func:`lightstereo.fuse.fuse_seeded`: smooth plain surfaces). ``auto``: ``sgbm`` with
-            the package's ``synthetic`` weights, whose errors the model was fitted to, ``off`` with
-            any other network (the authors' checkpoints, your own, a model instance).
+            (:func:`lightstereo.fuse.fuse_seeded`: smooth plain surfaces). ``hybrid``: ``seed`` on a
+            pair that was denoised or whose SGBM map is locked on JPEG's block grid, elsewhere
+            ``sgbm`` with the seeded refinement's value where it agrees with SGBM's answer
+            (:func:`lightstereo.fuse.fuse_hybrid`). ``auto``: :data:`AUTO_FUSE` with the package's
+            ``synthetic`` weights, whose errors the model was fitted to, ``off`` with any other
+            network (the authors' checkpoints, your own, a model instance).
 
     Attributes:
         model: the network (eval mode, on ``device``).
@@ -693,7 +698,7 @@ class StereoPredictor:
         self.model = net.eval().to(self.device)
         self.config = self.model.config
         if fuse == "auto":
-            fuse = "sgbm" if self._runs_weights(*FUSED_WEIGHTS) else "off"
+            fuse = AUTO_FUSE if self._runs_weights(*FUSED_WEIGHTS) else "off"
         self.fuse = fuse
         self.max_disp = self.config.max_disp
         self.lr_check = bool(lr_check)
@@ -858,10 +863,9 @@ class StereoPredictor:
                 disp = refine_disparity(disp, conf, left_rgb, consistent=consistent if self.refine == "lr" else None,
                                         strip_above=REFINE_STRIP_ABOVE, limit=float(self.max_disp))
             if self.fuse != "off":
-                from .fuse import fuse_hybrid, fuse_seeded, fuse_sgbm
+                from .fuse import FUSERS
 
-                combine = {"sgbm": fuse_sgbm, "seed": fuse_seeded, "hybrid": fuse_hybrid}[self.fuse]
-                disp, fused = combine(disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
+                disp, fused = FUSERS[self.fuse](disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
             valid = lr_consistency(disp, disp_right, self.lr_threshold)

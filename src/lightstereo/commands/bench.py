@@ -38,8 +38,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also time predict --denoise auto's work on one pair: its two noise gates and the "
                              "filter of both views")
     parser.add_argument("--fuse", action="store_true",
-                        help="also time predict --fuse sgbm's work on one pair: SGBM, the model's features and "
-                             "its choice")
+                        help="also time the work of predict's default fusion (--fuse auto with the shipped "
+                             "weights) on one pair: SGBM, the model's features and its choice, and the mode's "
+                             "seeded refinement where it has one")
     parser.add_argument("--json", default=None, help="write the report as JSON here")
     parser.add_argument("--cache-dir", default=None, help="backends' cache (default $LIGHTSTEREO_CACHE or "
                                                          "~/.cache/lightstereo)")

@@ -53,8 +53,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "predict --denoise auto does, or LEVEL: smooth every pair for that noise (grey levels)")
     parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid"), default="off",
                         help="off (default: the network's answer), sgbm: take OpenCV SGBM's disparity where "
-                             "it is more likely right, as predict --fuse sgbm does, or seed: refine again from "
-                             "those answers, as predict --fuse seed does")
+                             "it is more likely right, as predict --fuse sgbm does, seed: refine again from "
+                             "those answers, as predict --fuse seed does, or hybrid: as predict --fuse hybrid")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")

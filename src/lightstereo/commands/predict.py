@@ -87,8 +87,11 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "likely right than the network (a logistic model of both answers, lightstereo.fuse) "
                              "take its disparity (about 0.1-0.2 s per 640x480 pair on two cores); seed: those "
                              "pixels' SGBM answers seed a second refinement instead, which keeps plain walls "
-                             "smooth; off: the network's; auto: sgbm with the package's synthetic weights, whose "
-                             "errors the model was fitted to, off with other weights (default: %(default)s)")
+                             "smooth; hybrid: seed on pairs that were denoised or whose SGBM map is locked on "
+                             "JPEG's 8x8 grid, sgbm elsewhere but with the refinement's value where it agrees "
+                             "with SGBM's within 2 px; off: the network's; auto: sgbm with the package's synthetic "
+                             "weights, whose errors the model was fitted to, off with other weights "
+                             "(default: %(default)s)")
 
 
 def _denoise_argument(text: str):
