@@ -73,6 +73,10 @@ For reporting (no rule has used them): ``room_vga_torcs`` (seed 2800047, at ``au
 
 ``--fixed-scale 1`` runs those at scale 1 instead (the model card's scale-1 cells of the 640x480 rooms).
 
+``--seed-offset N`` draws every synthetic set again with its seed plus N: the third fusion rule's
+sets (docs/model_card_lineage.md, "A third fusion model") are the twelve synthetic sets of the
+second one at ``--seed-offset 300000``.
+
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
 The Cones pair is deliberately absent: it is a test, never a criterion.

@@ -11,7 +11,7 @@ from lightstereo import fuse as fuse_mod
 from lightstereo import refine as refine_mod
 from lightstereo.fuse import (FUSE_FEATURES, HYBRID_AGREE, SEED_CONFIDENCE, fuse_hybrid, fuse_seeded, fuse_sgbm,
                               fusion_features, grid_lock, sgbm_taken, sgbm_views)
-from lightstereo.predict import StereoPredictor, lr_consistency, to_rgb_float
+from lightstereo.predict import AUTO_FUSE, StereoPredictor, lr_consistency, to_rgb_float
 from lightstereo.refine import refine_disparity
 
 
@@ -218,9 +218,9 @@ def test_auto_fuses_only_the_weights_the_model_was_fitted_to():
     from lightstereo.models.registry import PACKAGE_WEIGHTS, weights_entry
 
     shipped = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", fuse="auto")
-    assert shipped.fuse == "sgbm"
+    assert shipped.fuse == AUTO_FUSE == "hybrid"  # the third fusion rule's choice
     by_file = PACKAGE_WEIGHTS / weights_entry("synthetic").filename
-    assert StereoPredictor("lightstereo_s", weights=str(by_file), device="cpu", fuse="auto").fuse == "sgbm"
+    assert StereoPredictor("lightstereo_s", weights=str(by_file), device="cpu", fuse="auto").fuse == AUTO_FUSE
     # A model instance (whatever it holds) and any other network are left as they answer.
     assert StereoPredictor(shipped.model, device="cpu", fuse="auto").fuse == "off"
     with warnings.catch_warnings():
@@ -257,3 +257,22 @@ def test_seeded_fusion_keeps_noisy_walls_as_smooth_as_the_refinement_and_pasting
         rough = {"off": _roughness(off(s["left"], s["right"]).disparity, s)}
         rough.update({m: _roughness(p(s["left"], s["right"]).disparity, s) for m, p in modes.items()})
         assert rough["seed"] < 0.5 * rough["sgbm"] and rough["seed"] < 1.5 * rough["off"], rough
+
+
+def test_hybrid_keeps_clean_walls_smoother_than_pasting_at_the_same_error():
+    # Clean rooms of no validation set (neither denoised nor locked on JPEG's grid: the pasting branch).
+    # Measured at this size, roughness off / sgbm / hybrid: 0.202 / 0.257 / 0.199 px and 0.146 / 0.243 /
+    # 0.173 px; bad-2 21.3 / 8.1 / 8.0 % and 10.1 / 4.0 / 4.1 %.
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    scenes = SyntheticStereo(num_samples=2, layout="room", height=192, width=256, max_disp=64, seed=4300003)
+    pasted = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", scale=1.0, refine="lr",
+                             denoise="auto", fuse="sgbm")
+    hybrid = StereoPredictor(pasted.model, device="cpu", scale=1.0, refine="lr", denoise="auto", fuse="hybrid")
+    for i in range(len(scenes)):
+        s = scenes[i]
+        a, b = pasted(s["left"], s["right"]), hybrid(s["left"], s["right"])
+        assert a.denoised == b.denoised == 0.0
+        assert _roughness(b.disparity, s) < 0.85 * _roughness(a.disparity, s)
+        bad = [100.0 * float(np.mean(np.abs(r.disparity - s["disp"])[s["valid"]] > 2.0)) for r in (a, b)]
+        assert bad[1] < bad[0] + 0.5, bad

@@ -65,7 +65,7 @@ ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstere
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
 FUSE_MODES = ("off", "sgbm", "seed", "hybrid", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
 FUSED_WEIGHTS = ("lightstereo_s", "synthetic")  # the weights whose errors the fusion's model was fitted to
-AUTO_FUSE = "sgbm"  # what fuse="auto" runs with them: chosen by the fusion rules of docs/model_card_lineage.md
+AUTO_FUSE = "hybrid"  # what fuse="auto" runs with them: chosen by the third fusion rule (docs/model_card_lineage.md)
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
