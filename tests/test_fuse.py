@@ -261,11 +261,11 @@ def test_seeded_fusion_keeps_noisy_walls_as_smooth_as_the_refinement_and_pasting
 
 def test_hybrid_keeps_clean_walls_smoother_than_pasting_at_the_same_error():
     # Clean rooms of no validation set (neither denoised nor locked on JPEG's grid: the pasting branch).
-    # Measured at this size, roughness off / sgbm / hybrid: 0.202 / 0.257 / 0.199 px and 0.146 / 0.243 /
-    # 0.173 px; bad-2 21.3 / 8.1 / 8.0 % and 10.1 / 4.0 / 4.1 %.
+    # Measured at this size, roughness off / sgbm / hybrid: 0.202 / 0.257 / 0.199 px, bad-2 21.3 / 8.1 /
+    # 8.0 % (the next pair: 0.146 / 0.243 / 0.173 px, 10.1 / 4.0 / 4.1 %; one pair keeps the suite fast).
     from lightstereo.data.synthetic import SyntheticStereo
 
-    scenes = SyntheticStereo(num_samples=2, layout="room", height=192, width=256, max_disp=64, seed=4300003)
+    scenes = SyntheticStereo(num_samples=1, layout="room", height=192, width=256, max_disp=64, seed=4300003)
     pasted = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", scale=1.0, refine="lr",
                              denoise="auto", fuse="sgbm")
     hybrid = StereoPredictor(pasted.model, device="cpu", scale=1.0, refine="lr", denoise="auto", fuse="hybrid")

@@ -75,6 +75,12 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
                        "--fixed-scale", "1", "--json", str(out)]) == 0
     assert opt(calls["2800044"], "--scale") == "1" and opt(calls["2800042"], "--scale") == "auto"
     assert json.loads(out.read_text())["fixed_scale"] == "1"
+    calls.clear()  # fresh draws (the third fusion rule's): every synthetic seed moved, nothing else
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_32,room_vga_n2", "--seed-offset", "300000",
+                       "--fuse", "hybrid", "--json", str(out)]) == 0
+    assert sorted(calls) == ["3100042", "3100044"]
+    assert "sensor_noise=2.0" in calls["3100044"] and opt(calls["3100044"], "--fuse") == "hybrid"
+    assert json.loads(out.read_text())["seed_offset"] == 300000
 
 
 def test_the_torcs_sets_are_their_base_sets_painted_from_the_folder_on_new_seeds(load_script):

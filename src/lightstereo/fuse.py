@@ -17,9 +17,15 @@ carry the codec's 8x8 block edges in the same image columns, so at a disparity t
 the block edges of the two views coincide, and on plain surfaces SGBM matches them instead of the
 scene. The model was fitted by ``scripts/fit_fusion.py`` on exploration renders (no validation set, no
 real pair) to tell the pixels where SGBM is right and the network wrong from those where it is the
-other way round; its constants are below. How it was chosen as ``predict``'s default (``--fuse auto``,
-with the package's ``synthetic`` weights), and what it costs in smoothness on plain surfaces:
-docs/model_card_lineage.md, "Fusing semi-global matching where it is right".
+other way round; its constants are below.
+
+What is done with the chosen pixels is the mode's: :func:`fuse_sgbm` pastes SGBM's answers there,
+:func:`fuse_seeded` refines the network's map again with them as seeds (smooth plain surfaces), and
+:func:`fuse_hybrid` picks one of the two per pair (seeds for denoised or grid-locked pairs) and keeps
+the seeded map's value at the pasted pixels where it agrees with SGBM. ``predict``'s default
+(``--fuse auto``, with the package's ``synthetic`` weights) is ``hybrid``; how each was chosen, and
+what pasting costs in smoothness on plain surfaces: docs/model_card_lineage.md, "Fusing semi-global
+matching where it is right" and its two sequels.
 """
 from __future__ import annotations
 
