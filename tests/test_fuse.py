@@ -89,17 +89,21 @@ def test_sgbm_locks_onto_the_block_grid_of_jpeg_views_and_the_lock_is_read():
     assert locks[None].max() < 0.6 and locks[85].min() > 1.0, locks
 
 
+def _wrong_in_a_block(shape, disparity: float):
+    """A network's map of the textured pair: ``disparity`` everywhere, sure and consistent, except a block
+    read 14 px too near, unsure and failing its left-right check. Returns (map, confidence, consistent)."""
+    disp = np.full(shape, disparity, np.float32)
+    conf = np.full(shape, 0.95, np.float32)
+    consistent = np.ones(shape, bool)
+    disp[30:60, 60:110], conf[30:60, 60:110], consistent[30:60, 60:110] = 20.0, 0.3, False
+    return disp, conf, consistent
+
+
 def test_the_shipped_model_takes_sgbm_where_the_network_is_unsure_and_wrong():
     left, right = _textured_pair()
     l, r = to_rgb_float(left), to_rgb_float(right)
     h, w = left.shape[:2]
-    disp = np.full((h, w), 6.0, np.float32)
-    conf = np.full((h, w), 0.95, np.float32)
-    consistent = np.ones((h, w), bool)
-    # A block the network read 14 px too near, unsure and failing its left-right check.
-    disp[30:60, 60:110] = 20.0
-    conf[30:60, 60:110] = 0.3
-    consistent[30:60, 60:110] = False
+    disp, conf, consistent = _wrong_in_a_block((h, w), 6.0)
     fused, share = fuse_sgbm(disp, disp, conf, consistent, l, r, 0.0, 32)
     block, rest = (slice(30, 60), slice(60, 110)), np.ones((h, w), bool)
     rest[block] = False
@@ -117,11 +121,7 @@ def test_the_shipped_model_takes_sgbm_where_the_network_is_unsure_and_wrong():
 def test_hybrid_seeds_denoised_or_locked_pairs_and_elsewhere_pastes_with_the_agreeing_pixels_smoothed(monkeypatch):
     left, right = _textured_pair()
     l, r = to_rgb_float(left), to_rgb_float(right)
-    h, w = left.shape[:2]
-    network = np.full((h, w), 6.5, np.float32)
-    conf = np.full((h, w), 0.95, np.float32)
-    consistent = np.ones((h, w), bool)
-    network[30:60, 60:110], conf[30:60, 60:110], consistent[30:60, 60:110] = 20.0, 0.3, False  # read 14 px too near
+    network, conf, consistent = _wrong_in_a_block(left.shape[:2], 6.5)
     disp = network - 0.25  # the refined map the model reads
     sgbm, taken = sgbm_taken(disp, network, conf, consistent, l, r, 0.0, 32)
     assert grid_lock(sgbm) < 1.0 and taken.mean() > 0.5

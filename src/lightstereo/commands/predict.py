@@ -89,8 +89,8 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "pixels' SGBM answers seed a second refinement instead, which keeps plain walls "
                              "smooth; hybrid: seed on pairs that were denoised or whose SGBM map is locked on "
                              "JPEG's 8x8 grid, sgbm elsewhere but with the refinement's value where it agrees "
-                             "with SGBM's within 2 px; off: the network's; auto: sgbm with the package's synthetic "
-                             "weights, whose errors the model was fitted to, off with other weights "
+                             "with SGBM's within 2 px; off: the network's; auto: hybrid with the package's "
+                             "synthetic weights, whose errors the model was fitted to, off with other weights "
                              "(default: %(default)s)")
 
 
