@@ -28,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 import torch
 
+from .fuse import FUSERS
 from .models.lightstereo import IMAGENET_MEAN, IMAGENET_STD, SIZE_MULTIPLE, LightStereo
 from .padding import pad_to_multiple
 
@@ -63,7 +64,7 @@ _MEMORY_HEADROOM = 0.85  # use at most this fraction of the available memory
 SCALE_RANGE = (0.125, 4.0)
 ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstereo.rows
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
-FUSE_MODES = ("off", "sgbm", "seed", "hybrid", "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
+FUSE_MODES = ("off", *FUSERS, "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
 FUSED_WEIGHTS = ("lightstereo_s", "synthetic")  # the weights whose errors the fusion's model was fitted to
 AUTO_FUSE = "hybrid"  # what fuse="auto" runs with them: chosen by the third fusion rule (docs/model_card_lineage.md)
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
@@ -863,8 +864,6 @@ class StereoPredictor:
                 disp = refine_disparity(disp, conf, left_rgb, consistent=consistent if self.refine == "lr" else None,
                                         strip_above=REFINE_STRIP_ABOVE, limit=float(self.max_disp))
             if self.fuse != "off":
-                from .fuse import FUSERS
-
                 disp, fused = FUSERS[self.fuse](disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
         valid = np.ones((h, w), dtype=bool)
         if self.lr_check:
