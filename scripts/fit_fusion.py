@@ -38,7 +38,7 @@ def family_pixels(folder: Path, offset: int):
 
     for path in sorted(folder.glob("*.pkl")):
         cache = pickle.loads(path.read_bytes())
-        seed, _, options, _, metric = refine_sweep.FAMILIES[path.stem]
+        seed, _, options, _, metric = refine_sweep.KNOWN_FAMILIES[path.stem]
         scenes = SyntheticStereo(num_samples=len(cache["records"]), seed=seed + offset, **options)
         pairs = []
         for i, rec in enumerate(cache["records"]):

@@ -17,6 +17,18 @@ A setting is ``NAME=VALUE`` pairs joined by ``;``, each name a ``lightstereo.ref
 without its prefix; ``""`` is the shipped refinement, which reproduces ``predict``'s maps exactly. Each
 line gives the families' figures (bad-2 per image, D1 pooled, bad-3 per image, as the validation sets
 are scored) and their mean.
+
+``fuse`` scores ``predict``'s fusion modes with SGBM (``lightstereo.fuse.FUSERS``) on the same caches, as
+``predict --fuse MODE`` runs them after the refinement: the scenes are rendered again for their right
+views (denoised where the network saw them denoised) and the library's own fusion runs on each pair. A
+setting is a mode, optionally with ``lightstereo.fuse`` constants after a colon; besides the figures,
+each line gives the roughness of plain surfaces (``scripts/error_breakdown.py``'s) of the clean and the
+noisy 640x480 rooms::
+
+    python scripts/refine_sweep.py fuse /tmp/cache off sgbm seed hybrid "hybrid:HYBRID_AGREE=3"
+
+The default families are the ten the fusion model was fitted on (``scripts/fit_fusion.py`` reads every
+family in a folder); ``--families`` can add later ones (``LATER_FAMILIES``).
 """
 from __future__ import annotations
 
@@ -26,6 +38,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))  # error_breakdown (fuse's roughness)
 
 VGA = {"height": 480, "width": 640, "max_disp": 128, "layout": "room"}
 KITTI = {"height": 375, "width": 1242, "max_disp": 192, "layout": "driving", "road_disp": (55, 80)}
@@ -43,6 +57,12 @@ FAMILIES = {
     "room_vga_j": (4200009, 12, {**VGA, "jpeg_quality": 85}, "auto", "bad2"),
     "room_vga_n2j": (4200010, 12, {**VGA, "sensor_noise": 2.0, "jpeg_quality": 85}, "auto", "bad2"),
 }
+# Families added after the fusion model was fitted, cached only when asked for (--families).
+LATER_FAMILIES = {
+    "kitti_n2": (4200011, 10, {**KITTI, "sensor_noise": 2.0}, 1.0, "d1"),
+}
+KNOWN_FAMILIES = {**FAMILIES, **LATER_FAMILIES}
+ROUGH_CLEAN, ROUGH_NOISY = "room_vga", "room_vga_n2"  # the rooms whose roughness `fuse` reports
 
 
 def cache_pair(predictor, left, right) -> dict:
@@ -106,7 +126,7 @@ def cmd_cache(args) -> int:
     out = Path(args.folder)
     out.mkdir(parents=True, exist_ok=True)
     for name in args.families:
-        seed, n, options, scale, metric = FAMILIES[name]
+        seed, n, options, scale, metric = KNOWN_FAMILIES[name]
         scenes = SyntheticStereo(num_samples=min(n, args.pairs or n), seed=seed + args.seed_offset, **options)
         predictor = StereoPredictor("lightstereo_s", weights=args.weights, backend="torch", scale=scale,
                                     refine="off", denoise="auto", lr_check=True)
@@ -119,7 +139,7 @@ def cmd_cache(args) -> int:
         tmp = path.with_suffix(".tmp")
         with open(tmp, "wb") as f:
             pickle.dump({"metric": metric, "max_disp": float(predictor.max_disp), "records": records,
-                         "truths": truths}, f)
+                         "truths": truths, "seed_offset": args.seed_offset}, f)
         tmp.replace(path)
         print(f"{name}: {len(records)} pairs", flush=True)
     return 0
@@ -149,27 +169,117 @@ def cmd_sweep(args) -> int:
     return 0
 
 
+def parse_fuse_setting(text: str) -> tuple[str, dict[str, float]]:
+    """``MODE`` or ``MODE:NAME=VALUE;...`` -> the mode and its ``lightstereo.fuse`` constants."""
+    from lightstereo import fuse
+
+    mode, _, rest = text.partition(":")
+    mode = mode.strip()
+    if mode != "off" and mode not in fuse.FUSERS:
+        raise ValueError(f"unknown fusion mode {mode!r} (known: off, {', '.join(fuse.FUSERS)})")
+    setting = {}
+    for item in filter(None, (part.strip() for part in rest.split(";"))):
+        name, sep, value = item.partition("=")
+        name = name.strip()
+        if not sep or not name.isupper() or not isinstance(getattr(fuse, name, None), float):
+            raise ValueError(f"expected NAME=VALUE with NAME a number constant of lightstereo.fuse, got {item!r}")
+        try:
+            setting[name] = float(value)
+        except ValueError:
+            raise ValueError(f"{item!r}: the value must be a number") from None
+    return mode, setting
+
+
+def fusion_inputs(cache: dict, name: str, seed_offset: int) -> list[dict]:
+    """Per cached pair, what ``predict``'s fusion is given after the refinement, and the scene's truth
+    with its plain-surface mask (``scripts/error_breakdown.py``)."""
+    from error_breakdown import PLAIN, region_masks
+    from lightstereo import refine
+    from lightstereo.data.synthetic import SyntheticStereo
+    from lightstereo.predict import denoise_views, lr_consistency, to_rgb_float
+
+    seed, _, options, _, _ = KNOWN_FAMILIES[name]
+    scenes = SyntheticStereo(num_samples=len(cache["records"]), seed=seed + cache.get("seed_offset", seed_offset),
+                             **options)
+    pairs = []
+    for i, rec in enumerate(cache["records"]):
+        scene = scenes[i]
+        gt, valid = cache["truths"][i]
+        if not np.array_equal(scene["disp"].astype(np.float32), gt):
+            raise ValueError(f"{name}: the cache was drawn at another seed offset (give its --seed-offset)")
+        right = to_rgb_float(scene["right"])
+        if rec["denoised"]:
+            right = denoise_views(to_rgb_float(scene["left"]), right, rec["denoised"])[1]
+        pairs.append({"refined": refined(rec, cache["max_disp"]), "network": rec["disp"], "conf": rec["conf"],
+                      "consistent": lr_consistency(rec["disp"], rec["disp_right"], refine.REFINE_LR_THRESHOLD),
+                      "left": rec["guide"], "right": right, "noise": float(rec["denoised"] or 0.0),
+                      "plain": region_masks(scene, cache["max_disp"])[PLAIN]})
+    return pairs
+
+
+def cmd_fuse(args) -> int:
+    from error_breakdown import roughness_sums
+    from lightstereo import fuse
+
+    folder = Path(args.folder)
+    caches = {p.stem: pickle.loads(p.read_bytes()) for p in sorted(folder.glob("*.pkl"))}
+    if not caches:
+        raise ValueError(f"no cached family in {folder} (run the cache command first)")
+    settings = [(text, *parse_fuse_setting(text)) for text in args.settings]
+    inputs = {name: fusion_inputs(c, name, args.seed_offset) for name, c in caches.items()}
+    rough = [name for name in (ROUGH_CLEAN, ROUGH_NOISY) if name in caches]
+    print(f"{'setting':32s} | " + " ".join(f"{name[:12]:>12s}" for name in caches) + " |     mean | roughness "
+          + " ".join(rough))
+    shipped = {k: getattr(fuse, k) for k in dir(fuse) if k.isupper() and isinstance(getattr(fuse, k), float)}
+    try:
+        for text, mode, setting in settings:
+            for key, value in {**shipped, **setting}.items():
+                setattr(fuse, key, value)
+            figures, roughness = [], []
+            for name, c in caches.items():
+                maps = [p["refined"] if mode == "off" else
+                        fuse.FUSERS[mode](p["refined"], p["network"], p["conf"], p["consistent"], p["left"],
+                                          p["right"], p["noise"], int(c["max_disp"]))[0] for p in inputs[name]]
+                figures.append(figure(c["metric"], maps, c["truths"]))
+                if name in rough:
+                    sums = [roughness_sums(m, {"disp": gt}, p["plain"])
+                            for m, (gt, _), p in zip(maps, c["truths"], inputs[name])]
+                    roughness.append(sum(s[0] for s in sums) / max(sum(s[1] for s in sums), 1))
+            print(f"{text:32s} | " + " ".join(f"{v:12.3f}" for v in figures) + f" | {np.mean(figures):8.3f} | "
+                  + " ".join(f"{v:.3f}" for v in roughness), flush=True)
+    finally:
+        for key, value in shipped.items():
+            setattr(fuse, key, value)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     sub = ap.add_subparsers(dest="command", required=True)
     c = sub.add_parser("cache", help="run the network on the exploration families and keep what the refinement needs")
     c.add_argument("folder")
-    c.add_argument("--families", default=",".join(FAMILIES), help="comma-separated, of " + ", ".join(FAMILIES))
+    c.add_argument("--families", default=",".join(FAMILIES),
+                   help="comma-separated, of " + ", ".join(KNOWN_FAMILIES) + " (default: " + ", ".join(FAMILIES) + ")")
     c.add_argument("--seed-offset", type=int, default=0, help="added to every family's seed (another draw)")
     c.add_argument("--pairs", type=int, default=None, help="at most this many pairs per family")
     c.add_argument("--weights", default="synthetic")
     s = sub.add_parser("sweep", help="score refinement settings on the cached families")
     s.add_argument("folder")
     s.add_argument("settings", nargs="+", help='NAME=VALUE;NAME=VALUE ("" for the shipped constants)')
+    f = sub.add_parser("fuse", help="score predict's fusion modes with SGBM on the cached families")
+    f.add_argument("folder")
+    f.add_argument("settings", nargs="+", help='MODE or MODE:NAME=VALUE;... (NAME a lightstereo.fuse constant)')
+    f.add_argument("--seed-offset", type=int, default=0,
+                   help="the draw of a cache that does not record it (caches written now do)")
     args = ap.parse_args(argv)
     try:
         if args.command == "cache":
             args.families = [f for f in args.families.split(",") if f]
-            unknown = [f for f in args.families if f not in FAMILIES]
+            unknown = [f for f in args.families if f not in KNOWN_FAMILIES]
             if unknown:
-                raise ValueError(f"unknown family {unknown[0]!r} (known: {', '.join(FAMILIES)})")
+                raise ValueError(f"unknown family {unknown[0]!r} (known: {', '.join(KNOWN_FAMILIES)})")
             return cmd_cache(args)
-        return cmd_sweep(args)
+        return cmd_fuse(args) if args.command == "fuse" else cmd_sweep(args)
     except (ValueError, OSError, pickle.UnpicklingError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 1

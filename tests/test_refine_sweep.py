@@ -43,6 +43,8 @@ def test_the_cache_refined_with_the_shipped_constants_is_predict_s_map(tmp_path,
             warnings.simplefilter("ignore")
             expected = StereoPredictor("lightstereo_s", backend="torch", scale=scale, refine="lr",
                                        denoise="auto")(pair["left"], pair["right"]).disparity
+            fused = StereoPredictor("lightstereo_s", backend="torch", scale=scale, refine="lr", denoise="auto",
+                                    fuse="hybrid")(pair["left"], pair["right"]).disparity
     finally:
         torch.set_num_threads(threads)
     np.testing.assert_array_equal(sweep.refined(cache["records"][0], cache["max_disp"]), expected)
@@ -56,10 +58,25 @@ def test_the_cache_refined_with_the_shipped_constants_is_predict_s_map(tmp_path,
     assert abs(float(rows[0][1]) - shipped) < 5e-4  # printed to 3 decimals
     assert float(rows[1][1]) != float(rows[0][1])  # the constants were applied
 
+    # The fusion modes on the same cache: "off" is the refinement, "hybrid" predict --fuse hybrid's map.
+    done = subprocess.run([sys.executable, str(SCRIPT), "fuse", str(tmp_path), "off", "hybrid",
+                           "sgbm:SEED_CONFIDENCE=0.5"], capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr
+    rows = [line.split("|") for line in done.stdout.splitlines()[1:]]
+    assert [r[0].strip() for r in rows] == ["off", "hybrid", "sgbm:SEED_CONFIDENCE=0.5"]
+    assert abs(float(rows[0][1]) - shipped) < 5e-4
+    hybrid = sweep.figure("bad2", [fused], [(pair["disp"], pair["valid"].astype(bool))])
+    assert abs(float(rows[1][1]) - hybrid) < 5e-4 and not np.array_equal(fused, expected)
+    if family == "room_small":  # no 640x480 room in the folder: no roughness
+        assert all(r[3].strip() == "" for r in rows)
+    else:  # the noisy rooms' roughness, a figure per setting
+        assert all(float(r[3]) > 0 for r in rows)
+
 
 def test_bad_settings_and_folders_are_one_line(tmp_path):
     for args, message in ((["sweep", str(tmp_path), ""], "no cached family"),
-                          (["cache", str(tmp_path), "--families", "moon"], "unknown family 'moon'")):
+                          (["cache", str(tmp_path), "--families", "moon"], "unknown family 'moon'"),
+                          (["fuse", str(tmp_path), "hybrid"], "no cached family")):
         done = subprocess.run([sys.executable, str(SCRIPT), *args], capture_output=True, text=True)
         assert done.returncode == 1 and "Traceback" not in done.stderr, done.stderr
         assert done.stderr.startswith("error: ") and message in done.stderr
@@ -68,3 +85,10 @@ def test_bad_settings_and_folders_are_one_line(tmp_path):
         with pytest.raises(ValueError, match=message):
             sweep.parse_setting(text)
     assert sweep.parse_setting(" KEEP_LOW=0.9 ; LR_FLOOR=0.2 ") == {"REFINE_KEEP_LOW": 0.9, "REFINE_LR_FLOOR": 0.2}
+    for text, message in (("moon", "unknown fusion mode 'moon'"), ("hybrid:NOPE=1", "NAME=VALUE"),
+                          ("hybrid:GRID_PERIOD=4", "NAME=VALUE"), ("hybrid:HYBRID_AGREE=far", "a number")):
+        with pytest.raises(ValueError, match=message):
+            sweep.parse_fuse_setting(text)
+    assert sweep.parse_fuse_setting("hybrid: HYBRID_AGREE=3 ;HYBRID_LOCK=2") == (
+        "hybrid", {"HYBRID_AGREE": 3.0, "HYBRID_LOCK": 2.0})
+    assert sweep.parse_fuse_setting("off") == ("off", {})
