@@ -185,6 +185,30 @@ def test_the_strip_s_line_is_clamped_to_the_column_and_to_the_limit():
     assert fill.max() <= 130.0
 
 
+def test_the_strip_s_line_is_the_weighted_least_squares_line_its_docstring_defines():
+    # Brute force, pixel by pixel: the weight of pixel x to the right of a strip pixel is its own weight
+    # times the product of the decays a ** (1 + sigma_s / sigma_r * |dI|) of the links between them.
+    rng = np.random.default_rng(5)
+    h, w, sigma_s, sigma_r = 5, 48, 12.0, 0.1
+    d = np.clip(rng.normal(6.0, 4.0, (h, w)), 0.0, None)
+    d[:, :6] += 12.0  # a strip a few columns wide, with rows of their own widths
+    weight, guide = rng.random((h, w)), rng.random((h, w, 3)) * 0.02
+    fill, strip = edge_strip_fill(d, weight, guide, sigma_s=sigma_s, sigma_r=sigma_r)
+    a = np.exp(-1.0 / sigma_s)
+    links = a ** (1.0 + sigma_s / sigma_r * np.abs(np.diff(guide, axis=1)).sum(-1))  # [h, w - 1]
+    expected = d.copy()
+    for r, col in zip(*np.nonzero(strip)):
+        u = np.arange(w - col, dtype=np.float64)
+        wts = np.where(strip[r, col:], 0.0, weight[r, col:]) * np.concatenate([[1.0], np.cumprod(links[r, col:])])
+        n, mu = wts.sum(), (wts * u).sum() / wts.sum()
+        mean = (wts * d[r, col:]).sum() / n
+        var, cov = (wts * u * u).sum() / n - mu * mu, (wts * u * d[r, col:]).sum() / n - mu * mean
+        slope = cov / var if var > 4.0 else 0.0
+        expected[r, col] = max(mean - slope * mu, col)
+    assert strip.any() and (~strip).any()
+    np.testing.assert_allclose(fill, expected.astype(np.float32), rtol=1e-5, atol=1e-4)
+
+
 def test_refinement_takes_the_strip_s_line_where_it_is_above_the_answer():
     truth, answer, guide, strip = _wall_and_box()
     conf = np.where(strip, 0.3, 1.0).astype(np.float32)

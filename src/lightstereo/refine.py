@@ -211,7 +211,8 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     x = np.arange(w, dtype=np.float64)[None, :]
     strip = d >= x
     fill = d.copy()
-    cols = np.nonzero(strip.any(axis=0))[0]
+    has_strip = strip.any(axis=0)
+    cols = np.nonzero(has_strip)[0]
     if cols.size == 0:
         return fill.astype(np.float32), strip
     g = guide if guide.ndim == 3 else guide[..., None]
@@ -219,14 +220,18 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     start = min(w - 1, int(cols[-1]) + int(math.ceil(6 * sigma_s)))
     a = math.exp(-1.0 / sigma_s)
     wt = np.where(strip, 0.0, np.asarray(weight, dtype=np.float64))
+    # The decay from each column to the next, all columns at once: column c's links c to c + 1.
+    g = g[:, :start + 1].astype(np.float64)
+    decay = (a ** (1.0 + sigma_s / sigma_r * np.abs(g[:, 1:] - g[:, :-1]).sum(-1))).T.copy()
     s0 = s1 = s2 = s3 = s4 = np.zeros(h)  # sums of w, w u, w d, w u^2, w u d; u: pixels to the right
     for col in range(start, -1, -1):
         if col < start:
-            step = np.abs(g[:, col + 1].astype(np.float64) - g[:, col]).sum(-1)
-            f = a ** (1.0 + sigma_s / sigma_r * step)
+            f = decay[col]
             s0, s1, s2, s3, s4 = (f * s0, f * (s1 + s0), f * s2, f * (s3 + 2 * s1 + s0), f * (s4 + s2))
         wc, dc = wt[:, col], d[:, col]
         s0, s2 = s0 + wc, s2 + wc * dc
+        if not has_strip[col]:
+            continue
         rows = strip[:, col] & (s0 > 1e-6)
         if rows.any():
             n = s0[rows]
