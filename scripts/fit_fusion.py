@@ -26,33 +26,23 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import refine_sweep  # noqa: E402  (the families and the refinement of its caches)
+import refine_sweep  # noqa: E402  (the families, and what the fusion is given on its caches)
 
 
 def family_pixels(folder: Path, offset: int):
     """Per family and pair: (features, where SGBM answered, SGBM's, the refined disparity, truth, valid)."""
-    from lightstereo import refine
-    from lightstereo.data.synthetic import SyntheticStereo
     from lightstereo.fuse import fusion_features, sgbm_views
-    from lightstereo.predict import denoise_views, lr_consistency, to_rgb_float
 
     for path in sorted(folder.glob("*.pkl")):
         cache = pickle.loads(path.read_bytes())
-        seed, _, options, _, metric = refine_sweep.KNOWN_FAMILIES[path.stem]
-        scenes = SyntheticStereo(num_samples=len(cache["records"]), seed=seed + offset, **options)
+        max_disp = cache["max_disp"]
         pairs = []
-        for i, rec in enumerate(cache["records"]):
-            left, right = to_rgb_float(scenes[i]["left"]), to_rgb_float(scenes[i]["right"])
-            if rec["denoised"]:
-                left, right = denoise_views(left, right, rec["denoised"])
-            sgbm = sgbm_views(left, right, int(cache["max_disp"]))
-            refined = refine_sweep.refined(rec, cache["max_disp"])
-            consistent = lr_consistency(rec["disp"], rec["disp_right"], refine.REFINE_LR_THRESHOLD)
-            features, answered = fusion_features(refined, rec["disp"], rec["conf"], consistent, sgbm, rec["guide"],
-                                                 float(rec["denoised"] or 0.0), cache["max_disp"])
-            gt, valid = cache["truths"][i]
-            pairs.append((features, answered, sgbm, refined, gt, valid))
-        yield path.stem, metric, pairs
+        for p, (gt, valid) in zip(refine_sweep.fusion_inputs(cache, path.stem, offset), cache["truths"]):
+            sgbm = sgbm_views(p["left"], p["right"], int(max_disp))
+            features, answered = fusion_features(p["refined"], p["network"], p["conf"], p["consistent"], sgbm,
+                                                 p["left"], p["noise"], max_disp)
+            pairs.append((features, answered, sgbm, p["refined"], gt, valid))
+        yield path.stem, cache["metric"], pairs
 
 
 def training_pixels(families, per_image: int = 4000, seed: int = 0):
