@@ -368,6 +368,15 @@ def test_match_pairs_refuses_an_unmatched_left(tmp_path):
         match_pairs(str(tmp_path / "L"), str(tmp_path / "R"))
 
 
+def test_match_pairs_refuses_a_left_image_paired_with_itself(tmp_path):
+    _write_pair(tmp_path / "a.png", tmp_path / "b.png", h=32, w=32)
+    with pytest.raises(ValueError, match=r"a.png would pair with itself"):
+        match_pairs(str(tmp_path / "a.png"), str(tmp_path))  # the folder holds the left file itself
+    with pytest.raises(ValueError, match=r"a.png would pair with itself"):
+        match_pairs(str(tmp_path / "a.png"), str(tmp_path / "." / "a.png"))
+    assert [p.right.name for p in match_pairs(str(tmp_path / "a.png"), str(tmp_path / "b.png"))] == ["b.png"]
+
+
 # ------------------------------------------------------------------------------------------ bad input
 
 def _fails(capsys, argv: list[str], out: Path, pattern: str) -> str:

@@ -193,12 +193,12 @@ def match_pairs(left_spec: str, right_spec: str) -> list[Pair]:
 
     Raises:
         FileNotFoundError: nothing matches LEFT or RIGHT, or a left image has no partner.
-        ValueError: a left image would pair with several right ones.
+        ValueError: a left image would pair with several right ones, or with itself.
     """
     left_root, lefts = _expand(left_spec, "left")
     right_root, rights = _expand(right_spec, "right")
     if len(lefts) == 1 and len(rights) == 1 and not Path(left_spec).is_dir():
-        return [Pair(lefts[0], rights[0], lefts[0].stem)]
+        return _distinct([Pair(lefts[0], rights[0], lefts[0].stem)])
     same_folder = left_root.resolve() == right_root.resolve() and Path(left_spec).is_dir()
     right_rel = {p.relative_to(right_root).as_posix(): p for p in rights}
     right_keys: dict[str, list[Path]] = {}
@@ -233,7 +233,16 @@ def match_pairs(left_spec: str, right_spec: str) -> list[Pair]:
     for p, q, rel in pairs:
         stem = p.stem if unique else str(Path(rel).with_suffix("")).replace(os.sep, "_").replace("/", "_")
         out.append(Pair(p, q, stem))
-    return out
+    return _distinct(out)
+
+
+def _distinct(pairs: list[Pair]) -> list[Pair]:
+    """``pairs``, refused if a left image would pair with the very same file (a left file and the folder
+    that holds it, or one file given twice): its disparity would read 0 everywhere."""
+    for pair in pairs:
+        if pair.left.resolve() == pair.right.resolve():
+            raise ValueError(f"left image {pair.left} would pair with itself: give the right view's file or folder")
+    return pairs
 
 
 # ----------------------------------------------------------------------------------- validation
