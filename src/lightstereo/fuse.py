@@ -219,13 +219,132 @@ def fuse_hybrid(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
 
     Args and returns: as :func:`fuse_sgbm`.
     """
-    sgbm, taken = sgbm_taken(disparity, network, confidence, consistent, left, right, noise, max_disp)
-    seeded = _refined_from_seeds(sgbm, taken, network, confidence, consistent, left, max_disp)
-    if noise > 0.0 or grid_lock(sgbm) >= HYBRID_LOCK:
-        return seeded, float(taken.mean())
-    apart = taken & (np.abs(seeded - sgbm) > HYBRID_AGREE)  # NaN (no answer) is never apart, nor taken
-    fused = np.where(apart, sgbm, np.where(taken, seeded, disparity)).astype(np.float32)
+    fused, _, taken, _ = _hybrid_maps(disparity, network, confidence, consistent, left, right, noise, max_disp)
     return fused, float(taken.mean())
 
 
-FUSERS = {"sgbm": fuse_sgbm, "seed": fuse_seeded, "hybrid": fuse_hybrid}  # StereoPredictor(fuse=...)'s functions
+def _hybrid_maps(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
+                 left: np.ndarray, right: np.ndarray, noise: float,
+                 max_disp: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """:func:`fuse_hybrid`'s map, SGBM's disparity, where it is taken, and whether the pair was pasted."""
+    sgbm, taken = sgbm_taken(disparity, network, confidence, consistent, left, right, noise, max_disp)
+    seeded = _refined_from_seeds(sgbm, taken, network, confidence, consistent, left, max_disp)
+    if noise > 0.0 or grid_lock(sgbm) >= HYBRID_LOCK:
+        return seeded, sgbm, taken, False
+    apart = taken & (np.abs(seeded - sgbm) > HYBRID_AGREE)  # NaN (no answer) is never apart, nor taken
+    return np.where(apart, sgbm, np.where(taken, seeded, disparity)).astype(np.float32), sgbm, taken, True
+
+
+PLANE_EDGES = (10.0, 30.0)  # Canny's thresholds (grey levels) for the edges that bound the segments (plane_segments)
+PLANE_MIN_TAKEN = 100.0  # a segment's plane is fitted when SGBM's answers are taken at this many of its pixels ...
+PLANE_MIN_SHARE = 0.3    # ... and at this share of them
+PLANE_INLIER = 1.0       # px: an answer this close to its segment's plane counts as on it
+PLANE_MIN_INLIERS = 0.5  # a plane on which fewer of the segment's answers lie is not used
+PLANE_WINDOW = 91.0      # px: a pixel takes its segment's plane where, in the window around it, ...
+PLANE_LOCAL = 0.7        # ... at least this share of the taken answers lie on the plane ...
+PLANE_LOCAL_MIN = 20.0   # ... and at least this many
+_PLANE_IRLS = 4          # reweighted least-squares rounds of the plane fit (Huber weights at PLANE_INLIER)
+_PLANE_RIDGE = 1e-4      # ridge on a plane's slopes, per answer (coordinates in frame widths / heights)
+
+
+def plane_segments(left: np.ndarray) -> tuple[int, np.ndarray]:
+    """The regions between the left view's edges: ``(count, labels)``, ``labels`` ``[H, W]`` int32 in
+    ``[0, count)``, -1 on the edges. Edges are Canny's (:data:`PLANE_EDGES`) on the grey view smoothed by a
+    Gaussian of sigma 1, widened to 3 px; regions are 4-connected."""
+    import cv2
+
+    grey = cv2.cvtColor(np.ascontiguousarray(left, dtype=np.float32), cv2.COLOR_RGB2GRAY)
+    g8 = cv2.GaussianBlur(np.clip(grey * 255.0 + 0.5, 0, 255).astype(np.uint8), (0, 0), 1.0)
+    edges = cv2.dilate(cv2.Canny(g8, *PLANE_EDGES), np.ones((3, 3), np.uint8)) > 0
+    count, labels = cv2.connectedComponents((~edges).astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
+    labels[edges] = -1
+    return int(count), labels
+
+
+def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+    """Each segment's plane through SGBM's taken answers: ``(coef, ok)``, ``coef`` ``[count, 3]`` (disparity
+    = a x / W + b y / H + c), ``ok`` ``[count]`` bool where the segment has the answers
+    (:data:`PLANE_MIN_TAKEN`, :data:`PLANE_MIN_SHARE`) and the plane holds :data:`PLANE_MIN_INLIERS` of
+    them. Fitted by least squares reweighted as Huber's loss at :data:`PLANE_INLIER`, all segments at
+    once from per-segment sums."""
+    h, w = sgbm.shape
+    seg = labels >= 0
+    size = np.bincount(labels[seg], minlength=count).astype(np.float64)
+    use = taken & seg
+    k = labels[use]
+    ys, xs = np.nonzero(use)
+    x, y, d = xs / w, ys / h, sgbm[use].astype(np.float64)
+    n = np.bincount(k, minlength=count).astype(np.float64)
+    ok = (n >= PLANE_MIN_TAKEN) & (n >= PLANE_MIN_SHARE * np.maximum(size, 1.0))
+    coef = np.zeros((count, 3))
+    if not ok.any():
+        return coef, ok
+    weight = np.ones_like(d)
+    basis = (x, y, np.ones_like(x))
+    for _ in range(_PLANE_IRLS):
+        normal = np.empty((count, 3, 3))
+        rhs = np.empty((count, 3))
+        for i in range(3):
+            rhs[:, i] = np.bincount(k, weight * basis[i] * d, minlength=count)
+            for j in range(i, 3):
+                normal[:, i, j] = normal[:, j, i] = np.bincount(k, weight * basis[i] * basis[j], minlength=count)
+        sums = normal[:, 2, 2]
+        normal[:, 0, 0] += _PLANE_RIDGE * sums + 1e-12
+        normal[:, 1, 1] += _PLANE_RIDGE * sums + 1e-12
+        normal[:, 2, 2] += 1e-12
+        coef = np.linalg.solve(normal, rhs[..., None])[..., 0]
+        residual = np.abs(coef[k, 0] * x + coef[k, 1] * y + coef[k, 2] - d)
+        weight = np.where(residual < PLANE_INLIER, 1.0, PLANE_INLIER / np.maximum(residual, 1e-6)) ** 2
+    inliers = np.bincount(k, residual < PLANE_INLIER, minlength=count)
+    ok &= inliers >= PLANE_MIN_INLIERS * np.maximum(n, 1.0)
+    return coef, ok
+
+
+def refit_planes(fused: np.ndarray, sgbm: np.ndarray, taken: np.ndarray, left: np.ndarray) -> np.ndarray:
+    """``fused`` with each segment of the left view (:func:`plane_segments`) set to the plane of SGBM's
+    taken answers in it (:func:`segment_planes`), at the pixels where the answers around them agree with
+    that plane (:data:`PLANE_WINDOW`, :data:`PLANE_LOCAL`, :data:`PLANE_LOCAL_MIN`): a segment that spans
+    two surfaces, its edge missed, keeps its pixels on the surface whose answers leave the plane."""
+    import cv2
+
+    h, w = fused.shape
+    count, labels = plane_segments(left)
+    coef, ok = segment_planes(sgbm, taken, labels, count)
+    if not ok.any():
+        return fused
+    has = (labels >= 0) & ok[np.maximum(labels, 0)]
+    lab = np.where(has, labels, 0)
+    xs = np.arange(w, dtype=np.float64)[None, :] / w
+    ys = np.arange(h, dtype=np.float64)[:, None] / h
+    plane = (coef[lab, 0] * xs + coef[lab, 1] * ys + coef[lab, 2]).astype(np.float32)
+    answers = taken & has
+    on = (answers & (np.abs(np.where(answers, sgbm, 0.0) - plane) < PLANE_INLIER)).astype(np.float32)
+    window = (int(PLANE_WINDOW), int(PLANE_WINDOW))
+    near_on = cv2.boxFilter(on, -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    near_all = cv2.boxFilter(answers.astype(np.float32), -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
+    apply = has & (near_on >= PLANE_LOCAL_MIN) & (near_on >= PLANE_LOCAL * near_all)
+    return np.where(apply, plane, fused).astype(np.float32)
+
+
+def fuse_planes(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
+                left: np.ndarray, right: np.ndarray, noise: float, max_disp: int) -> tuple[np.ndarray, float]:
+    """:func:`fuse_hybrid`, with the pasted pairs' segments refitted as planes through SGBM's answers.
+
+    Where the network reads a plain wall on a wrong plane, SGBM corrects it only at the pixels it
+    answers, in patches; the rest of the wall stays wrong. Here the left view is cut into the regions
+    between its edges, and in each region where SGBM's answers are taken at enough pixels and lie on one
+    plane, that plane replaces the fused map wherever the answers around the pixel agree with it
+    (:func:`refit_planes`). Pairs fused by seeds (denoised, or locked on JPEG's grid) are left as
+    :func:`fuse_hybrid` leaves them. Measured on the exploration draws, then chosen by its rule:
+    docs/model_card_lineage.md, "Planes through SGBM's answers".
+
+    Args and returns: as :func:`fuse_sgbm`.
+    """
+    fused, sgbm, taken, pasted = _hybrid_maps(disparity, network, confidence, consistent, left, right, noise, max_disp)
+    if pasted:
+        fused = refit_planes(fused, sgbm, taken, left)
+    return fused, float(taken.mean())
+
+
+FUSERS = {"sgbm": fuse_sgbm, "seed": fuse_seeded, "hybrid": fuse_hybrid,
+          "planes": fuse_planes}  # StereoPredictor(fuse=...)'s functions
