@@ -276,3 +276,78 @@ def test_hybrid_keeps_clean_walls_smoother_than_pasting_at_the_same_error():
         assert _roughness(b.disparity, s) < 0.85 * _roughness(a.disparity, s)
         bad = [100.0 * float(np.mean(np.abs(r.disparity - s["disp"])[s["valid"]] > 2.0)) for r in (a, b)]
         assert bad[1] < bad[0] + 0.5, bad
+
+
+def _plane(coef, shape):
+    h, w = shape
+    x = np.arange(w, dtype=np.float64)[None, :] / w
+    y = np.arange(h, dtype=np.float64)[:, None] / h
+    return (coef[0] * x + coef[1] * y + coef[2]) * np.ones(shape)
+
+
+def test_segment_planes_fit_each_regions_answers_through_outliers_and_skip_thin_support():
+    from lightstereo.fuse import PLANE_MIN_SHARE, segment_planes
+
+    rng = np.random.default_rng(0)
+    shape = (120, 160)
+    labels = np.full(shape, -1, np.int32)
+    labels[:, :70] = 0
+    labels[:, 74:] = 1
+    labels[:5, 150:] = 2  # 50 pixels: under PLANE_MIN_TAKEN answers even if all are taken
+    true = _plane((3.0, 2.0, 5.0), shape)
+    sgbm = true + np.where(rng.random(shape) < 0.15, 10.0, 0.0)  # 15 % of the answers far off
+    taken = rng.random(shape) < 0.5
+    taken[labels == 1] &= rng.random(int((labels == 1).sum())) < 0.5 * PLANE_MIN_SHARE  # too few answers
+    taken[labels == 2] = True
+    coef, ok = segment_planes(sgbm.astype(np.float32), taken, labels, 3)
+    assert ok.tolist() == [True, False, False]
+    # Far answers weigh (1 px / residual) ** 2: they pull the plane by hundredths of a pixel, where
+    # they would pull an ordinary least-squares fit by 1.5 px.
+    np.testing.assert_allclose(coef[0], (3.0, 2.0, 5.0), atol=0.05)
+    # The same answers, most of them off any one plane: no plane.
+    scattered = sgbm + rng.uniform(-20, 20, shape) * (rng.random(shape) < 0.6)
+    assert not segment_planes(scattered.astype(np.float32), taken, labels, 3)[1][0]
+
+
+def test_refit_planes_flattens_a_region_onto_sgbms_plane_but_not_a_second_surface_inside_it():
+    from lightstereo.fuse import PLANE_WINDOW, refit_planes
+
+    rng = np.random.default_rng(1)
+    h, w, split = 320, 200, 256
+    left = np.full((h, w, 3), 0.3, np.float32)
+    left[:, 120:124] = 0.9  # the one edge: region A left of it, region B right of it
+    p1, p2 = _plane((4.0, 1.0, 20.0), (h, w)), _plane((0.0, 0.0, 12.0), (h, w))
+    top = np.arange(h)[:, None] < split  # region A holds two surfaces with no edge between them
+    truth = np.where(top, p1, p2).astype(np.float32)
+    fused = np.where(top, p1 + 3.0, p2).astype(np.float32)  # the top surface read on a wrong plane
+    taken = rng.random((h, w)) < 0.5
+    taken[:, 124:] &= rng.random((h, w - 124)) < 0.1  # region B: SGBM answers at a tenth of it only
+    out = refit_planes(fused, truth, taken, left)
+    reach = int(PLANE_WINDOW) // 2 + 1
+    # The top surface takes the plane of its answers (the bottom one's, a fifth of the region's, pull it by
+    # a few tenths of a pixel at most) ...
+    np.testing.assert_allclose(out[:split - reach, :115], truth[:split - reach, :115], atol=0.3)
+    # ... and the bottom one, whose answers are off that plane, keeps the fused map.
+    np.testing.assert_array_equal(out[split + reach:, :115], fused[split + reach:, :115])
+    # Near the fold, where the window holds answers of both but under PLANE_LOCAL of them on the plane, too.
+    np.testing.assert_array_equal(out[split + 10:split + 20, :115], fused[split + 10:split + 20, :115])
+    np.testing.assert_array_equal(out[:, 128:], fused[:, 128:])  # too few answers: left alone
+    # Without SGBM's answers nothing moves.
+    np.testing.assert_array_equal(refit_planes(fused, truth, np.zeros((h, w), bool), left), fused)
+
+
+def test_planes_fuses_as_hybrid_then_refits_only_the_pairs_hybrid_pastes(monkeypatch):
+    from lightstereo.fuse import fuse_planes, refit_planes
+
+    left, right = _textured_pair()
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    network, conf, consistent = _wrong_in_a_block(left.shape[:2], 6.5)
+    disp = network - 0.25
+    sgbm, taken = sgbm_taken(disp, network, conf, consistent, l, r, 0.0, 32)
+    hybrid, share = fuse_hybrid(disp, network, conf, consistent, l, r, 0.0, 32)
+    planes, planes_share = fuse_planes(disp, network, conf, consistent, l, r, 0.0, 32)
+    assert planes_share == share
+    np.testing.assert_array_equal(planes, refit_planes(hybrid, sgbm, taken, l))
+    # A denoised pair is fused by seeds, and so left as hybrid leaves it.
+    np.testing.assert_array_equal(fuse_planes(disp, network, conf, consistent, l, r, 2.0, 32)[0],
+                                  fuse_hybrid(disp, network, conf, consistent, l, r, 2.0, 32)[0])

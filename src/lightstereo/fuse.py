@@ -243,7 +243,7 @@ PLANE_MIN_INLIERS = 0.5  # a plane on which fewer of the segment's answers lie i
 PLANE_WINDOW = 91.0      # px: a pixel takes its segment's plane where, in the window around it, ...
 PLANE_LOCAL = 0.7        # ... at least this share of the taken answers lie on the plane ...
 PLANE_LOCAL_MIN = 20.0   # ... and at least this many
-_PLANE_IRLS = 4          # reweighted least-squares rounds of the plane fit (Huber weights at PLANE_INLIER)
+_PLANE_IRLS = 8          # reweighted least-squares rounds of the plane fit
 _PLANE_RIDGE = 1e-4      # ridge on a plane's slopes, per answer (coordinates in frame widths / heights)
 
 
@@ -265,8 +265,9 @@ def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, coun
     """Each segment's plane through SGBM's taken answers: ``(coef, ok)``, ``coef`` ``[count, 3]`` (disparity
     = a x / W + b y / H + c), ``ok`` ``[count]`` bool where the segment has the answers
     (:data:`PLANE_MIN_TAKEN`, :data:`PLANE_MIN_SHARE`) and the plane holds :data:`PLANE_MIN_INLIERS` of
-    them. Fitted by least squares reweighted as Huber's loss at :data:`PLANE_INLIER`, all segments at
-    once from per-segment sums."""
+    them. Fitted by reweighted least squares (an answer beyond :data:`PLANE_INLIER` of the last round's
+    plane weighs ``(PLANE_INLIER / residual) ** 2``, so that far ones count for almost nothing), all
+    segments at once from per-segment sums."""
     h, w = sgbm.shape
     seg = labels >= 0
     size = np.bincount(labels[seg], minlength=count).astype(np.float64)

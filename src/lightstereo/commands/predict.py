@@ -82,14 +82,16 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "walls) has both views smoothed within their edges before the network, or the "
                              "network matches the noise; off: the views as given; LEVEL: the camera's noise in "
                              "grey levels, every pair smoothed for it (default: %(default)s)")
-    parser.add_argument("--fuse", choices=("auto", "sgbm", "seed", "hybrid", "off"), default=CLI_FUSE,
+    parser.add_argument("--fuse", choices=("auto", "sgbm", "seed", "hybrid", "planes", "off"), default=CLI_FUSE,
                         help="sgbm: after the refinement, pixels where OpenCV's semi-global matching is more "
                              "likely right than the network (a logistic model of both answers, lightstereo.fuse) "
                              "take its disparity (about 0.1-0.2 s per 640x480 pair on two cores); seed: those "
                              "pixels' SGBM answers seed a second refinement instead, which keeps plain walls "
                              "smooth; hybrid: seed on pairs that were denoised or whose SGBM map is locked on "
                              "JPEG's 8x8 grid, sgbm elsewhere but with the refinement's value where it agrees "
-                             "with SGBM's within 2 px; off: the network's; auto: hybrid with the package's "
+                             "with SGBM's within 2 px; planes: hybrid, and on the pairs it pastes, each region "
+                             "between the left image's edges takes the plane of SGBM's answers in it where they "
+                             "agree with it; off: the network's; auto: hybrid with the package's "
                              "synthetic weights, whose errors the model was fitted to, off with other weights "
                              "(default: %(default)s)")
 
