@@ -266,38 +266,34 @@ def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, coun
     = a x / W + b y / H + c), ``ok`` ``[count]`` bool where the segment has the answers
     (:data:`PLANE_MIN_TAKEN`, :data:`PLANE_MIN_SHARE`) and the plane holds :data:`PLANE_MIN_INLIERS` of
     them. Fitted by reweighted least squares (an answer beyond :data:`PLANE_INLIER` of the last round's
-    plane weighs ``(PLANE_INLIER / residual) ** 2``, so that far ones count for almost nothing), all
-    segments at once from per-segment sums."""
+    plane weighs ``(PLANE_INLIER / residual) ** 2``, so that far ones count for almost nothing)."""
     h, w = sgbm.shape
     seg = labels >= 0
     size = np.bincount(labels[seg], minlength=count).astype(np.float64)
-    use = taken & seg
-    k = labels[use]
-    ys, xs = np.nonzero(use)
-    x, y, d = xs / w, ys / h, sgbm[use].astype(np.float64)
-    n = np.bincount(k, minlength=count).astype(np.float64)
+    n = np.bincount(labels[taken & seg], minlength=count).astype(np.float64)
     ok = (n >= PLANE_MIN_TAKEN) & (n >= PLANE_MIN_SHARE * np.maximum(size, 1.0))
     coef = np.zeros((count, 3))
     if not ok.any():
         return coef, ok
-    weight = np.ones_like(d)
-    basis = (x, y, np.ones_like(x))
-    for _ in range(_PLANE_IRLS):
-        normal = np.empty((count, 3, 3))
-        rhs = np.empty((count, 3))
-        for i in range(3):
-            rhs[:, i] = np.bincount(k, weight * basis[i] * d, minlength=count)
-            for j in range(i, 3):
-                normal[:, i, j] = normal[:, j, i] = np.bincount(k, weight * basis[i] * basis[j], minlength=count)
-        sums = normal[:, 2, 2]
-        normal[:, 0, 0] += _PLANE_RIDGE * sums + 1e-12
-        normal[:, 1, 1] += _PLANE_RIDGE * sums + 1e-12
-        normal[:, 2, 2] += 1e-12
-        coef = np.linalg.solve(normal, rhs[..., None])[..., 0]
-        residual = np.abs(coef[k, 0] * x + coef[k, 1] * y + coef[k, 2] - d)
-        weight = np.where(residual < PLANE_INLIER, 1.0, PLANE_INLIER / np.maximum(residual, 1e-6)) ** 2
-    inliers = np.bincount(k, residual < PLANE_INLIER, minlength=count)
-    ok &= inliers >= PLANE_MIN_INLIERS * np.maximum(n, 1.0)
+    use = taken & seg & ok[np.maximum(labels, 0)]  # only the answers of the segments that get a plane
+    ys, xs = np.nonzero(use)
+    k = labels[ys, xs]
+    order = np.argsort(k, kind="stable")
+    k, d = k[order], sgbm[ys[order], xs[order]].astype(np.float64)
+    basis = np.stack([xs[order] / w, ys[order] / h, np.ones(k.size)])  # [3, answers], grouped by segment
+    starts = np.searchsorted(k, np.arange(count + 1))
+    ridge = np.diag([_PLANE_RIDGE, _PLANE_RIDGE, 0.0]) + 1e-12 * np.eye(3)
+    for seg_id in np.nonzero(ok)[0]:
+        a = basis[:, starts[seg_id]:starts[seg_id + 1]]
+        b = d[starts[seg_id]:starts[seg_id + 1]]
+        weight = np.ones_like(b)
+        for _ in range(_PLANE_IRLS):
+            wa = a * weight
+            c = np.linalg.solve(wa @ a.T + ridge * weight.sum(), wa @ b)
+            residual = np.abs(c @ a - b)
+            weight = np.where(residual < PLANE_INLIER, 1.0, PLANE_INLIER / np.maximum(residual, 1e-6)) ** 2
+        coef[seg_id] = c
+        ok[seg_id] = np.count_nonzero(residual < PLANE_INLIER) >= PLANE_MIN_INLIERS * b.size
     return coef, ok
 
 
