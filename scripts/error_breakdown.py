@@ -183,7 +183,7 @@ def main(argv=None) -> int:
                     help="the predictor's refinement (default off: the network as is; predict's default is lr)")
     ap.add_argument("--denoise", choices=("off", "auto"), default="off",
                     help="the predictor's denoising of noisy plain pairs (default off; predict's default is auto)")
-    ap.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid"), default="off",
+    ap.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid", "planes"), default="off",
                     help="the predictor's fusion with SGBM (default off; predict's default, auto, is hybrid with "
                          "the shipped weights)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",

@@ -188,7 +188,7 @@ def main(argv: list[str] | None = None) -> int:
                         help="the network's refinement (lightstereo eval --refine; the stages' rules: off)")
     parser.add_argument("--denoise", choices=("off", "auto"), default="off",
                         help="the network's denoising of noisy plain pairs (lightstereo eval --denoise)")
-    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid"), default="off",
+    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid", "planes"), default="off",
                         help="the network's fusion with SGBM (lightstereo eval --fuse)")
     parser.add_argument("--seed-offset", type=int, default=0,
                         help="add this to every synthetic set's seed: fresh draws of the same sets (a later "

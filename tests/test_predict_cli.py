@@ -228,7 +228,7 @@ def test_fuse_sgbm_takes_the_predictor_s_fused_map_and_says_how_much(tmp_path, c
 
     _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=9)
     maps = {}
-    for mode in ("off", "sgbm", "seed", "hybrid"):
+    for mode in ("off", "sgbm", "seed", "hybrid", "planes"):
         out = tmp_path / mode
         assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(out), *BASE,
                      "--fuse", mode]) == 0
@@ -237,7 +237,7 @@ def test_fuse_sgbm_takes_the_predictor_s_fused_map_and_says_how_much(tmp_path, c
         np.testing.assert_array_equal(maps[mode], ref.disparity)
         assert (ref.fused > 0.0) is (mode != "off")  # the untrained network: SGBM wins somewhere
     assert not np.array_equal(maps["off"], maps["sgbm"]) and not np.array_equal(maps["sgbm"], maps["seed"])
-    assert capsys.readouterr().out.count("% of pixels from SGBM") == 3
+    assert capsys.readouterr().out.count("% of pixels from SGBM") == 4
     # predict's default, auto, fuses the package's weights only (test_fuse has the predictor's side).
     assert CLI_FUSE == "auto"
     parser = argparse.ArgumentParser()

@@ -51,10 +51,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--denoise", type=_denoise_argument, default="off", metavar="off|auto|LEVEL",
                         help="off (default: the views as given), auto: smooth noisy plain pairs first, as "
                              "predict --denoise auto does, or LEVEL: smooth every pair for that noise (grey levels)")
-    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid"), default="off",
+    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid", "planes"), default="off",
                         help="off (default: the network's answer), sgbm: take OpenCV SGBM's disparity where "
                              "it is more likely right, as predict --fuse sgbm does, seed: refine again from "
-                             "those answers, as predict --fuse seed does, or hybrid: as predict --fuse hybrid")
+                             "those answers, as predict --fuse seed does, or hybrid / planes: as predict --fuse "
+                             "hybrid / planes")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")
