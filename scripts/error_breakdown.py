@@ -184,7 +184,7 @@ def main(argv=None) -> int:
     ap.add_argument("--denoise", choices=("off", "auto"), default="off",
                     help="the predictor's denoising of noisy plain pairs (default off; predict's default is auto)")
     ap.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid", "planes"), default="off",
-                    help="the predictor's fusion with SGBM (default off; predict's default, auto, is hybrid with "
+                    help="the predictor's fusion with SGBM (default off; predict's default, auto, is planes with "
                          "the shipped weights)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "

@@ -218,7 +218,7 @@ def test_auto_fuses_only_the_weights_the_model_was_fitted_to():
     from lightstereo.models.registry import PACKAGE_WEIGHTS, weights_entry
 
     shipped = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", fuse="auto")
-    assert shipped.fuse == AUTO_FUSE == "hybrid"  # the third fusion rule's choice
+    assert shipped.fuse == AUTO_FUSE == "planes"  # the fourth fusion rule's choice
     by_file = PACKAGE_WEIGHTS / weights_entry("synthetic").filename
     assert StereoPredictor("lightstereo_s", weights=str(by_file), device="cpu", fuse="auto").fuse == AUTO_FUSE
     # A model instance (whatever it holds) and any other network are left as they answer.

@@ -22,10 +22,12 @@ other way round; its constants are below.
 What is done with the chosen pixels is the mode's: :func:`fuse_sgbm` pastes SGBM's answers there,
 :func:`fuse_seeded` refines the network's map again with them as seeds (smooth plain surfaces), and
 :func:`fuse_hybrid` picks one of the two per pair (seeds for denoised or grid-locked pairs) and keeps
-the seeded map's value at the pasted pixels where it agrees with SGBM. ``predict``'s default
-(``--fuse auto``, with the package's ``synthetic`` weights) is ``hybrid``; how each was chosen, and
-what pasting costs in smoothness on plain surfaces: docs/model_card_lineage.md, "Fusing semi-global
-matching where it is right" and its two sequels.
+the seeded map's value at the pasted pixels where it agrees with SGBM; :func:`fuse_planes` is
+``hybrid`` with each region between the left view's edges then set to the plane of SGBM's answers in
+it, where they agree with it. ``predict``'s default (``--fuse auto``, with the package's
+``synthetic`` weights) is ``planes``; how each was chosen, and what pasting costs in smoothness on
+plain surfaces: docs/model_card_lineage.md, "Fusing semi-global matching where it is right" and its
+three sequels.
 """
 from __future__ import annotations
 

@@ -66,7 +66,7 @@ ROW_MODES = ("off", "check", "fix")  # StereoPredictor(rows=...): see lightstere
 REFINE_MODES = ("off", "on", "lr")  # StereoPredictor(refine=...): see lightstereo.refine
 FUSE_MODES = ("off", *FUSERS, "auto")  # StereoPredictor(fuse=...): see lightstereo.fuse
 FUSED_WEIGHTS = ("lightstereo_s", "synthetic")  # the weights whose errors the fusion's model was fitted to
-AUTO_FUSE = "hybrid"  # what fuse="auto" runs with them: chosen by the third fusion rule (docs/model_card_lineage.md)
+AUTO_FUSE = "planes"  # what fuse="auto" runs with them: chosen by the fourth fusion rule (docs/model_card_lineage.md)
 DENOISE_MODES = ("off", "auto")  # StereoPredictor(denoise=...): see denoise_views
 AUTO_SCALE_QUANTILE = 99.0
 AUTO_SCALE_TARGET = 2.0 / 3.0
@@ -626,7 +626,9 @@ class StereoPredictor:
             (:func:`lightstereo.fuse.fuse_seeded`: smooth plain surfaces). ``hybrid``: ``seed`` on a
             pair that was denoised or whose SGBM map is locked on JPEG's block grid, elsewhere
             ``sgbm`` with the seeded refinement's value where it agrees with SGBM's answer
-            (:func:`lightstereo.fuse.fuse_hybrid`). ``auto``: :data:`AUTO_FUSE` with the package's
+            (:func:`lightstereo.fuse.fuse_hybrid`). ``planes``: ``hybrid``, and on the pairs it pastes,
+            each region between the left view's edges takes the plane of SGBM's answers in it where
+            they agree with it (:func:`lightstereo.fuse.fuse_planes`). ``auto``: :data:`AUTO_FUSE` with the package's
             ``synthetic`` weights, whose errors the model was fitted to, ``off`` with any other
             network (the authors' checkpoints, your own, a model instance).
 
