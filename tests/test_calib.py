@@ -431,13 +431,14 @@ def test_library_errors(tmp_path, capsys):
     (tmp_path / "dir.yaml").mkdir()
     (tmp_path / "afile").write_text("x")
     write_image(tmp_path / "l.png", np.zeros((120, 160, 3), np.uint8))
+    write_image(tmp_path / "r.png", np.zeros((120, 160, 3), np.uint8))
     calib.save(tmp_path / "stereo.yaml")
     for argv, message in (
             (["calibrate", "--sbs", "x.png", "--board", "9x6", "--square", "0.02", "-o", str(tmp_path / "o.txt")],
              ".yaml or .yml"),
             (["calibrate", "--sbs", "x.png", "--board", "9x6", "--square", "0.02", "-o", str(tmp_path / "dir.yaml")],
              "is a folder"),
-            (["rectify", str(tmp_path / "l.png"), str(tmp_path / "l.png"), "--calib", str(tmp_path / "stereo.yaml"),
+            (["rectify", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "--calib", str(tmp_path / "stereo.yaml"),
               "-o", str(tmp_path / "afile")], "not a folder")):
         assert main(argv) == 2
         err = capsys.readouterr().err
