@@ -336,18 +336,32 @@ def test_refit_planes_flattens_a_region_onto_sgbms_plane_but_not_a_second_surfac
     np.testing.assert_array_equal(refit_planes(fused, truth, np.zeros((h, w), bool), left), fused)
 
 
-def test_planes_fuses_as_hybrid_then_refits_only_the_pairs_hybrid_pastes(monkeypatch):
-    from lightstereo.fuse import fuse_planes, refit_planes
+def test_planes_fuses_as_hybrid_then_refits_the_pasted_pairs_and_denoised_ones_when_asked(monkeypatch):
+    from lightstereo.fuse import fuse_planes
 
     left, right = _textured_pair()
     l, r = to_rgb_float(left), to_rgb_float(right)
     network, conf, consistent = _wrong_in_a_block(left.shape[:2], 6.5)
     disp = network - 0.25
-    sgbm, taken = sgbm_taken(disp, network, conf, consistent, l, r, 0.0, 32)
-    hybrid, share = fuse_hybrid(disp, network, conf, consistent, l, r, 0.0, 32)
-    planes, planes_share = fuse_planes(disp, network, conf, consistent, l, r, 0.0, 32)
-    assert planes_share == share
-    np.testing.assert_array_equal(planes, refit_planes(hybrid, sgbm, taken, l))
-    # A denoised pair is fused by seeds, and so left as hybrid leaves it.
-    np.testing.assert_array_equal(fuse_planes(disp, network, conf, consistent, l, r, 2.0, 32)[0],
-                                  fuse_hybrid(disp, network, conf, consistent, l, r, 2.0, 32)[0])
+    calls = []
+
+    def spy(fused, sgbm, taken, view, inlier=None):  # stands in for refit_planes, tested above
+        calls.append((sgbm, taken, inlier))
+        return fused + 100.0
+
+    monkeypatch.setattr(fuse_mod, "refit_planes", spy)
+    for noise in (0.0, 2.0):
+        hybrid, share = fuse_hybrid(disp, network, conf, consistent, l, r, noise, 32)
+        sgbm, taken = sgbm_taken(disp, network, conf, consistent, l, r, noise, 32)
+        for denoised_inlier in (0.0, 2.0):
+            monkeypatch.setattr(fuse_mod, "PLANE_INLIER_DENOISED", denoised_inlier)
+            calls.clear()
+            planes, planes_share = fuse_planes(disp, network, conf, consistent, l, r, noise, 32)
+            assert planes_share == share
+            refitted = noise == 0.0 or denoised_inlier > 0.0  # a pasted pair, or a denoised one when asked
+            np.testing.assert_array_equal(planes, hybrid + 100.0 if refitted else hybrid)
+            assert len(calls) == int(refitted)
+            if refitted:
+                np.testing.assert_array_equal(calls[0][0], sgbm)
+                np.testing.assert_array_equal(calls[0][1], taken)
+                assert calls[0][2] == (None if noise == 0.0 else denoised_inlier)

@@ -241,6 +241,7 @@ PLANE_EDGES = (10.0, 30.0)  # Canny's thresholds (grey levels) for the edges tha
 PLANE_MIN_TAKEN = 100.0  # a segment's plane is fitted when SGBM's answers are taken at this many of its pixels ...
 PLANE_MIN_SHARE = 0.3    # ... and at this share of them
 PLANE_INLIER = 1.0       # px: an answer this close to its segment's plane counts as on it
+PLANE_INLIER_DENOISED = 0.0  # px: the same on denoised pairs, which then get planes too (0: they do not)
 PLANE_MIN_INLIERS = 0.5  # a plane on which fewer of the segment's answers lie is not used
 PLANE_WINDOW = 91.0      # px: a pixel takes its segment's plane where, in the window around it, ...
 PLANE_LOCAL = 0.7        # ... at least this share of the taken answers lie on the plane ...
@@ -263,12 +264,15 @@ def plane_segments(left: np.ndarray) -> tuple[int, np.ndarray]:
     return int(count), labels
 
 
-def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, count: int) -> tuple[np.ndarray, np.ndarray]:
+def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, count: int,
+                   inlier: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Each segment's plane through SGBM's taken answers: ``(coef, ok)``, ``coef`` ``[count, 3]`` (disparity
     = a x / W + b y / H + c), ``ok`` ``[count]`` bool where the segment has the answers
     (:data:`PLANE_MIN_TAKEN`, :data:`PLANE_MIN_SHARE`) and the plane holds :data:`PLANE_MIN_INLIERS` of
-    them. Fitted by reweighted least squares (an answer beyond :data:`PLANE_INLIER` of the last round's
-    plane weighs ``(PLANE_INLIER / residual) ** 2``, so that far ones count for almost nothing)."""
+    them. Fitted by reweighted least squares (an answer beyond ``inlier`` px, default
+    :data:`PLANE_INLIER`, of the last round's plane weighs ``(inlier / residual) ** 2``, so that far
+    ones count for almost nothing)."""
+    inlier = PLANE_INLIER if inlier is None else float(inlier)
     h, w = sgbm.shape
     seg = labels >= 0
     size = np.bincount(labels[seg], minlength=count).astype(np.float64)
@@ -293,22 +297,26 @@ def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, coun
             wa = a * weight
             c = np.linalg.solve(wa @ a.T + ridge * weight.sum(), wa @ b)
             residual = np.abs(c @ a - b)
-            weight = np.where(residual < PLANE_INLIER, 1.0, PLANE_INLIER / np.maximum(residual, 1e-6)) ** 2
+            weight = np.where(residual < inlier, 1.0, inlier / np.maximum(residual, 1e-6)) ** 2
         coef[seg_id] = c
-        ok[seg_id] = np.count_nonzero(residual < PLANE_INLIER) >= PLANE_MIN_INLIERS * b.size
+        ok[seg_id] = np.count_nonzero(residual < inlier) >= PLANE_MIN_INLIERS * b.size
     return coef, ok
 
 
-def refit_planes(fused: np.ndarray, sgbm: np.ndarray, taken: np.ndarray, left: np.ndarray) -> np.ndarray:
+def refit_planes(fused: np.ndarray, sgbm: np.ndarray, taken: np.ndarray, left: np.ndarray,
+                 inlier: float | None = None) -> np.ndarray:
     """``fused`` with each segment of the left view (:func:`plane_segments`) set to the plane of SGBM's
     taken answers in it (:func:`segment_planes`), at the pixels where the answers around them agree with
     that plane (:data:`PLANE_WINDOW`, :data:`PLANE_LOCAL`, :data:`PLANE_LOCAL_MIN`): a segment that spans
-    two surfaces, its edge missed, keeps its pixels on the surface whose answers leave the plane."""
+    two surfaces, its edge missed, keeps its pixels on the surface whose answers leave the plane.
+    ``inlier``: px within which an answer lies on a plane (default :data:`PLANE_INLIER`)."""
     import cv2
+
+    inlier = PLANE_INLIER if inlier is None else float(inlier)
 
     h, w = fused.shape
     count, labels = plane_segments(left)
-    coef, ok = segment_planes(sgbm, taken, labels, count)
+    coef, ok = segment_planes(sgbm, taken, labels, count, inlier)
     if not ok.any():
         return fused
     has = (labels >= 0) & ok[np.maximum(labels, 0)]
@@ -317,7 +325,7 @@ def refit_planes(fused: np.ndarray, sgbm: np.ndarray, taken: np.ndarray, left: n
     ys = np.arange(h, dtype=np.float64)[:, None] / h
     plane = (coef[lab, 0] * xs + coef[lab, 1] * ys + coef[lab, 2]).astype(np.float32)
     answers = taken & has
-    on = (answers & (np.abs(np.where(answers, sgbm, 0.0) - plane) < PLANE_INLIER)).astype(np.float32)
+    on = (answers & (np.abs(np.where(answers, sgbm, 0.0) - plane) < inlier)).astype(np.float32)
     window = (int(PLANE_WINDOW), int(PLANE_WINDOW))
     near_on = cv2.boxFilter(on, -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
     near_all = cv2.boxFilter(answers.astype(np.float32), -1, window, normalize=False, borderType=cv2.BORDER_CONSTANT)
@@ -342,6 +350,8 @@ def fuse_planes(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
     fused, sgbm, taken, pasted = _hybrid_maps(disparity, network, confidence, consistent, left, right, noise, max_disp)
     if pasted:
         fused = refit_planes(fused, sgbm, taken, left)
+    elif noise > 0.0 and PLANE_INLIER_DENOISED > 0.0:
+        fused = refit_planes(fused, sgbm, taken, left, PLANE_INLIER_DENOISED)
     return fused, float(taken.mean())
 
 
