@@ -313,7 +313,6 @@ def refit_planes(fused: np.ndarray, sgbm: np.ndarray, taken: np.ndarray, left: n
     import cv2
 
     inlier = PLANE_INLIER if inlier is None else float(inlier)
-
     h, w = fused.shape
     count, labels = plane_segments(left)
     coef, ok = segment_planes(sgbm, taken, labels, count, inlier)
@@ -341,8 +340,9 @@ def fuse_planes(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
     answers, in patches; the rest of the wall stays wrong. Here the left view is cut into the regions
     between its edges, and in each region where SGBM's answers are taken at enough pixels and lie on one
     plane, that plane replaces the fused map wherever the answers around the pixel agree with it
-    (:func:`refit_planes`). Pairs fused by seeds (denoised, or locked on JPEG's grid) are left as
-    :func:`fuse_hybrid` leaves them. Measured on the exploration draws, then chosen by its rule:
+    (:func:`refit_planes`). Pairs fused by seeds are left as :func:`fuse_hybrid` leaves them, except,
+    when :data:`PLANE_INLIER_DENOISED` is above 0, the denoised ones, which get the planes too, with that
+    inlier distance. Measured on the exploration draws, then chosen by their rules:
     docs/model_card_lineage.md, "Planes through SGBM's answers".
 
     Args and returns: as :func:`fuse_sgbm`.
