@@ -52,7 +52,8 @@ for f in "$RECIPE" "$START"; do
 done
 textures=$(sed -n 's/.*photo_dir: *\([^,}]*\).*/\1/p' "$RECIPE" | sort -u)
 for t in $textures; do
-    [ -d "$t" ] || { echo "error: the recipe paints with the textures in $t, which is missing: make it as this script's header says (and carry it)" >&2; exit 2; }
+    [ -d "$t" ] || { echo "error: the recipe's textures $t are missing: make them as this script's header says" \
+        "(and carry them)" >&2; exit 2; }
 done
 mkdir -p "$OUT"
 nvidia-smi > "$OUT/nvidia-smi.txt" 2>&1 || true

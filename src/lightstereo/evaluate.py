@@ -203,7 +203,7 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
     elif denoise != "off":
         predict.label += f", denoised for {float(denoise):g} grey levels of noise"
     if fuse != "off":
-        predict.label += ", fused with SGBM" + ({"seed": " (seeds)", "hybrid": " (hybrid)", "planes": " (planes)"}.get(fuse, ""))
+        predict.label += ", fused with SGBM" + {"sgbm": "", "seed": " (seeds)"}.get(fuse, f" ({fuse})")
     return predict
 
 
