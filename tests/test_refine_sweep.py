@@ -92,3 +92,5 @@ def test_bad_settings_and_folders_are_one_line(tmp_path):
     assert sweep.parse_fuse_setting("hybrid: HYBRID_AGREE=3 ;HYBRID_LOCK=2") == (
         "hybrid", {"HYBRID_AGREE": 3.0, "HYBRID_LOCK": 2.0})
     assert sweep.parse_fuse_setting("off") == ("off", {})
+    assert sweep.parse_fuse_setting("planes:PLANE_INLIER_DENOISED=2;PLANE_WINDOW=61") == (
+        "planes", {"PLANE_INLIER_DENOISED": 2.0, "PLANE_WINDOW": 61.0})
