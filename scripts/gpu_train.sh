@@ -21,7 +21,7 @@
 #   default cores - 2), RUN (the run folder with full checkpoints, default /tmp/lightstereo_gpu_run;
 #   `--resume auto` continues a run found there), DEVICE (default cuda), PRECISION (default bf16).
 #   `DEVICE=cpu PRECISION=fp32 STEPS=2 BATCH=1 HALF=1 BN=1 WORKERS=1 bash scripts/gpu_train.sh` is a smoke
-#   test of the script itself without a GPU (a few minutes on two cores).
+#   test of the script itself without a GPU (51 s on two AVX2 cores).
 #
 # What comes back under $OUT (at most 8 files, each under 16 MiB): cL.safetensors, cM.safetensors,
 # cH.safetensors (the rule's candidates, fp16 inference files), log.jsonl, config.yaml, train_stdout.txt,
