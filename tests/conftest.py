@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 import signal
 import sys
 from pathlib import Path
@@ -9,6 +10,13 @@ from pathlib import Path
 import pytest
 
 SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+
+# Under pytest-xdist (`make test` runs two workers on two cores) every worker's torch, OpenVINO and
+# onnxruntime would otherwise start a thread per core: four or more busy threads on two cores, and
+# spinning thread pools that wait on each other made single tests 3-10x slower (the suite took 8 min
+# on 2 AVX2 cores, 5 min 50 s like this). One thread per worker; torch is not imported yet here.
+if "PYTEST_XDIST_WORKER" in os.environ:
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 
 @pytest.fixture(autouse=True)
