@@ -92,7 +92,8 @@ def refined(rec: dict, max_disp: float) -> np.ndarray:
                                    sigma_r=refine.REFINE_SIGMA_R, power=refine.REFINE_POWER,
                                    keep_low=refine.REFINE_KEEP_LOW, consistent=consistent,
                                    order=int(refine.REFINE_ORDER), ridge=refine.REFINE_RIDGE,
-                                   strip_above=refine.REFINE_STRIP_ABOVE, limit=max_disp)
+                                   strip_above=refine.REFINE_STRIP_ABOVE, limit=max_disp,
+                                   background_margin=refine.REFINE_BACKGROUND_MARGIN)
 
 
 def figure(metric: str, preds: list[np.ndarray], truths: list[tuple[np.ndarray, np.ndarray]]) -> float:
@@ -173,8 +174,10 @@ def cmd_sweep(args) -> int:
 
 
 def parse_fuse_setting(text: str) -> tuple[str, dict[str, float]]:
-    """``MODE`` or ``MODE:NAME=VALUE;...`` -> the mode and its ``lightstereo.fuse`` constants."""
-    from lightstereo import fuse
+    """``MODE`` or ``MODE:NAME=VALUE;...`` -> the mode and its constants: ``lightstereo.fuse`` number
+    constants by name, and the refinement's ``lightstereo.refine.REFINE_*`` constants by their full name
+    (``planes:REFINE_BACKGROUND_MARGIN=2``), which change the refined maps the fusion is given."""
+    from lightstereo import fuse, refine
 
     mode, _, rest = text.partition(":")
     mode = mode.strip()
@@ -184,8 +187,11 @@ def parse_fuse_setting(text: str) -> tuple[str, dict[str, float]]:
     for item in filter(None, (part.strip() for part in rest.split(";"))):
         name, sep, value = item.partition("=")
         name = name.strip()
-        if not sep or not name.isupper() or not isinstance(getattr(fuse, name, None), float):
-            raise ValueError(f"expected NAME=VALUE with NAME a number constant of lightstereo.fuse, got {item!r}")
+        known = (name.startswith("REFINE_") and hasattr(refine, name)) or (
+            name.isupper() and isinstance(getattr(fuse, name, None), float))
+        if not sep or not known:
+            raise ValueError(f"expected NAME=VALUE with NAME a number constant of lightstereo.fuse or a "
+                             f"lightstereo.refine.REFINE_* constant, got {item!r}")
         try:
             setting[name] = float(value)
         except ValueError:
@@ -222,23 +228,29 @@ def fusion_inputs(cache: dict, name: str, seed_offset: int) -> list[dict]:
 
 def cmd_fuse(args) -> int:
     from error_breakdown import roughness_sums
-    from lightstereo import fuse
+    from lightstereo import fuse, refine
 
     folder = Path(args.folder)
     caches = {p.stem: pickle.loads(p.read_bytes()) for p in sorted(folder.glob("*.pkl"))}
     if not caches:
         raise ValueError(f"no cached family in {folder} (run the cache command first)")
     settings = [(text, *parse_fuse_setting(text)) for text in args.settings]
-    inputs = {name: fusion_inputs(c, name, args.seed_offset) for name, c in caches.items()}
     rough = [name for name in (ROUGH_CLEAN, ROUGH_NOISY) if name in caches]
+    epe = [name for name in caches if name.startswith("clutter")]
     print(f"{'setting':32s} | " + " ".join(f"{name[:12]:>12s}" for name in caches) + " |     mean | roughness "
-          + " ".join(rough))
+          + " ".join(rough) + "".join(f" | {name} EPE" for name in epe))
     shipped = {k: getattr(fuse, k) for k in dir(fuse) if k.isupper() and isinstance(getattr(fuse, k), float)}
+    shipped_refine = {k: getattr(refine, k) for k in dir(refine) if k.startswith("REFINE_")}
+    inputs, inputs_for = {}, None
     try:
         for text, mode, setting in settings:
-            for key, value in {**shipped, **setting}.items():
-                setattr(fuse, key, value)
-            figures, roughness = [], []
+            refine_setting = {k: v for k, v in setting.items() if k.startswith("REFINE_")}
+            for key, value in {**shipped, **shipped_refine, **setting}.items():
+                setattr(fuse if key in shipped else refine, key, value)
+            if inputs_for != refine_setting:  # the refined maps change with the refinement's constants
+                inputs = {name: fusion_inputs(c, name, args.seed_offset) for name, c in caches.items()}
+                inputs_for = refine_setting
+            figures, roughness, epes = [], [], []
             for name, c in caches.items():
                 maps = [p["refined"] if mode == "off" else
                         fuse.FUSERS[mode](p["refined"], p["network"], p["conf"], p["consistent"], p["left"],
@@ -248,11 +260,13 @@ def cmd_fuse(args) -> int:
                     sums = [roughness_sums(m, {"disp": gt}, p["plain"])
                             for m, (gt, _), p in zip(maps, c["truths"], inputs[name])]
                     roughness.append(sum(s[0] for s in sums) / max(sum(s[1] for s in sums), 1))
+                if name in epe:
+                    epes.append(figure("epe", maps, c["truths"]))
             print(f"{text:32s} | " + " ".join(f"{v:12.3f}" for v in figures) + f" | {np.mean(figures):8.3f} | "
-                  + " ".join(f"{v:.3f}" for v in roughness), flush=True)
+                  + " ".join(f"{v:.3f}" for v in roughness) + "".join(f" | {v:.3f}" for v in epes), flush=True)
     finally:
-        for key, value in shipped.items():
-            setattr(fuse, key, value)
+        for key, value in {**shipped, **shipped_refine}.items():
+            setattr(fuse if key in shipped else refine, key, value)
     return 0
 
 

@@ -10,7 +10,7 @@ import torch
 
 from lightstereo import refine as refine_mod
 from lightstereo.predict import StereoPredictor, lr_consistency
-from lightstereo.refine import domain_transform, edge_strip_fill, refine_disparity
+from lightstereo.refine import domain_transform, edge_strip_fill, occluded_background, refine_disparity
 
 
 def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -146,6 +146,9 @@ def test_bad_arguments_are_refused():
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, ridge=0.0)
     with pytest.raises(ValueError, match="strip_above"):
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, strip_above=float("nan"))
+    for margin in (float("nan"), -1.0):
+        with pytest.raises(ValueError, match="background_margin"):
+            refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, background_margin=margin)
     with pytest.raises(ValueError, match="refine mode"):
         StereoPredictor("lightstereo_s", device="cpu", max_disp=48, refine="yes")
 
@@ -279,6 +282,64 @@ def test_a_failed_left_right_check_lowers_a_pixel_s_weight():
         refine_disparity(disp, conf, image, consistent=consistent[:, :40])
 
 
+def _background_and_object():
+    """Rows of a background at 10 px with an object at 30 px on columns 60-89: the right camera does
+    not see the background's columns 40-59 (they match 30-49, where the object's 60-79 land)."""
+    network = np.full((4, 120), 10.0, np.float32)
+    network[:, 60:90] = 30.0
+    consistent = np.ones((4, 120), bool)
+    consistent[:, 40:60] = False
+    return network, consistent
+
+
+def test_occluded_pixels_take_their_background_on_the_left():
+    network, consistent = _background_and_object()
+    refined = network.copy()
+    refined[:, 46:60] = 30.0  # the fill carried the object's disparity into the occluded background
+    out = occluded_background(refined, network, consistent, margin=2.0)
+    # Columns 42-59 are hidden by more than 2 px (40 and 41 by less): they take column 41's 10 px.
+    np.testing.assert_array_equal(out[:, 42:60], 10.0)
+    np.testing.assert_array_equal(out[:, :42], refined[:, :42])
+    np.testing.assert_array_equal(out[:, 60:], refined[:, 60:])
+    # Only lowered: a refined value below its background stays.
+    low = refined.copy()
+    low[:, 50] = 4.0
+    assert (occluded_background(low, network, consistent, 2.0)[:, 50] == 4.0).all()
+    # Failing the check without being hidden (a blotch on the plain background), or hidden but
+    # consistent, is not occlusion: those keep their values.
+    blotch = refined.copy()
+    blotch[:, 5:9] = 25.0
+    mask = consistent.copy()
+    mask[:, 5:9] = False
+    mask[:, 50:60] = True
+    out = occluded_background(blotch, network, mask, 2.0)
+    np.testing.assert_array_equal(out[:, 5:9], 25.0)
+    np.testing.assert_array_equal(out[:, 50:60], 30.0)
+    np.testing.assert_array_equal(out[:, 46:50], 10.0)
+    # A hidden pixel with nothing unflagged to its left keeps its value.
+    edge = np.full((1, 40), 5.0, np.float32)
+    edge[0, 10:] = 20.0
+    hidden = np.zeros((1, 40), bool)
+    hidden[0, 10:] = True
+    raised = edge.copy()
+    raised[0, :10] = 20.0
+    np.testing.assert_array_equal(occluded_background(raised, edge, hidden, 2.0)[0, :10], 20.0)
+
+
+def test_refinement_with_a_background_margin_applies_it_to_the_refined_map():
+    network, consistent = _background_and_object()
+    image = np.full(network.shape, 100, np.uint8)
+    image[:, 60:90] = 110  # a weak edge: the fill carries the object across it
+    conf = np.where(consistent, 0.99, 0.5).astype(np.float32)
+    plain = refine_disparity(network, conf, image, consistent=consistent)
+    with_background = refine_disparity(network, conf, image, consistent=consistent, background_margin=2.0)
+    np.testing.assert_array_equal(with_background, occluded_background(plain, network, consistent, 2.0))
+    assert (with_background[:, 42:60] <= plain[:, 42:60]).all()
+    # Without a left-right mask there is nothing to read occlusion from: the margin does nothing.
+    np.testing.assert_array_equal(refine_disparity(network, conf, image, background_margin=2.0),
+                                  refine_disparity(network, conf, image))
+
+
 def test_the_lr_mode_runs_the_mirrored_pass_and_masks_only_with_lr_check():
     torch.manual_seed(0)
     with warnings.catch_warnings():
@@ -292,7 +353,8 @@ def test_the_lr_mode_runs_the_mirrored_pass_and_masks_only_with_lr_check():
     raw = plain(left, right)
     consistent = lr_consistency(raw.disparity, raw.disparity_right, refine_mod.REFINE_LR_THRESHOLD)
     expected = refine_disparity(raw.disparity, raw.confidence, left.astype(np.float32) / 255.0, consistent=consistent,
-                                strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
+                                strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0,
+                                background_margin=refine_mod.REFINE_BACKGROUND_MARGIN)
     a, b = lr(left, right), lr_checked(left, right)
     np.testing.assert_allclose(a.disparity, expected, rtol=0, atol=1e-4)
     np.testing.assert_array_equal(a.disparity, b.disparity)

@@ -859,12 +859,13 @@ class StereoPredictor:
             disp, conf, disp_right = self._predict_at(left_rgb, right_rgb, scale, right=mirrored)
         network, fused = disp, 0.0
         if self.refine != "off" or self.fuse != "off":
-            from .refine import REFINE_LR_THRESHOLD, REFINE_STRIP_ABOVE, refine_disparity
+            from .refine import REFINE_BACKGROUND_MARGIN, REFINE_LR_THRESHOLD, REFINE_STRIP_ABOVE, refine_disparity
 
             consistent = lr_consistency(disp, disp_right, REFINE_LR_THRESHOLD) if mirrored else None
             if self.refine != "off":
                 disp = refine_disparity(disp, conf, left_rgb, consistent=consistent if self.refine == "lr" else None,
-                                        strip_above=REFINE_STRIP_ABOVE, limit=float(self.max_disp))
+                                        strip_above=REFINE_STRIP_ABOVE, limit=float(self.max_disp),
+                                        background_margin=REFINE_BACKGROUND_MARGIN)
             if self.fuse != "off":
                 disp, fused = FUSERS[self.fuse](disp, network, conf, consistent, left_rgb, right_rgb, noise, self.max_disp)
         valid = np.ones((h, w), dtype=bool)

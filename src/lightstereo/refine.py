@@ -54,7 +54,7 @@ import torch
 __all__ = ["refine_disparity", "domain_transform", "edge_strip_fill", "REFINE_SIGMA_S", "REFINE_SIGMA_R",
            "REFINE_POWER", "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD",
            "REFINE_LR_FLOOR", "REFINE_STRIP_ABOVE", "REFINE_STRIP_SIGMA_S", "REFINE_STRIP_SUPPORT",
-           "REFINE_STRIP_CONFIDENCE"]
+           "REFINE_STRIP_CONFIDENCE", "REFINE_BACKGROUND_MARGIN", "occluded_background"]
 
 REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
 REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
@@ -68,6 +68,7 @@ REFINE_STRIP_ABOVE: float | None = -math.inf  # pixels whose match leaves the im
 REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
 REFINE_STRIP_SUPPORT = 0.6    # ... fitted to the pixels inside the image with at least this confidence
 REFINE_STRIP_CONFIDENCE = 0.94  # ... and then weighs as this confidence: below KEEP_LOW, the plane over them smooths their rows
+REFINE_BACKGROUND_MARGIN: float | None = None  # px; refine="lr": occluded pixels take their background (None: off)
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
@@ -245,12 +246,48 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     return fill.astype(np.float32), strip
 
 
+def occluded_background(refined: np.ndarray, disparity: np.ndarray, consistent: np.ndarray,
+                        margin: float) -> np.ndarray:
+    """``refined`` with the pixels that the network's own map occludes lowered to their background.
+
+    A left pixel at column ``x`` with disparity ``d`` matches the right view's column ``x - d``; if a
+    pixel to its right matches at ``x - d - margin`` or further left, it is nearer and hides this
+    one from the right camera. Such a pixel that also fails the left-right check (``consistent``
+    False) is background beside an object, and the surface it belongs to continues on its left:
+    it takes the refined value of the nearest pixel to its left in the row that is not flagged, where
+    that is lower than its own (the fill, which spreads a surface's consistent pixels into it, can
+    carry the nearer object's disparity across a weak image edge). A flagged pixel with no unflagged
+    pixel to its left keeps its value.
+
+    Args:
+        refined: ``[H, W]`` the refined disparity.
+        disparity: ``[H, W]`` the network's disparity that the left-right check was run on (finite).
+        consistent: bool ``[H, W]``, True where the left-right check passes.
+        margin: pixels by which the nearer pixel's match must lie left of this one's.
+
+    Returns:
+        float32 ``[H, W]``.
+    """
+    d = np.asarray(disparity, dtype=np.float64)
+    r = np.asarray(refined, dtype=np.float32)
+    h, w = d.shape
+    cols = np.arange(w)[None, :]
+    match = cols - d
+    # The leftmost match of the pixels strictly to the right of each pixel (inf at the last column).
+    right_min = np.minimum.accumulate(match[:, ::-1], axis=1)[:, ::-1]
+    right_min = np.concatenate([right_min[:, 1:], np.full((h, 1), np.inf)], axis=1)
+    flagged = ~np.asarray(consistent, dtype=bool) & (right_min <= match - margin)
+    last = np.maximum.accumulate(np.where(flagged, -1, cols), axis=1)  # nearest unflagged column at or left
+    background = np.take_along_axis(r, np.maximum(last, 0), axis=1)
+    return np.where(flagged & (last >= 0), np.minimum(r, background), r).astype(np.float32)
+
+
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
                      sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
                      power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
                      consistent: np.ndarray | None = None, order: int = REFINE_ORDER,
                      ridge: float = REFINE_RIDGE, strip_above: float | None = None,
-                     limit: float | None = None) -> np.ndarray:
+                     limit: float | None = None, background_margin: float | None = None) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
     [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a
@@ -260,8 +297,10 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     take their row's line (:func:`edge_strip_fill`, fitted to the pixels of at least
     ``REFINE_STRIP_SUPPORT`` confidence, at most ``limit``) where it is more than this above their
     disparity, and then weigh as confidence ``REFINE_STRIP_CONFIDENCE``; the line's edges are the
-    guide's at ``sigma_r``, as the fill's. Returns float32 ``[H, W]``; pixels whose disparity is not
-    finite stay as they are and weigh nothing."""
+    guide's at ``sigma_r``, as the fill's. ``background_margin`` (pixels; None: off; needs
+    ``consistent``): the occluded pixels then take their background (:func:`occluded_background`).
+    Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are and weigh
+    nothing."""
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
     img = np.asarray(image)
@@ -273,6 +312,8 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0 and order in (0, 1) and ridge > 0):
         raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
                          f"keep_low={keep_low}, order={order}, ridge={ridge}")
+    if background_margin is not None and not background_margin >= 0.0:
+        raise ValueError(f"background_margin must be a number of pixels >= 0 or None, got {background_margin}")
     if strip_above is not None and math.isnan(strip_above):
         raise ValueError("strip_above must be a number of pixels (or -inf: every strip pixel) or None, got nan")
     if mask is not None:
@@ -292,5 +333,7 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
     weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
     smooth = _fill(d0, weight, guide, sigma_s, sigma_r, order, ridge)
     a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
-    out = a * d0 + (1.0 - a) * smooth
+    out = (a * d0 + (1.0 - a) * smooth).astype(np.float32)
+    if background_margin is not None and mask is not None:
+        out = occluded_background(out, np.where(finite, d, np.float32(0.0)), mask & finite, float(background_margin))
     return np.where(finite, out, d).astype(np.float32)
