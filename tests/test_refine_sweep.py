@@ -94,3 +94,32 @@ def test_bad_settings_and_folders_are_one_line(tmp_path):
     assert sweep.parse_fuse_setting("off") == ("off", {})
     assert sweep.parse_fuse_setting("planes:PLANE_INLIER_DENOISED=2;PLANE_WINDOW=61") == (
         "planes", {"PLANE_INLIER_DENOISED": 2.0, "PLANE_WINDOW": 61.0})
+    assert sweep.parse_fuse_setting("planes:REFINE_BACKGROUND_MARGIN=2") == ("planes", {"REFINE_BACKGROUND_MARGIN": 2.0})
+    with pytest.raises(ValueError, match="REFINE_"):
+        sweep.parse_fuse_setting("planes:REFINE_MOON=2")
+
+
+def test_fuse_refines_again_under_a_setting_s_refinement_constants(tmp_path, monkeypatch, capsys):
+    # The refined maps the fusion is given depend on the refinement's constants: a setting that names
+    # one is scored on maps refined with it, and the shipped value is back afterwards.
+    from lightstereo import refine
+
+    sweep = _module()
+    gt = np.full((8, 8), 5.0, np.float32)
+    with open(tmp_path / "clutter.pkl", "wb") as f:
+        pickle.dump({"metric": "bad2", "max_disp": 32.0, "records": [{}], "truths": [(gt, gt > 0)]}, f)
+    seen = []
+
+    def fake_inputs(cache, name, seed_offset):  # the refined map: the margin the refinement runs with
+        seen.append(refine.REFINE_BACKGROUND_MARGIN)
+        return [{"refined": np.full((8, 8), 5.0 + (refine.REFINE_BACKGROUND_MARGIN or 0.0), np.float32)}]
+
+    monkeypatch.setattr(sweep, "fusion_inputs", fake_inputs)
+    shipped = refine.REFINE_BACKGROUND_MARGIN
+    argv = ["fuse", str(tmp_path), "off", "off:REFINE_BACKGROUND_MARGIN=3", "off:REFINE_BACKGROUND_MARGIN=3"]
+    assert sweep.main(argv) == 0
+    rows = [line.split("|") for line in capsys.readouterr().out.splitlines()[1:]]
+    assert [float(r[1]) for r in rows] == [100.0 * ((shipped or 0.0) > 2.0), 100.0, 100.0]
+    assert [float(r[-1]) for r in rows] == [shipped or 0.0, 3.0, 3.0]  # clutter's EPE
+    assert seen == [shipped, 3.0]  # refined again only when the refinement's constants change
+    assert refine.REFINE_BACKGROUND_MARGIN == shipped
