@@ -169,7 +169,8 @@ def test_the_predictor_fuses_only_when_asked_and_after_the_refinement():
     raw = StereoPredictor(plain.model, device="cpu", scale=1.0, lr_check=True)(left, right)
     consistent = lr_consistency(raw.disparity, raw.disparity_right, refine_mod.REFINE_LR_THRESHOLD)
     refined = refine_disparity(raw.disparity, raw.confidence, l, consistent=consistent,
-                               strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
+                               strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0,
+                               background_margin=refine_mod.REFINE_BACKGROUND_MARGIN)
     np.testing.assert_allclose(a.disparity, refined, rtol=0, atol=1e-4)
     expected, share = fuse_sgbm(refined, raw.disparity, raw.confidence, consistent, l, r, 0.0, 48)
     np.testing.assert_allclose(b.disparity, expected, rtol=0, atol=1e-3)

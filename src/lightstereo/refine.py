@@ -27,7 +27,10 @@ tensors on the CPU).
 
 With a left-right mask (``StereoPredictor(refine="lr")``, which runs the mirrored pass), the pixels
 that fail the check (occluded background beside an object, most often) keep only a share of their
-confidence, so that their surface's consistent pixels fill them.
+confidence, so that their surface's consistent pixels fill them. Across a weak image edge that
+surface can be the nearer object, so the failing pixels that the network's own map hides from the
+right camera then take the background on their left where it is lower (:func:`occluded_background`,
+``REFINE_BACKGROUND_MARGIN``).
 
 The pixels whose match lies at or past the right view's left edge (disparity >= column) have
 nothing to match, and on plain walls the network reads them far too far: a strip as wide as the
@@ -39,8 +42,8 @@ unless given).
 
 The defaults were chosen on exploration seeds and kept by rules on the validation sets
 (docs/model_card_lineage.md, "Refinement", "Following the surface's slope", "Continuing the
-surface into the strip the right view does not see" and "The left-right check's and the blend's
-constants, after the strip");
+surface into the strip the right view does not see", "The left-right check's and the blend's
+constants, after the strip" and "The background of the pixels the network's map occludes");
 ``lightstereo predict --refine off`` turns it off.
 """
 from __future__ import annotations
@@ -68,7 +71,7 @@ REFINE_STRIP_ABOVE: float | None = -math.inf  # pixels whose match leaves the im
 REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
 REFINE_STRIP_SUPPORT = 0.6    # ... fitted to the pixels inside the image with at least this confidence
 REFINE_STRIP_CONFIDENCE = 0.94  # ... and then weighs as this confidence: below KEEP_LOW, the plane over them smooths their rows
-REFINE_BACKGROUND_MARGIN: float | None = None  # px; refine="lr": occluded pixels take their background (None: off)
+REFINE_BACKGROUND_MARGIN: float | None = 2.0  # px; refine="lr": occluded pixels take their background (None: off)
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
