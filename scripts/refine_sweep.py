@@ -63,6 +63,8 @@ FAMILIES = {
 # Families added after the fusion model was fitted, cached only when asked for (--families).
 LATER_FAMILIES = {
     "kitti_n2": (4200011, 10, {**KITTI, "sensor_noise": 2.0}, 1.0, "d1"),
+    "room_vga_n1": (4200012, 12, {**VGA, "sensor_noise": 1.0}, "auto", "bad2"),
+    "room_vga_n3": (4200013, 12, {**VGA, "sensor_noise": 3.0}, "auto", "bad2"),
 }
 KNOWN_FAMILIES = {**FAMILIES, **LATER_FAMILIES}
 ROUGH_CLEAN, ROUGH_NOISY = "room_vga", "room_vga_n2"  # the rooms whose roughness `fuse` reports
