@@ -28,7 +28,8 @@ noisy 640x480 rooms::
     python scripts/refine_sweep.py fuse /tmp/cache off sgbm seed hybrid "hybrid:HYBRID_AGREE=3"
 
 The fourth and fifth fusion rules ran on fresh draws this way (``cache DIR --seed-offset 400000`` / ``500000``,
-then ``fuse DIR hybrid planes`` / ``fuse DIR planes "planes:PLANE_INLIER_DENOISED=2"`` with the same offset).
+then ``fuse DIR hybrid planes`` / ``fuse DIR planes "planes:PLANE_INLIER_DENOISED=2"`` with the same offset);
+later rules too, at offsets 600000 and 700000 (the last with ``--families`` adding three noisy ones).
 
 The default families are the ten the fusion model was fitted on (``scripts/fit_fusion.py`` reads every
 family in a folder); ``--families`` can add later ones (``LATER_FAMILIES``).
