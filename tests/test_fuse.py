@@ -310,6 +310,23 @@ def test_segment_planes_fit_each_regions_answers_through_outliers_and_skip_thin_
     assert not segment_planes(scattered.astype(np.float32), taken, labels, 3)[1][0]
 
 
+def test_plane_segments_cut_surfaces_of_one_brightness_apart_only_by_each_channel_s_edges():
+    from lightstereo.fuse import plane_segments
+
+    h, w = 60, 80
+    left = np.empty((h, w, 3), np.float32)
+    left[:, :40] = (0.8, 0.8, 0.8)  # a white face ...
+    left[:, 40:] = (0.35, 0.99, 0.99)  # ... beside a cyan strip of its grey level (0.799 against 0.8)
+    count, labels = plane_segments(left)
+    assert labels[30, 10] == labels[30, 70] >= 0  # the grey view has no edge between them
+    count, labels = plane_segments(left, each_channel=True)
+    assert labels[30, 10] >= 0 and labels[30, 70] >= 0 and labels[30, 10] != labels[30, 70]
+    assert (labels[:, 38:41] == -1).all()  # the red channel's edge, widened to 3 px
+    # A grey view's channels are equal: the same segments either way.
+    grey = np.repeat(np.where(np.arange(w) < 40, 0.2, 0.7).astype(np.float32)[None, :, None], h, 0).repeat(3, 2)
+    np.testing.assert_array_equal(plane_segments(grey)[1], plane_segments(grey, each_channel=True)[1])
+
+
 def test_refit_planes_flattens_a_region_onto_sgbms_plane_but_not_a_second_surface_inside_it():
     from lightstereo.fuse import PLANE_WINDOW, refit_planes
 
@@ -346,16 +363,17 @@ def test_planes_fuses_as_hybrid_then_refits_the_pasted_pairs_and_denoised_ones_w
     disp = network - 0.25
     calls = []
 
-    def spy(fused, sgbm, taken, view, inlier=None):  # stands in for refit_planes, tested above
-        calls.append((sgbm, taken, inlier))
+    def spy(fused, sgbm, taken, view, inlier=None, each_channel=False):  # stands in for refit_planes, tested above
+        calls.append((sgbm, taken, inlier, each_channel))
         return fused + 100.0
 
     monkeypatch.setattr(fuse_mod, "refit_planes", spy)
     for noise in (0.0, 2.0):
         hybrid, share = fuse_hybrid(disp, network, conf, consistent, l, r, noise, 32)
         sgbm, taken = sgbm_taken(disp, network, conf, consistent, l, r, noise, 32)
-        for denoised_inlier in (0.0, 2.0):
+        for denoised_inlier, channel_edges in ((0.0, 0.0), (2.0, 0.0), (2.0, 1.0)):
             monkeypatch.setattr(fuse_mod, "PLANE_INLIER_DENOISED", denoised_inlier)
+            monkeypatch.setattr(fuse_mod, "PLANE_DENOISED_CHANNEL_EDGES", channel_edges)
             calls.clear()
             planes, planes_share = fuse_planes(disp, network, conf, consistent, l, r, noise, 32)
             assert planes_share == share
@@ -366,3 +384,5 @@ def test_planes_fuses_as_hybrid_then_refits_the_pasted_pairs_and_denoised_ones_w
                 np.testing.assert_array_equal(calls[0][0], sgbm)
                 np.testing.assert_array_equal(calls[0][1], taken)
                 assert calls[0][2] == (None if noise == 0.0 else denoised_inlier)
+                # Each channel's edges cut only the denoised pairs' segments, and only when asked.
+                assert calls[0][3] == (noise > 0.0 and channel_edges > 0.0)

@@ -242,6 +242,7 @@ PLANE_MIN_TAKEN = 100.0  # a segment's plane is fitted when SGBM's answers are t
 PLANE_MIN_SHARE = 0.3    # ... and at this share of them
 PLANE_INLIER = 1.0       # px: an answer this close to its segment's plane counts as on it
 PLANE_INLIER_DENOISED = 0.0  # px: the same on denoised pairs, which then get planes too (0: they do not)
+PLANE_DENOISED_CHANNEL_EDGES = 0.0  # 1: the denoised pairs' segments are cut by each colour channel's edges
 PLANE_MIN_INLIERS = 0.5  # a plane on which fewer of the segment's answers lie is not used
 PLANE_WINDOW = 91.0      # px: a pixel takes its segment's plane where, in the window around it, ...
 PLANE_LOCAL = 0.7        # ... at least this share of the taken answers lie on the plane ...
@@ -250,15 +251,23 @@ _PLANE_IRLS = 8          # reweighted least-squares rounds of the plane fit
 _PLANE_RIDGE = 1e-4      # ridge on a plane's slopes, per answer (coordinates in frame widths / heights)
 
 
-def plane_segments(left: np.ndarray) -> tuple[int, np.ndarray]:
+def plane_segments(left: np.ndarray, each_channel: bool = False) -> tuple[int, np.ndarray]:
     """The regions between the left view's edges: ``(count, labels)``, ``labels`` ``[H, W]`` int32 in
     ``[0, count)``, -1 on the edges. Edges are Canny's (:data:`PLANE_EDGES`) on the grey view smoothed by a
-    Gaussian of sigma 1, widened to 3 px; regions are 4-connected."""
+    Gaussian of sigma 1, widened to 3 px; regions are 4-connected. ``each_channel``: the edges of each
+    colour channel, joined, instead of the grey view's, so that two surfaces of one brightness and
+    different colours (a cyan strip beside a white face) are cut apart too; a grey view's channels are
+    equal, and its edges the same either way."""
     import cv2
 
-    grey = cv2.cvtColor(np.ascontiguousarray(left, dtype=np.float32), cv2.COLOR_RGB2GRAY)
-    g8 = cv2.GaussianBlur(np.clip(grey * 255.0 + 0.5, 0, 255).astype(np.uint8), (0, 0), 1.0)
-    edges = cv2.dilate(cv2.Canny(g8, *PLANE_EDGES), np.ones((3, 3), np.uint8)) > 0
+    view = np.ascontiguousarray(left, dtype=np.float32)
+    channels = [view[..., k] for k in range(view.shape[2])] if each_channel else [
+        cv2.cvtColor(view, cv2.COLOR_RGB2GRAY)]
+    edges = np.zeros(view.shape[:2], bool)
+    for channel in channels:
+        g8 = cv2.GaussianBlur(np.clip(channel * 255.0 + 0.5, 0, 255).astype(np.uint8), (0, 0), 1.0)
+        edges |= cv2.Canny(g8, *PLANE_EDGES) > 0
+    edges = cv2.dilate(edges.astype(np.uint8), np.ones((3, 3), np.uint8)) > 0
     count, labels = cv2.connectedComponents((~edges).astype(np.uint8), connectivity=4, ltype=cv2.CV_32S)
     labels[edges] = -1
     return int(count), labels
@@ -304,17 +313,18 @@ def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, coun
 
 
 def refit_planes(fused: np.ndarray, sgbm: np.ndarray, taken: np.ndarray, left: np.ndarray,
-                 inlier: float | None = None) -> np.ndarray:
+                 inlier: float | None = None, each_channel: bool = False) -> np.ndarray:
     """``fused`` with each segment of the left view (:func:`plane_segments`) set to the plane of SGBM's
     taken answers in it (:func:`segment_planes`), at the pixels where the answers around them agree with
     that plane (:data:`PLANE_WINDOW`, :data:`PLANE_LOCAL`, :data:`PLANE_LOCAL_MIN`): a segment that spans
     two surfaces, its edge missed, keeps its pixels on the surface whose answers leave the plane.
-    ``inlier``: px within which an answer lies on a plane (default :data:`PLANE_INLIER`)."""
+    ``inlier``: px within which an answer lies on a plane (default :data:`PLANE_INLIER`); ``each_channel``:
+    as :func:`plane_segments` takes it."""
     import cv2
 
     inlier = PLANE_INLIER if inlier is None else float(inlier)
     h, w = fused.shape
-    count, labels = plane_segments(left)
+    count, labels = plane_segments(left, each_channel)
     coef, ok = segment_planes(sgbm, taken, labels, count, inlier)
     if not ok.any():
         return fused
@@ -342,7 +352,8 @@ def fuse_planes(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
     plane, that plane replaces the fused map wherever the answers around the pixel agree with it
     (:func:`refit_planes`). Pairs fused by seeds are left as :func:`fuse_hybrid` leaves them, except,
     when :data:`PLANE_INLIER_DENOISED` is above 0, the denoised ones, which get the planes too, with that
-    inlier distance. Measured on the exploration draws, then chosen by their rules:
+    inlier distance (and segments cut by each colour channel's edges when
+    :data:`PLANE_DENOISED_CHANNEL_EDGES` is above 0). Measured on the exploration draws, then chosen by their rules:
     docs/model_card_lineage.md, "Planes through SGBM's answers".
 
     Args and returns: as :func:`fuse_sgbm`.
@@ -351,7 +362,8 @@ def fuse_planes(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
     if pasted:
         fused = refit_planes(fused, sgbm, taken, left)
     elif noise > 0.0 and PLANE_INLIER_DENOISED > 0.0:
-        fused = refit_planes(fused, sgbm, taken, left, PLANE_INLIER_DENOISED)
+        fused = refit_planes(fused, sgbm, taken, left, PLANE_INLIER_DENOISED,
+                             each_channel=PLANE_DENOISED_CHANNEL_EDGES > 0.0)
     return fused, float(taken.mean())
 
 
