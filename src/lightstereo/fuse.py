@@ -241,8 +241,8 @@ PLANE_EDGES = (10.0, 30.0)  # Canny's thresholds (grey levels) for the edges tha
 PLANE_MIN_TAKEN = 100.0  # a segment's plane is fitted when SGBM's answers are taken at this many of its pixels ...
 PLANE_MIN_SHARE = 0.3    # ... and at this share of them
 PLANE_INLIER = 1.0       # px: an answer this close to its segment's plane counts as on it
-PLANE_INLIER_DENOISED = 0.0  # px: the same on denoised pairs, which then get planes too (0: they do not)
-PLANE_DENOISED_CHANNEL_EDGES = 0.0  # 1: the denoised pairs' segments are cut by each colour channel's edges
+PLANE_INLIER_DENOISED = 2.0  # px: the same on denoised pairs, which then get planes too (0: they do not)
+PLANE_DENOISED_CHANNEL_EDGES = 1.0  # 1: the denoised pairs' segments are cut by each colour channel's edges (0: grey's)
 PLANE_MIN_INLIERS = 0.5  # a plane on which fewer of the segment's answers lie is not used
 PLANE_WINDOW = 91.0      # px: a pixel takes its segment's plane where, in the window around it, ...
 PLANE_LOCAL = 0.7        # ... at least this share of the taken answers lie on the plane ...
@@ -350,11 +350,13 @@ def fuse_planes(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarr
     answers, in patches; the rest of the wall stays wrong. Here the left view is cut into the regions
     between its edges, and in each region where SGBM's answers are taken at enough pixels and lie on one
     plane, that plane replaces the fused map wherever the answers around the pixel agree with it
-    (:func:`refit_planes`). Pairs fused by seeds are left as :func:`fuse_hybrid` leaves them, except,
-    when :data:`PLANE_INLIER_DENOISED` is above 0, the denoised ones, which get the planes too, with that
-    inlier distance (and segments cut by each colour channel's edges when
-    :data:`PLANE_DENOISED_CHANNEL_EDGES` is above 0). Measured on the exploration draws, then chosen by their rules:
-    docs/model_card_lineage.md, "Planes through SGBM's answers".
+    (:func:`refit_planes`). Pairs fused by seeds are left as :func:`fuse_hybrid` leaves them, except the
+    denoised ones (when :data:`PLANE_INLIER_DENOISED` is above 0, as shipped), which get the planes too,
+    with that inlier distance, in segments cut by each colour channel's edges (when
+    :data:`PLANE_DENOISED_CHANNEL_EDGES` is above 0, as shipped): on smoothed views the grey view's edges
+    miss the border of two surfaces of one brightness, and a plane runs across it. Measured on the
+    exploration draws, then chosen by their rules: docs/model_card_lineage.md, "Planes through SGBM's
+    answers" and "With each colour channel's edges".
 
     Args and returns: as :func:`fuse_sgbm`.
     """
