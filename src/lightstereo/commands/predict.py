@@ -91,9 +91,9 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
                              "JPEG's 8x8 grid, sgbm elsewhere but with the refinement's value where it agrees "
                              "with SGBM's within 2 px; planes: hybrid, and on the pairs it pastes or that were "
                              "denoised, each region between the left image's edges takes the plane of SGBM's "
-                             "answers in it where they agree with it; off: the network's; auto: planes with the package's "
-                             "synthetic weights, whose errors the model was fitted to, off with other weights "
-                             "(default: %(default)s)")
+                             "answers in it where they agree with it; off: the network's; auto: planes with the "
+                             "package's synthetic weights, whose errors the model was fitted to, off with other "
+                             "weights (default: %(default)s)")
 
 
 def _denoise_argument(text: str):
