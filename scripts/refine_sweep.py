@@ -29,7 +29,7 @@ noisy 640x480 rooms::
 
 The fourth and fifth fusion rules ran on fresh draws this way (``cache DIR --seed-offset 400000`` / ``500000``,
 then ``fuse DIR hybrid planes`` / ``fuse DIR planes "planes:PLANE_INLIER_DENOISED=2"`` with the same offset);
-later rules too, at offsets 600000 and 700000 (the last with ``--families`` adding three noisy ones).
+later rules too, at offsets 600000, 700000 and 800000 (the last two with ``--families`` adding three noisy ones).
 
 The default families are the ten the fusion model was fitted on (``scripts/fit_fusion.py`` reads every
 family in a folder); ``--families`` can add later ones (``LATER_FAMILIES``).
