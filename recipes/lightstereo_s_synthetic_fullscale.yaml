@@ -33,7 +33,7 @@
 #   score       the mean of (c), (d), (e) and (f); lowest wins. A candidate whose Motorcycle figure is
 #               above 14.0 % is out unless all are. Seeds 2800021/2800022 are disjoint from training's
 #               30-32. The Cones pair is used for no choice: measured after it, for reporting.
-#               (scripts/score_synthetic_families.py --sets room,motorcycle,driving_full,clutter)
+#               (research/scripts/score_synthetic_families.py --sets room,motorcycle,driving_full,clutter)
 #   half-way    candidate 4 is scored on (e) and (f) when it is written. If neither improves on
 #               candidate 1 by at least 1.0 point, the run stops there: the data, not the length, is
 #               what to change next.

@@ -2,8 +2,9 @@
 # from the shipped `synthetic` weights with four times stage 41's batch, for as many samples as the slot
 # renders. Run it with scripts/gpu_train.sh, which says how to carry the textures; on any CUDA machine:
 #
-#   make the texture folder as lightstereo_s_synthetic_photos.yaml's header shows (data/textures_0ad;
-#   for the lent machine at --quality 65, so that the tree that travels stays under 64 MiB), then
+#   make the texture folder as research/recipes/lightstereo_s_synthetic_photos.yaml's header shows
+#   (data/textures_0ad; for the lent machine at --quality 65, so that the tree that travels stays under
+#   64 MiB), then
 #   lightstereo train --config recipes/lightstereo_s_synthetic_gpu.yaml --out runs/s_gpu
 #   (`synthetic` names the shipped file: once another is shipped, give --set model.weights= stage 41's.)
 #
@@ -30,7 +31,7 @@
 #               H = the mean of 1 and step 300, exported as M from RUN/checkpoints/step_0000300.ckpt (none
 #                   if the run stops before step 300);
 #   sets        stage 41's thirteen, as `predict` runs them (`--refine lr --denoise auto`):
-#               scripts/score_synthetic_families.py --weights FILE --refine lr --denoise auto --sets room_32,
+#               research/scripts/score_synthetic_families.py --weights FILE --refine lr --denoise auto --sets room_32,
 #                   room_vga,motorcycle,driving_full,driving_kitti_24,clutter_18,room_vga_dy1,
 #                   driving_kitti_24_dy1,room_vga_n2,driving_kitti_24_n2,room_vga_n2_jpeg85,
 #                   room_vga_n1_jpeg85,room_vga_jpeg85

@@ -24,7 +24,7 @@
 #               (a)-(c) at `--scale 1`. The Cones pair is used for no choice: measured after it, for reporting.
 #   score       the mean of the four figures; lowest wins. A candidate whose Motorcycle figure is above
 #               14.0 % is out unless all are. Seeds 1000003, 2800001, 2800002 are disjoint from training's 28.
-#   (scripts/score_synthetic_families.py runs the four commands for one file and prints the score.)
+#   (research/scripts/score_synthetic_families.py runs the four commands for one file and prints the score.)
 #   Amended at 17:45, before any figure of new weights (the first run went faster than planned): a second
 #   run B continues from the first's last step,
 #     lightstereo train --config recipes/lightstereo_s_synthetic_mixed.yaml --out runs/s_synth_mixed_b

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPTS = Path(__file__).resolve().parents[1] / "scripts"
+SCRIPTS = Path(__file__).resolve().parents[1] / "research" / "scripts"
 
 # Under pytest-xdist (`make test` runs two workers on two cores) every worker's torch, OpenVINO and
 # onnxruntime would otherwise start a thread per core: four or more busy threads on two cores, and
@@ -34,8 +34,8 @@ def _sigchld_handler_restored():
 
 @pytest.fixture(scope="session")
 def load_script():
-    """``load_script("error_breakdown")``: a script of ``scripts/`` imported as a module (registered in
-    ``sys.modules``, so its dataclasses and pickling work)."""
+    """``load_script("error_breakdown")``: a script of ``research/scripts/`` imported as a module
+    (registered in ``sys.modules``, so its dataclasses and pickling work)."""
     def load(name: str):
         spec = importlib.util.spec_from_file_location(name, SCRIPTS / f"{name}.py")
         module = importlib.util.module_from_spec(spec)

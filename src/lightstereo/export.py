@@ -256,7 +256,7 @@ def openvino_config(precision: str, threads: int | None = None, mode: str = "lat
 EXACT_SCOPE_NAME = re.compile(r"/[A-Za-z]+(_\d+)?")
 # Modules also kept in float: the aggregation's last level at 1/4 resolution, whose sum is the softmax's
 # logits, the backbone's first stages, whose features feed the correlation, and the MSCA attention of
-# every aggregation level, whose gates multiply the cost volume. Chosen by scripts/int8_scope.py's rule on
+# every aggregation level, whose gates multiply the cost volume. Chosen by research/scripts/int8_scope.py's rule on
 # held-out synthetic pairs of every family (544x960, 7 pairs; no real pair): 0.551 px mean off eager fp32
 # with 28 % of the convolutions' MACs in float, against 0.598 px without the attention (24 %), 1.030 px
 # with only the exact scope float; the backbone's block 3 (37 %), the upsampling-weight branch (34 %)
