@@ -198,6 +198,28 @@ def test_resume_inside_a_mixed_run_is_exact_and_the_log_counts_each_dataset(tmp_
         assert r["samples_per_dataset"] == {"synthetic": int(seen[0]), "folder": int(seen[1])}
 
 
+def test_dataset_option_replaces_a_mixture_and_its_epoch_size(tmp_path, capsys):
+    from lightstereo.cli import main
+
+    recipe, pairs = mixed_recipe(tmp_path), tmp_path / "pairs"
+    alone = ["train", "--config", str(recipe), "--dataset", "folder", "--root", str(pairs), "--no-progress",
+             "--steps", "2", "--set", "data.num_workers=0"]
+    assert main([*alone, "--out", str(tmp_path / "alone")]) == 0
+    out = capsys.readouterr().out
+    # 3 pairs in batches of 2: one step per epoch (the mixture's epoch_size of 4 made it 2), and no mixing.
+    assert "on 3 samples" in out and "(1 per epoch)" in out and "mixing" not in out
+    saved = yaml.safe_load((tmp_path / "alone" / "config.yaml").read_text())
+    assert saved["data"]["train"]["name"] == "folder" and saved["data"]["train"]["root"] == str(pairs)
+    assert saved["data"]["epoch_size"] is None
+    logs = read_jsonl(tmp_path / "alone" / "log.jsonl")
+    assert [r["epoch"] for r in logs] == [0, 1] and not any("samples_per_dataset" in r for r in logs)
+    # --set applies after --dataset: an epoch_size asked for on the command line is still refused, in one line.
+    assert main([*alone, "--out", str(tmp_path / "sized"), "--set", "data.epoch_size=4"]) == 2
+    err = capsys.readouterr().err
+    assert "data.epoch_size applies to a weighted data.train" in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "sized").exists()
+
+
 def test_a_weight_on_some_datasets_only_or_a_stray_epoch_size_is_refused():
     from lightstereo.train.data import build_datasets
 

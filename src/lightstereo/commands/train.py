@@ -8,7 +8,8 @@ from pathlib import Path
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", required=True, metavar="RECIPE", help="recipe YAML (see recipes/)")
-    parser.add_argument("--dataset", help="training dataset name, replacing the recipe's (e.g. sceneflow, synthetic)")
+    parser.add_argument("--dataset", help="training dataset name, replacing the recipe's (a weighted mixture and its "
+                        "data.epoch_size included), e.g. sceneflow, synthetic")
     parser.add_argument("--root", help="dataset root folder (with --dataset, or for the recipe's dataset)")
     parser.add_argument("--out", help="run folder (default: runs/<recipe name>)")
     length = parser.add_mutually_exclusive_group()
@@ -36,31 +37,42 @@ def _parse_crop(text: str) -> list[int]:
 
 
 def merged_config(args: argparse.Namespace) -> dict:
-    """The recipe merged with every command-line override (what ``OUT/config.yaml`` records)."""
+    """The recipe merged with every command-line override (what ``OUT/config.yaml`` records).
+
+    ``--dataset``/``--root`` change the recipe's data first, so that ``--set`` entries apply on top of them
+    (``--set data.train.options...`` reaches the dataset ``--dataset`` names, ``--set data.val...`` survives
+    the validation set it drops).
+    """
     from ..train import build_config, load_recipe, parse_override, set_dotted
 
     recipe = load_recipe(args.config)
-    for item in args.overrides:
-        keys, value = parse_override(item)
-        set_dotted(recipe, keys, value)
-    train_spec = recipe.get("data", {}).get("train")
+    settings = [parse_override(item) for item in args.overrides]
+    if recipe.get("data") is None:
+        recipe["data"] = {}
+    data = recipe["data"]
+    train_spec = data.get("train")
     if args.dataset:
         old_name = train_spec.get("name") if isinstance(train_spec, dict) else None
-        recipe.setdefault("data", {})["train"] = {"name": args.dataset, "root": args.root, "split": "train"}
-        if old_name != args.dataset and recipe["data"].get("val"):
-            print(f"note: validation set of the recipe ({recipe['data']['val'].get('name')}) dropped for "
-                  f"--dataset {args.dataset}; set one with --set data.val.name=... --set data.val.split=...")
-            recipe["data"]["val"] = None
+        data["train"] = {"name": args.dataset, "root": args.root, "split": "train"}
+        # A weighted mixture's epoch_size (its draws per epoch) goes with it: one dataset's epoch is one
+        # pass over it.
+        data.pop("epoch_size", None)
+        if old_name != args.dataset and data.get("val"):
+            if not any(keys[:2] == ["data", "val"] for keys, _ in settings):
+                print(f"note: validation set of the recipe ({data['val'].get('name')}) dropped for "
+                      f"--dataset {args.dataset}; set one with --set data.val.name=... --set data.val.split=...")
+            data["val"] = None
     elif args.root:
         if isinstance(train_spec, list):
             raise ValueError("--root without --dataset is ambiguous for a recipe with several datasets; "
                              "edit the recipe's data.train roots")
-        data = recipe.setdefault("data", {})
         data.setdefault("train", {})["root"] = args.root
         val = data.get("val")
         # The recipe's held-out split usually lives in the same tree (e.g. SceneFlow TEST).
         if isinstance(val, dict) and val.get("name") == (train_spec or {}).get("name"):
             val["root"] = args.root
+    for keys, value in settings:
+        set_dotted(recipe, keys, value)
     t: dict = {}
     if args.steps is not None:
         t.update(steps=args.steps, epochs=None)
