@@ -1,5 +1,5 @@
 #!/usr/bin/env python
-"""Write the README's noisy-room picture (docs/img/refine_room.jpg) and print each panel's bad-2.
+"""Write the noisy-room picture (docs/img/refine_room.jpg, the README's until issue 62) and print each panel's bad-2.
 
 The first pair of an exploration seed (3900001, no validation set's): a 640x480 room with 2 grey
 levels of sensor noise, run with the shipped weights at ``auto`` (torch): the left view, the truth,
