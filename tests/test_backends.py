@@ -16,7 +16,8 @@ from lightstereo import backends as B
 from lightstereo import hardware
 from lightstereo.backends import cache_key, create_backend, weights_hash
 from lightstereo.export import build_model, real_pair
-from lightstereo.models.fuse import count_batchnorms, fold_batchnorm, optimize_for_inference, staged_forward
+from lightstereo.models.folding import count_batchnorms, fold_batchnorm, optimize_for_inference
+from lightstereo.models.stages import staged_forward
 
 H, W = 64, 128
 HAS_OV = importlib.util.find_spec("openvino") is not None
@@ -330,9 +331,9 @@ def test_predictor_takes_a_precision(model):
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", B.PerformanceWarning)
-        p = StereoPredictor(model, device="cpu", backend="torch", precision="bf16", scale=1)
+        p = StereoPredictor(model, device="cpu", backend="torch", pipeline="network", precision="bf16", scale=1)
     assert p._backend is not None and p._backend.precision == "bf16"
-    assert StereoPredictor(model, device="cpu", backend="torch", scale=1)._backend is None
+    assert StereoPredictor(model, device="cpu", backend="torch", pipeline="network", scale=1)._backend is None
 
 
 # Two OpenVINO backends built, run and freed, then a signal with a Python handler (as Ctrl-C, SIGTERM or

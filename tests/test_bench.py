@@ -12,7 +12,7 @@ from torch import nn
 from lightstereo.bench import count_macs, plan_rows, summarize, time_calls
 from lightstereo.cli import main
 from lightstereo.models import create_model
-from lightstereo.predict import AUTO_FUSE
+
 
 ROW_FIELDS = {"backend", "precision", "median_ms", "p10_ms", "p90_ms", "peak_mem_mb", "params", "macs",
               "mean_abs_diff_px"}
@@ -88,7 +88,7 @@ def test_bench_times_the_fusion_beside_the_network(capsys):
     out = capsys.readouterr().out
     assert rc == 0 and not any(x.startswith(("refinement", "denoising")) for x in out.splitlines())
     line = next(x for x in out.splitlines() if x.startswith("fusion with SGBM"))
-    assert f"(--fuse {AUTO_FUSE}, " in line  # the mode predict runs by default with the shipped weights
+    assert "(--fuse planes, " in line  # the mode predict runs by default with the shipped weights
     median, ratio = re.search(r"median ([0-9.]+) ms.*, ([0-9.]+)x the eager", line).groups()
     assert float(median) > 0 and float(ratio) > 0
 

@@ -13,7 +13,7 @@ import pytest
 from lightstereo.cli import main
 from lightstereo.data.io import read_kitti_disparity, read_pfm, write_kitti_disparity
 from lightstereo.evaluate import PROTOCOLS, evaluate, get_protocol
-from lightstereo.sgbm import sgbm_disparity
+from lightstereo.pipeline.sgbm import sgbm_disparity
 
 H, W = 4, 8
 
@@ -314,7 +314,7 @@ def test_model_path_pads_runs_and_crops_back(tmp_path):
                  "--no-progress"]) == 0
     saved = read_pfm(out / "p" / "000000_10.pfm")
     assert saved.shape == (40, 72)
-    direct = StereoPredictor(net, device="cpu", scale=1.0)(left, right)  # eval's default scale
+    direct = StereoPredictor(net, backend="torch", pipeline="network", device="cpu")(left, right)  # eval's default
     np.testing.assert_allclose(saved, direct.disparity, atol=1e-5)
     r = json.loads((out / "r.json").read_text())
     assert r["method"].startswith("lightstereo_s")
@@ -328,15 +328,42 @@ def test_model_path_pads_runs_and_crops_back(tmp_path):
     assert main(["eval", "--dataset", "kitti2015", "--root", str(tmp_path / "k"), "--weights", str(ckpt),
                  "--device", "cpu", "--scale", "1.5", "--save-preds", str(out / "p15"), "--json",
                  str(out / "r15.json"), "--no-progress"]) == 0
-    scaled = StereoPredictor(net, device="cpu", scale=1.5)(left, right)
+    scaled = StereoPredictor(net, backend="torch", pipeline="network", device="cpu", scale=1.5)(left, right)
     assert scaled.scale == 1.5
     np.testing.assert_allclose(read_pfm(out / "p15" / "000000_10.pfm"), scaled.disparity, atol=1e-5)
-    assert json.loads((out / "r15.json").read_text())["method"].endswith("scale 1.5")
+    assert "scale 1.5" in json.loads((out / "r15.json").read_text())["method"]
     # --denoise reaches it too: a level smooths every pair for that noise.
     assert main(["eval", "--dataset", "kitti2015", "--root", str(tmp_path / "k"), "--weights", str(ckpt),
                  "--device", "cpu", "--denoise", "2", "--save-preds", str(out / "pd"), "--json",
                  str(out / "rd.json"), "--no-progress"]) == 0
-    smoothed = StereoPredictor(net, device="cpu", scale=1.0, denoise=2.0)(left, right)
+    smoothed = StereoPredictor(net, backend="torch", pipeline="network", device="cpu", scale=1.0, denoise=2.0)(left, right)
     assert smoothed.denoised == 2.0
     np.testing.assert_allclose(read_pfm(out / "pd" / "000000_10.pfm"), smoothed.disparity, atol=1e-5)
-    assert json.loads((out / "rd.json").read_text())["method"].endswith("denoised for 2 grey levels of noise")
+    assert "denoise 2" in json.loads((out / "rd.json").read_text())["method"]
+
+
+def test_eval_scores_the_network_alone_by_default_says_so_and_the_pipeline_when_asked(tmp_path, capsys):
+    torch = pytest.importorskip("torch")
+    from lightstereo import create_model, save_checkpoint
+    from lightstereo.predict import StereoPredictor
+
+    torch.manual_seed(1)
+    net = create_model("lightstereo_s", max_disp=32)
+    ckpt = save_checkpoint(net, tmp_path / "s.safetensors")
+    rng = np.random.default_rng(6)
+    left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
+    right = np.roll(left, -3, axis=1)
+    gt = np.full((64, 96), 3.0, np.float32)
+    _write_kitti_tree(tmp_path / "k", [(left, right, gt, np.ones_like(gt, bool))])
+    base = ["eval", "--dataset", "kitti2015", "--root", str(tmp_path / "k"), "--weights", str(ckpt), "--device",
+            "cpu", "--no-progress"]
+    assert main([*base, "--save-preds", str(tmp_path / "net")]) == 0
+    out = capsys.readouterr().out
+    assert "scoring the network alone" in out and "the benchmarks' protocol" in out
+    assert main([*base, "--pipeline", "--save-preds", str(tmp_path / "pipe")]) == 0
+    assert "scoring the pipeline: rows fix, denoise auto, scale auto, refine lr" in capsys.readouterr().out
+    alone = StereoPredictor(net, backend="torch", pipeline="network", device="cpu")(left, right)
+    piped = StereoPredictor(net, backend="torch", device="cpu")(left, right)
+    np.testing.assert_allclose(read_pfm(tmp_path / "net" / "000000_10.pfm"), alone.disparity, atol=1e-5)
+    np.testing.assert_allclose(read_pfm(tmp_path / "pipe" / "000000_10.pfm"), piped.disparity, atol=1e-5)
+    assert not np.allclose(alone.disparity, piped.disparity, atol=1e-3)

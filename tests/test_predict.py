@@ -13,7 +13,12 @@ import torch.nn.functional as F
 import lightstereo
 from lightstereo import predict as predict_mod
 from lightstereo.models.lightstereo import IMAGENET_MEAN, IMAGENET_STD
-from lightstereo.predict import StereoPredictor, StereoResult, lr_consistency, to_rgb_float
+from lightstereo.pipeline import denoise as denoise_mod
+from lightstereo.pipeline import scale as scale_mod
+from lightstereo.pipeline.denoise import NoiseConfig
+from lightstereo.pipeline.refine import lr_consistency
+from lightstereo.pipeline.scale import ScaleConfig
+from lightstereo.predict import StereoPredictor, StereoResult, to_rgb_float
 
 MAX_DISP = 48
 
@@ -23,7 +28,7 @@ def predictor() -> StereoPredictor:
     torch.manual_seed(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return StereoPredictor("lightstereo_s", device="cpu", max_disp=MAX_DISP, scale=1.0)
+        return StereoPredictor("lightstereo_s", backend="torch", pipeline="network", device="cpu", max_disp=MAX_DISP, scale=1.0)
 
 
 def _pair(h: int, w: int, shift: int = 4, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
@@ -234,7 +239,7 @@ def test_lr_consistency_by_hand():
 
 def test_lr_check_runs_the_mirrored_swapped_pair(predictor):
     left, right = _pair(64, 96, seed=9)
-    lr = StereoPredictor(predictor.model, device="cpu", lr_check=True, scale=1.0)
+    lr = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", lr_check=True, scale=1.0)
     r = lr(left, right)
     d_mirror, _ = _by_hand(predictor.model, right[:, ::-1].copy(), left[:, ::-1].copy())
     np.testing.assert_allclose(r.disparity_right, d_mirror[:, ::-1], rtol=0, atol=1e-5)
@@ -282,7 +287,7 @@ def test_available_memory_reads_the_machine():
 
 def test_no_weights_warns_untrained():
     with pytest.warns(UserWarning, match="UNTRAINED"):
-        p = StereoPredictor("lightstereo_s", device="cpu", max_disp=MAX_DISP)
+        p = StereoPredictor("lightstereo_s", backend="torch", pipeline="network", scale="auto", device="cpu", max_disp=MAX_DISP)
     assert p.untrained and p.weights is None and p.max_disp == MAX_DISP
     assert lightstereo.StereoPredictor is StereoPredictor and lightstereo.StereoResult is StereoResult
 
@@ -291,7 +296,7 @@ def test_weights_file_is_loaded(tmp_path, predictor):
     path = lightstereo.save_checkpoint(predictor.model, tmp_path / "s48.safetensors")
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # trained weights: no warning
-        p = StereoPredictor("lightstereo_s", weights=path, device="cpu", max_disp=MAX_DISP, scale=1.0)
+        p = StereoPredictor("lightstereo_s", backend="torch", pipeline="network", weights=path, device="cpu", max_disp=MAX_DISP, scale=1.0)
     assert not p.untrained
     left, right = _pair(64, 96)
     np.testing.assert_array_equal(p(left, right).disparity, predictor(left, right).disparity)
@@ -299,24 +304,24 @@ def test_weights_file_is_loaded(tmp_path, predictor):
 
 def test_bad_construction_arguments(tmp_path, predictor):
     with pytest.raises(ValueError, match="unknown model 'lightstereo_xl'"):
-        StereoPredictor("lightstereo_xl", device="cpu")
+        StereoPredictor("lightstereo_xl", backend="torch", pipeline="network", scale="auto", device="cpu")
     with pytest.raises(ValueError, match="unknown backend 'tensorrt'"):
         StereoPredictor("lightstereo_s", device="cpu", backend="tensorrt", max_disp=MAX_DISP)
     with pytest.raises(FileNotFoundError, match="unknown weights 'nonsense'"):
-        StereoPredictor("lightstereo_s", weights="nonsense", device="cpu", max_disp=MAX_DISP)
+        StereoPredictor("lightstereo_s", backend="torch", pipeline="network", scale="auto", weights="nonsense", device="cpu", max_disp=MAX_DISP)
     with pytest.raises(lightstereo.CheckpointError, match="is for lightstereo_s, not lightstereo_m"):
-        StereoPredictor("lightstereo_m", weights="synthetic", device="cpu", max_disp=MAX_DISP)
+        StereoPredictor("lightstereo_m", backend="torch", pipeline="network", scale="auto", weights="synthetic", device="cpu", max_disp=MAX_DISP)
     path = lightstereo.save_checkpoint(predictor.model, tmp_path / "s48.safetensors")
     with pytest.raises(lightstereo.CheckpointError, match="holds lightstereo_s"):
-        StereoPredictor("lightstereo_s", weights=path, device="cpu", max_disp=192)
+        StereoPredictor("lightstereo_s", backend="torch", pipeline="network", scale="auto", weights=path, device="cpu", max_disp=192)
     with pytest.raises(ValueError, match="with a model instance"):
-        StereoPredictor(predictor.model, weights=path)
+        StereoPredictor(predictor.model, backend="torch", pipeline="network", scale="auto", weights=path)
 
 
 @pytest.mark.skipif(torch.cuda.is_available(), reason="needs a machine without CUDA")
 def test_cuda_without_cuda_is_a_value_error():
     with pytest.raises(ValueError, match="CUDA is not available"):
-        StereoPredictor("lightstereo_s", device="cuda", max_disp=MAX_DISP)
+        StereoPredictor("lightstereo_s", backend="torch", pipeline="network", scale="auto", device="cuda", max_disp=MAX_DISP)
 
 
 # ------------------------------------------------------------------------------------------- PLY
@@ -387,22 +392,22 @@ def _constant_network(value: float, calls: list):
 
 
 def test_parse_scale_accepts_factors_and_auto_only():
-    assert predict_mod.parse_scale("auto") == "auto" and predict_mod.parse_scale(" AUTO ") == "auto"
-    assert predict_mod.parse_scale("1.5") == 1.5 and predict_mod.parse_scale(2) == 2.0
+    assert scale_mod.parse_scale("auto") == "auto" and scale_mod.parse_scale(" AUTO ") == "auto"
+    assert scale_mod.parse_scale("1.5") == 1.5 and scale_mod.parse_scale(2) == 2.0
     for bad in ("0", "-1", "5", "nan", "big", 0.01):
         with pytest.raises(ValueError, match="scale"):
-            predict_mod.parse_scale(bad)
-    assert predict_mod.scaled_size(375, 450, 1.5) == (562, 675)  # round half to even on 562.5
+            scale_mod.parse_scale(bad)
+    assert scale_mod.scaled_size(375, 450, 1.5) == (562, 675)  # round half to even on 562.5
 
 
 @pytest.mark.parametrize("scale", [0.5, 1.5, 2.0])
 def test_a_fixed_scale_runs_the_resized_pair_and_returns_input_pixels(predictor, monkeypatch, scale):
-    p = StereoPredictor(predictor.model, device="cpu", scale=scale)
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale=scale)
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(12.0, calls))
     left, right = _pair(75, 130)
     r = p(left, right)
-    sh, sw = predict_mod.scaled_size(75, 130, scale)
+    sh, sw = scale_mod.scaled_size(75, 130, scale)
     assert calls == [(-(-sh // 32) * 32, -(-sw // 32) * 32)]  # the resized pair, padded to 32
     assert r.disparity.shape == (75, 130) and r.confidence.shape == (75, 130) and r.scale == scale
     # 12 px of the resized image are 12 / (sw / 130) px of the input.
@@ -412,7 +417,7 @@ def test_a_fixed_scale_runs_the_resized_pair_and_returns_input_pixels(predictor,
 
 def test_scale_1_is_the_unscaled_network_exactly(predictor):
     left, right = _pair(64, 96, seed=3)
-    r = StereoPredictor(predictor.model, device="cpu", scale=1.0)(left, right)
+    r = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale=1.0)(left, right)
     d, c = _by_hand(predictor.model, left, right)
     np.testing.assert_array_equal(r.disparity, d)
     assert r.scale == 1.0
@@ -422,16 +427,16 @@ def test_scale_1_is_the_unscaled_network_exactly(predictor):
 def test_auto_scale_aims_the_high_disparities_at_the_target(predictor, monkeypatch, first, expected):
     # max_disp 48, target 2/3 x 48 = 32 px: a first pass at 6 px wants 5.3x (capped at 2), at 20 px
     # 1.6x, at 30 px 1.07x, which is below the 1.1 minimum: the first pass is the answer.
-    assert (predict_mod.AUTO_SCALE_TARGET, predict_mod.AUTO_SCALE_MAX, predict_mod.AUTO_SCALE_MIN) == (2 / 3, 2.0, 1.1)
-    assert StereoPredictor(predictor.model, device="cpu").scale == "auto"  # the default
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    assert (ScaleConfig().target, ScaleConfig().max, ScaleConfig().min) == (2 / 3, 2.0, 1.1)
+    assert StereoPredictor(predictor.model, backend="torch", pipeline="network", scale="auto", device="cpu").pipeline.scale == "auto"  # the default
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(first, calls))
     r = p(*_pair(64, 96))
     assert r.scale == pytest.approx(expected)
     assert len(calls) == (1 if expected == 1.0 else 2)
     if expected != 1.0:
-        sh, sw = predict_mod.scaled_size(64, 96, expected)
+        sh, sw = scale_mod.scaled_size(64, 96, expected)
         assert calls[1] == (-(-sh // 32) * 32, -(-sw // 32) * 32)
         np.testing.assert_allclose(r.disparity, first * 96 / sw, rtol=1e-5)
     else:
@@ -445,9 +450,9 @@ def test_auto_scale_shrinks_pairs_that_fill_the_range(predictor, monkeypatch, si
     # max_disp 48: above 0.75 x 48 = 36 px the pair shrinks so that the first pass's 36.5 or 40 px land
     # at 32 px; by at most 2x (200 px), and never below the 32 px minimum side (40 rows: 0.8x; 32 rows:
     # not at all). 36 px itself is not above the threshold.
-    assert (predict_mod.AUTO_SHRINK_ABOVE, predict_mod.AUTO_SHRINK_TARGET, predict_mod.AUTO_SHRINK_FLOOR) == \
+    assert (ScaleConfig().shrink_above, ScaleConfig().shrink_target, ScaleConfig().shrink_floor) == \
         (0.75, 2 / 3, 0.5)
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(first, calls))
     h, w = size
@@ -457,8 +462,8 @@ def test_auto_scale_shrinks_pairs_that_fill_the_range(predictor, monkeypatch, si
         assert len(calls) == 1
         np.testing.assert_allclose(r.disparity, first)
     else:
-        sh, sw = predict_mod.scaled_size(h, w, expected)
-        assert min(sh, sw) >= predict_mod.MIN_SIDE
+        sh, sw = scale_mod.scaled_size(h, w, expected)
+        assert min(sh, sw) >= scale_mod.MIN_SIDE
         assert calls[1] == (-(-sh // 32) * 32, -(-sw // 32) * 32)
         np.testing.assert_allclose(r.disparity, first * w / sw, rtol=1e-5)  # back in input pixels
 
@@ -466,8 +471,8 @@ def test_auto_scale_shrinks_pairs_that_fill_the_range(predictor, monkeypatch, si
 def test_auto_scale_does_not_upsample_pairs_that_are_already_wide(predictor):
     # KITTI-size frames lost when upsampled: from 1024 px wide on, a pair with small disparities stays
     # at scale 1 (one pass); narrower ones are still upsampled, and wide ones still shrink.
-    assert predict_mod.AUTO_SCALE_NO_UPSAMPLE_WIDTH == 1024
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    assert ScaleConfig().no_upsample_width == 1024
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
     p.check_memory_enabled = False
     small = 0.2 * MAX_DISP  # wants 2/3 / 0.2 = 3.3x, capped at 2
     assert p.auto_scale(np.full((40, 1024), small, np.float32)) == 1.0
@@ -489,12 +494,12 @@ def _scene(h: int, w: int, noise: float, texture: float, seed: int = 0) -> np.nd
 
 @pytest.mark.parametrize("noise", [1.0, 2.0, 4.0])
 def test_noise_statistics_read_a_sensors_noise_and_plain_surfaces(noise):
-    n, plain = predict_mod.noise_statistics(_scene(240, 320, noise, texture=0.0))
+    n, plain = denoise_mod.noise_statistics(_scene(240, 320, noise, texture=0.0))
     assert n == pytest.approx(noise, rel=0.15) and plain > 0.9
-    n, plain = predict_mod.noise_statistics(_scene(240, 320, noise, texture=25.0))
+    n, plain = denoise_mod.noise_statistics(_scene(240, 320, noise, texture=25.0))
     assert n < noise * 1.5 and plain < 0.3  # texture is not noise, and it is not plain
-    assert predict_mod.noise_statistics(_scene(240, 320, 0.0, texture=0.0))[0] < 0.45  # rounding only
-    assert predict_mod.noise_statistics(np.zeros((6, 6), np.uint8)) == (0.0, 0.0)
+    assert denoise_mod.noise_statistics(_scene(240, 320, 0.0, texture=0.0))[0] < 0.45  # rounding only
+    assert denoise_mod.noise_statistics(np.zeros((6, 6), np.uint8)) == (0.0, 0.0)
 
 
 @pytest.mark.parametrize("noise, texture, kept", [(2.0, 0.0, True), (1.0, 0.0, True), (0.3, 0.0, False),
@@ -503,8 +508,8 @@ def test_auto_does_not_upsample_noisy_plain_pairs(predictor, monkeypatch, noise,
     # A first pass at the pair's true 4 px wants 2x (as above); a plain noisy view keeps scale 1, and
     # so one pass. Not so: too little noise, texture of its own under it, or "noise" beyond a
     # sensor's (texture as fine as a pixel, which the estimates cannot tell from noise).
-    assert predict_mod.AUTO_NOISE_RANGE == (0.6, 8.0) and predict_mod.AUTO_PLAIN_ABOVE == 0.7
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    assert NoiseConfig().left_range == (0.6, 8.0) and NoiseConfig().left_plain_above == 0.7
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))
     left = _scene(64, 96, noise, texture)
@@ -531,20 +536,20 @@ def _jpeg_pair(noise: float, texture: float, quality: int = 85, shift: int = 4, 
 def test_residual_noise_reads_noise_that_jpeg_hides_from_noise_statistics():
     left, right = _jpeg_pair(2.0, texture=0.0)
     truth = np.full(left.shape[:2], 4.0, np.float32)
-    noise, plain = predict_mod.residual_noise(left, right, truth)
+    noise, plain = denoise_mod.residual_noise(left, right, truth)
     assert 0.8 < noise < 2.2 and plain > 0.8
-    assert predict_mod.noise_statistics(left)[0] < 0.6  # JPEG took the finest detail it reads
+    assert denoise_mod.noise_statistics(left)[0] < 0.6  # JPEG took the finest detail it reads
     clean = _jpeg_pair(0.0, texture=25.0)
-    noise, plain = predict_mod.residual_noise(*clean, truth)
+    noise, plain = denoise_mod.residual_noise(*clean, truth)
     assert noise < 1.5 and plain < 0.1  # texture cancels; JPEG's own error stays, over no plain surface
-    assert predict_mod.residual_noise(left, right, np.full_like(truth, np.nan)) == (0.0, 0.0)
+    assert denoise_mod.residual_noise(left, right, np.full_like(truth, np.nan)) == (0.0, 0.0)
     with pytest.raises(ValueError, match="one size"):
-        predict_mod.residual_noise(left, right[:, :-1], truth)
+        denoise_mod.residual_noise(left, right[:, :-1], truth)
 
 
 @pytest.mark.parametrize("noise, texture, kept", [(2.0, 0.0, True), (0.0, 0.0, False), (2.0, 25.0, False)])
 def test_auto_keeps_jpeg_noisy_plain_pairs_at_scale_1(predictor, monkeypatch, noise, texture, kept):
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))  # the first pass: the truth
     r = p(*_jpeg_pair(noise, texture))
@@ -557,7 +562,7 @@ def test_denoise_views_smooths_noise_and_keeps_edges():
     clean[:, 48:] = 160.0  # a door frame on a wall
     views = [np.clip(clean + 2.0 * rng.standard_normal(clean.shape), 0, 255)[..., None].repeat(3, -1) / 255.0
              for _ in range(2)]
-    a, b = predict_mod.denoise_views(views[0], views[1], noise=2.0)
+    a, b = denoise_mod.denoise_views(views[0], views[1], noise=2.0)
     assert a.shape == views[0].shape and a.dtype == np.float32 and b.shape == views[1].shape
     flat = (slice(8, -8), slice(8, 40))
     assert (a[flat] * 255).std() < 0.3 * (views[0][flat] * 255).std()  # the noise is mostly gone
@@ -582,8 +587,8 @@ def test_denoise_auto_smooths_only_noisy_plain_pairs(predictor, monkeypatch, sca
     right = np.roll(left, -3, axis=1)
     seen, outs = {}, {}
     for mode in ("off", "auto"):
-        p = StereoPredictor(predictor.model, device="cpu", scale=scale, denoise=mode)
-        assert p.denoise == mode
+        p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale=scale, denoise=mode)
+        assert p.pipeline.denoise == mode
         seen[mode] = []
         monkeypatch.setattr(p, "_infer_tensors", _seen_network(3.0, seen[mode]))
         outs[mode] = p(left, right)
@@ -602,8 +607,8 @@ def test_denoise_auto_reads_the_noise_between_jpeg_views(predictor, monkeypatch,
     # JPEG hides the noise from the left view's estimate; the first pass's match shows it, and a gated
     # pair is smoothed and matched again at scale 1, where auto would have upsampled it.
     left, right = _jpeg_pair(noise, texture)
-    assert not predict_mod._gated(*predict_mod.noise_statistics(left))
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto")
+    assert not denoise_mod._gated(*denoise_mod.noise_statistics(left), NoiseConfig())
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", denoise="auto")
     seen = []
     monkeypatch.setattr(p, "_infer_tensors", _seen_network(4.0, seen))
     r = p(left, right)
@@ -619,36 +624,36 @@ def test_denoise_smooths_the_views_of_the_mirrored_pass_too(predictor, monkeypat
     # The left-right check matches the mirrored pair: it must see the same smoothed views.
     left = _scene(64, 96, 2.0, 0.0, seed=5)
     right = np.roll(left, -3, axis=1)
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto", lr_check=True)
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", denoise="auto", lr_check=True)
     seen = []
     monkeypatch.setattr(p, "_infer_tensors", _seen_network(3.0, seen))
     r = p(left, right)
     assert r.denoised > 1.0 and r.scale == 1.0 and len(seen) == 2  # the first pass, then the mirrored one
-    smooth_l, smooth_r = (p._normalise(v) for v in predict_mod.denoise_views(
-        predict_mod.to_rgb_float(left), predict_mod.to_rgb_float(right), r.denoised))
+    smooth_l, smooth_r = (p._passes.normalise(v) for v in denoise_mod.denoise_views(
+        to_rgb_float(left), to_rgb_float(right), r.denoised))
     torch.testing.assert_close(seen[0], smooth_l)
     torch.testing.assert_close(seen[1], smooth_r.flip(-1))  # the mirrored pair's "left" is the right view
 
 
 def test_denoise_modes_and_levels_are_checked(predictor):
-    assert predict_mod.parse_denoise(" AUTO ") == "auto" and predict_mod.parse_denoise("off") == "off"
-    assert predict_mod.parse_denoise("1.5") == 1.5 and predict_mod.parse_denoise(3) == 3.0
+    assert denoise_mod.parse_denoise(" AUTO ") == "auto" and denoise_mod.parse_denoise("off") == "off"
+    assert denoise_mod.parse_denoise("1.5") == 1.5 and denoise_mod.parse_denoise(3) == 3.0
     for bad in ("on", "0", "-1", "nan", "inf", 65):
         with pytest.raises(ValueError, match="denoise"):
-            StereoPredictor(predictor.model, device="cpu", denoise=bad)
+            StereoPredictor(predictor.model, backend="torch", pipeline="network", scale="auto", device="cpu", denoise=bad)
 
 
 @pytest.mark.parametrize("texture", [0.0, 25.0])
 def test_a_denoise_level_smooths_every_pair_in_one_pass_at_scale_1(predictor, monkeypatch, texture):
     left = _scene(64, 96, 2.0, texture, seed=5)
     right = np.roll(left, -4, axis=1)
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise=2.0)
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", denoise=2.0)
     seen = []
     monkeypatch.setattr(p, "_infer_tensors", _seen_network(4.0, seen))  # 4 px: auto would want 2x
     r = p(left, right)
     assert (r.scale, len(seen), r.denoised) == (1.0, 1, 2.0)  # given, so smoothed, textured or not
-    smooth = predict_mod.denoise_views(predict_mod.to_rgb_float(left), predict_mod.to_rgb_float(right), 2.0)[0]
-    torch.testing.assert_close(seen[0], p._normalise(smooth))
+    smooth = denoise_mod.denoise_views(to_rgb_float(left), to_rgb_float(right), 2.0)[0]
+    torch.testing.assert_close(seen[0], p._passes.normalise(smooth))
 
 
 @pytest.mark.parametrize("case, expected", [("noisy", (1.5, 2.5, 0)), ("jpeg", (0.6, 2.5, 1)), ("textured", (0, 0, 1))])
@@ -659,7 +664,7 @@ def test_noise_level_is_what_auto_smooths_for(predictor, monkeypatch, case, expe
     else:
         left = _scene(64, 128, 2.0, 0.0 if case == "noisy" else 25.0, seed=6)
         right = np.roll(left, -4, axis=1)
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto")
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", denoise="auto")
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))
     level = p.noise_level(left, right)
@@ -667,7 +672,7 @@ def test_noise_level_is_what_auto_smooths_for(predictor, monkeypatch, case, expe
     assert len(calls) == passes and (low < level < high if high else level == 0.0)
     if level:  # measured once and given, it gives what auto gives, in one pass
         auto = p(left, right)
-        fixed = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise=level)
+        fixed = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", denoise=level)
         monkeypatch.setattr(fixed, "_infer_tensors", _constant_network(4.0, fixed_calls := []))
         np.testing.assert_array_equal(fixed(left, right).disparity, auto.disparity)
         assert len(fixed_calls) == 1 and auto.denoised == pytest.approx(level)
@@ -693,24 +698,24 @@ def test_the_gate_between_the_views_reads_a_little_noise_through_jpeg(predictor,
     # One grey level of noise through JPEG reads 0.2-0.5 between the views, below the left view's
     # gate (0.6): the between-views gate starts at 0.2 with a plain share of 0.5; a clean JPEG'd wall
     # reads less and is left alone.
-    assert predict_mod.AUTO_BETWEEN_RANGE == (0.2, 8.0) and predict_mod.AUTO_BETWEEN_PLAIN_ABOVE == 0.5
+    assert NoiseConfig().between_range == (0.2, 8.0) and NoiseConfig().between_plain_above == 0.5
     left, right = _jpeg_wall(noise)
     truth = np.full(left.shape[:2], 4.0, np.float32)
-    level, plain = predict_mod.residual_noise(left, right, truth)
+    level, plain = denoise_mod.residual_noise(left, right, truth)
     assert (0.2 <= level <= 0.5 and plain >= 0.5) if gated else level < 0.2
-    assert not predict_mod._gated(*predict_mod.noise_statistics(left))
-    assert predict_mod.noisy_and_plain(left, right, truth) is gated
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto", denoise="auto")
+    assert not denoise_mod._gated(*denoise_mod.noise_statistics(left), NoiseConfig())
+    assert denoise_mod.noisy_and_plain(left, right, truth) is gated
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", denoise="auto")
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(4.0, calls))
     r = p(left, right)
     assert (r.scale, r.denoised) == ((1.0, pytest.approx(level)) if gated else (pytest.approx(2.0), 0.0))
-    monkeypatch.setattr(predict_mod, "AUTO_BETWEEN_RANGE", predict_mod.AUTO_NOISE_RANGE)  # the left view's gate
-    assert not predict_mod.noisy_and_plain(left, right, truth)
+    # With the left view's range the gate between the views stays shut.
+    assert not denoise_mod.noisy_and_plain(left, right, truth, NoiseConfig(between_range=NoiseConfig().left_range))
 
 
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto", lr_check=True)
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", lr_check=True)
     calls = []
     monkeypatch.setattr(p, "_infer_tensors", _constant_network(6.0, calls))
     r = p(*_pair(64, 96))
@@ -727,15 +732,15 @@ def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypa
 
 
 def test_auto_scale_stays_within_memory_and_a_fixed_one_says_so(predictor, monkeypatch):
-    p = StereoPredictor(predictor.model, device="cpu", scale="auto")
+    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
     h, w = 600, 800
     usable = lambda hh, ww: predict_mod.estimate_peak_memory(hh, ww, MAX_DISP)  # noqa: E731
-    budget = usable(*predict_mod.scaled_size(h, w, 1.5)) / predict_mod._MEMORY_HEADROOM
+    budget = usable(*scale_mod.scaled_size(h, w, 1.5)) / predict_mod._MEMORY_HEADROOM
     monkeypatch.setattr(predict_mod, "available_memory", lambda device: budget)
     s = p.auto_scale(np.full((h, w), 6.0, np.float32))
-    assert 1.1 <= s <= 1.5 and usable(*predict_mod.scaled_size(h, w, s)) <= budget * predict_mod._MEMORY_HEADROOM
-    fixed = StereoPredictor(predictor.model, device="cpu", scale=2.0)
-    fixed.check_memory(*predict_mod.scaled_size(h, w, 0.5))  # 400x300 at 2x is 800x600: fits
+    assert 1.1 <= s <= 1.5 and usable(*scale_mod.scaled_size(h, w, s)) <= budget * predict_mod._MEMORY_HEADROOM
+    fixed = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale=2.0)
+    fixed.check_memory(*scale_mod.scaled_size(h, w, 0.5))  # 400x300 at 2x is 800x600: fits
     with pytest.raises(MemoryError, match="^at scale 2, .*downscale both images"):
         fixed.check_memory(h, w)
     assert p.auto_scale(np.full((4, 4), np.nan)) == 1.0

@@ -14,7 +14,8 @@ import torch
 
 import lightstereo
 from lightstereo.cli import main
-from lightstereo.commands.predict import CLI_DENOISE, CLI_FUSE, CLI_REFINE, VIDEO_REFINE, match_pairs
+from lightstereo.pairs import match_pairs
+from lightstereo.pipeline import PipelineConfig
 from lightstereo.data.io import read_image, read_pfm, write_image
 from lightstereo.utils import seed_everything
 
@@ -33,15 +34,12 @@ def _write_pair(left_path: Path, right_path: Path, h: int = 64, w: int = 96, see
 
 
 def _reference(left_path: Path, right_path: Path, weights=None, lr_check=False, **kwargs):
-    """What the CLI must have computed: the predictor built the way the CLI builds it (seed 0)."""
-    kwargs.setdefault("refine", CLI_REFINE)
-    kwargs.setdefault("denoise", CLI_DENOISE)
-    kwargs.setdefault("fuse", CLI_FUSE)
+    """What the CLI must have computed: the predictor with its defaults, as the library gives it (seed 0)."""
     seed_everything(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = lightstereo.StereoPredictor("lightstereo_s", weights=weights, device="cpu", max_disp=MAX_DISP,
-                                        lr_check=lr_check, **kwargs)
+                                        backend="torch", lr_check=lr_check, **kwargs)
     return p(left_path, right_path)
 
 
@@ -176,26 +174,45 @@ def test_scale_runs_the_resized_pair_and_says_so(tmp_path, capsys):
     np.testing.assert_array_equal(read_pfm(out / "l_disp.pfm"), ref.disparity)
 
 
-def test_refine_off_gives_the_network_answer_and_on_the_refined_one(tmp_path):
+def test_refine_off_gives_the_network_answer_and_lr_the_refined_one(tmp_path):
     _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=6)
-    for mode in ("off", "on"):
+    for mode in ("off", "lr"):
         out = tmp_path / mode
         assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(out), *BASE,
                      "--refine", mode]) == 0
         ref = _reference(tmp_path / "l.png", tmp_path / "r.png", refine=mode)
         np.testing.assert_array_equal(read_pfm(out / "l_disp.pfm"), ref.disparity)
-    assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "on" / "l_disp.pfm"))
+    assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "lr" / "l_disp.pfm"))
 
 
-def test_predict_refines_with_the_left_right_check_by_default_and_video_without(tmp_path):
+def test_the_library_predict_demo_and_video_run_one_default_pipeline(tmp_path):
     import argparse
 
     import cv2
 
-    from lightstereo.commands import demo, video
+    from lightstereo.commands import demo, evaluate, predict, video
 
-    assert CLI_REFINE == "lr" and VIDEO_REFINE == "on"
-    # The shipped weights on Cones at half its size: a pair where the check changes the answer.
+    # The options' defaults: one configuration, the library's; eval's is the network alone.
+    configs = {}
+    for module, argv in ((predict, ["l.png", "r.png"]), (demo, []), (video, ["in.mp4", "--sbs"]),
+                         (evaluate, ["--dataset", "synthetic"])):
+        parser = argparse.ArgumentParser()
+        module.add_arguments(parser)
+        args = parser.parse_args(argv)
+        configs[module] = predict.pipeline_from_args(args, "network" if module is evaluate else "default")
+    assert configs[predict] == configs[demo] == configs[video] == PipelineConfig()
+    assert configs[evaluate] == PipelineConfig.preset("network") and configs[evaluate].network_only
+    # StereoPredictor() is what predict builds from its defaults: weights, backend, precision and pipeline.
+    parser = argparse.ArgumentParser()
+    predict.add_arguments(parser)
+    built = predict.build_predictor(parser.parse_args(["l.png", "r.png", "--device", "cpu"]))
+    library = lightstereo.StereoPredictor(device="cpu")
+    assert library.pipeline == built.pipeline and library.pipeline.fuse == "planes"
+    assert (library.weights, library.backend, library.config) == (built.weights, built.backend, built.config) and \
+        library.backend == "auto"
+    assert getattr(library._backend, "name", None) == getattr(built._backend, "name", None)
+    # And the disparity it writes is the library's, to the bit: the shipped weights on Cones at half its
+    # size, where each stage acts.
     assets = Path(lightstereo.__file__).parent / "assets" / "cones"
     for name in ("im0", "im1"):
         im = cv2.imread(str(assets / f"{name}.png"))
@@ -205,30 +222,15 @@ def test_predict_refines_with_the_left_right_check_by_default_and_video_without(
     assert main(["predict", str(left), str(right), "-o", str(tmp_path / "out"), "--device", "cpu",
                  "--backend", "torch"]) == 0
     got = read_pfm(tmp_path / "out" / "im0_disp.pfm")
-    refs = {}
-    for mode in ("lr", "on"):
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            refs[mode] = lightstereo.StereoPredictor("lightstereo_s", device="cpu", backend="torch", refine=mode,
-                                                     denoise=CLI_DENOISE, fuse=CLI_FUSE,
-                                                     rows="fix")(left, right).disparity
-    np.testing.assert_array_equal(got, refs["lr"])
-    assert not np.array_equal(got, refs["on"])
-    parsers = {m: argparse.ArgumentParser() for m in (demo, video)}
-    for module, parser in parsers.items():
-        module.add_arguments(parser)
-    assert parsers[demo].parse_args([]).refine == "lr"
-    assert parsers[video].parse_args(["in.mp4", "--sbs"]).refine == "on"  # a stream keeps one pass per frame
+    ref = lightstereo.StereoPredictor(device="cpu", backend="torch")(left, right)
+    np.testing.assert_array_equal(got, ref.disparity)
+    assert ref.fused > 0.0 and ref.scale != 1.0 and {"refine", "fuse"} <= set(ref.timings)
 
 
-def test_fuse_sgbm_takes_the_predictor_s_fused_map_and_says_how_much(tmp_path, capsys):
-    import argparse
-
-    from lightstereo.commands import video
-
+def test_fuse_takes_the_predictor_s_fused_map_and_says_how_much(tmp_path, capsys):
     _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=9)
     maps = {}
-    for mode in ("off", "sgbm", "seed", "hybrid", "planes"):
+    for mode in ("off", "planes"):
         out = tmp_path / mode
         assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(out), *BASE,
                      "--fuse", mode]) == 0
@@ -236,23 +238,45 @@ def test_fuse_sgbm_takes_the_predictor_s_fused_map_and_says_how_much(tmp_path, c
         maps[mode] = read_pfm(out / "l_disp.pfm")
         np.testing.assert_array_equal(maps[mode], ref.disparity)
         assert (ref.fused > 0.0) is (mode != "off")  # the untrained network: SGBM wins somewhere
-    assert not np.array_equal(maps["off"], maps["sgbm"]) and not np.array_equal(maps["sgbm"], maps["seed"])
-    assert capsys.readouterr().out.count("% of pixels from SGBM") == 4
-    # predict's default, auto, fuses the package's weights only (test_fuse has the predictor's side).
-    assert CLI_FUSE == "auto"
-    parser = argparse.ArgumentParser()
-    video.add_arguments(parser)
-    assert parser.parse_args(["in.mp4", "--sbs"]).fuse == "off"  # a stream skips the mirrored pass it needs
-    with pytest.raises(SystemExit) as exc:
-        main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "bad"),
-              "--fuse", "median"])
-    assert exc.value.code != 0 and not (tmp_path / "bad").exists()
+    assert not np.array_equal(maps["off"], maps["planes"])
+    assert capsys.readouterr().out.count("% of pixels from SGBM") == 1
+    # auto (the default) fuses the package's weights only (test_fuse has the predictor's side): not these.
+    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "auto"),
+                 *BASE]) == 0
+    np.testing.assert_array_equal(read_pfm(tmp_path / "auto" / "l_disp.pfm"), maps["off"])
+    for removed in ("sgbm", "seed", "hybrid", "median"):
+        with pytest.raises(SystemExit) as exc:
+            main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "bad"),
+                  "--fuse", removed])
+        assert exc.value.code != 0 and not (tmp_path / "bad").exists()
+
+
+def test_network_only_is_the_network_alone(tmp_path, capsys):
+    _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=5)
+    spelled = ["--scale", "1", "--refine", "off", "--fuse", "off", "--denoise", "off", "--rows", "off"]
+    for name, flags in (("short", ["--network-only"]), ("long", spelled)):
+        assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / name),
+                     *BASE, *flags]) == 0
+        assert "the network alone" in capsys.readouterr().out
+    ref = _reference(tmp_path / "l.png", tmp_path / "r.png", pipeline="network")
+    for name in ("short", "long"):
+        np.testing.assert_array_equal(read_pfm(tmp_path / name / "l_disp.pfm"), ref.disparity)
+
+
+def test_profile_prints_each_stage_s_milliseconds(tmp_path, capsys):
+    _write_pair(tmp_path / "l.png", tmp_path / "r.png", seed=6)
+    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "o"), *BASE,
+                 "--profile"]) == 0
+    stages = re.search(r"stages: (.*)", capsys.readouterr().out).group(1)
+    names = [part.split()[0] for part in stages.split(", ")]
+    assert names[:3] == ["rows", "denoise", "network"] and "refine" in names
+    assert all(float(part.split()[1]) >= 0.0 for part in stages.split(", "))
 
 
 def test_denoise_auto_is_the_default_and_smooths_a_noisy_plain_pair(tmp_path, capsys):
     # A plain grey wall with 2 grey levels of a sensor's noise: the left view's estimate gates it, so
     # `auto` (the default) smooths both views before the network and `off` does not.
-    assert CLI_DENOISE == "auto"
+    assert PipelineConfig().denoise == "auto"
     rng = np.random.default_rng(3)
     wall = np.linspace(70.0, 180.0, 100)[None, :].repeat(64, 0)
     views = [np.clip(np.rint(wall + 2.0 * rng.standard_normal(wall.shape)), 0, 255).astype(np.uint8)
@@ -268,7 +292,7 @@ def test_denoise_auto_is_the_default_and_smooths_a_noisy_plain_pair(tmp_path, ca
     assert not np.array_equal(read_pfm(tmp_path / "off" / "l_disp.pfm"), read_pfm(tmp_path / "auto" / "l_disp.pfm"))
     out = capsys.readouterr().out
     assert out.count("grey levels of noise)") == 1 and re.search(r", denoised \((1\.[5-9]|2\.[0-5]) grey", out)
-    # A level given: every pair is smoothed for it, as StereoPredictor(denoise=level) does.
+    # A level given: every pair is smoothed for it, as StereoPredictor(backend="torch", denoise=level) does.
     assert main(["predict", str(l_), str(r_), "-o", str(tmp_path / "level"), *BASE, "--denoise", "3"]) == 0
     level = _reference(l_, r_, denoise=3.0)
     np.testing.assert_array_equal(read_pfm(tmp_path / "level" / "l_disp.pfm"), level.disparity)

@@ -1,16 +1,22 @@
-"""lightstereo.refine: the blocked recursion against a plain loop, edge stopping, what stays untouched."""
+"""lightstereo.pipeline.refine: the blocked recursion against a plain loop, edge stopping, what stays
+untouched, and the predictor's refine stage."""
 from __future__ import annotations
 
 import math
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
 import torch
 
-from lightstereo import refine as refine_mod
-from lightstereo.predict import StereoPredictor, lr_consistency
-from lightstereo.refine import domain_transform, edge_strip_fill, occluded_background, refine_disparity
+from lightstereo.pipeline import refine as refine_mod
+from lightstereo.pipeline import run as run_mod
+from lightstereo.pipeline.refine import (RefineConfig, domain_transform, edge_strip_fill, lr_consistency,
+                                         occluded_background, refine_disparity)
+from lightstereo.predict import StereoPredictor
+
+PLAIN = RefineConfig(strip=False, background=False)  # the fill alone
 
 
 def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
@@ -55,10 +61,10 @@ def test_a_constant_map_stays_constant_and_confident_pixels_are_kept():
     image = rng.integers(0, 256, (40, 60, 3), dtype=np.uint8)
     conf = rng.random((40, 60)).astype(np.float32)
     flat = np.full((40, 60), 12.5, np.float32)
-    np.testing.assert_allclose(refine_disparity(flat, conf, image), 12.5, rtol=0, atol=1e-4)
+    np.testing.assert_allclose(refine_disparity(flat, conf, image, config=PLAIN), 12.5, rtol=0, atol=1e-4)
     disp = rng.random((40, 60)).astype(np.float32) * 30
     conf[::3, ::3] = 1.0
-    out = refine_disparity(disp, conf, image)
+    out = refine_disparity(disp, conf, image, config=PLAIN)
     np.testing.assert_array_equal(out[::3, ::3], disp[::3, ::3])
     assert out.dtype == np.float32 and out.shape == disp.shape
 
@@ -76,12 +82,12 @@ def test_unsure_pixels_take_their_surface_and_not_the_one_across_an_edge():
     sure = np.zeros((h, w), bool)
     sure[:4], sure[-4:], sure[:, :3], sure[:, -3:], sure[:, 37:43] = True, True, True, True, True
     disp[sure], conf[sure] = truth[sure], 0.95
-    out = refine_disparity(disp, conf, image)
+    out = refine_disparity(disp, conf, image, config=PLAIN)
     inside = ~sure
     assert np.abs(out - truth)[inside].max() < 1.0
     assert np.abs(disp - truth)[inside].mean() > 5.0
     # Without the edge in the guide the surfaces bleed into each other near it.
-    blind = refine_disparity(disp, conf, np.zeros_like(image))
+    blind = refine_disparity(disp, conf, np.zeros_like(image), config=PLAIN)
     assert np.abs(blind - truth)[inside].max() > 3.0
 
 
@@ -97,8 +103,8 @@ def test_a_slanted_surface_keeps_its_slope_and_a_step_gets_none():
     unsure = (rows >= 28) & (rows < 68)
     disp = np.where(unsure, truth + rng.uniform(-8, 8, (h, w)), truth).astype(np.float32)
     conf = np.where(unsure, 0.1, 0.95).astype(np.float32)
-    plane = refine_disparity(disp, conf, image)
-    mean = refine_disparity(disp, conf, image, order=0)
+    plane = refine_disparity(disp, conf, image, config=PLAIN)
+    mean = refine_disparity(disp, conf, image, config=replace(PLAIN, order=0))
     assert np.abs(plane - truth)[unsure].max() < 0.5
     assert np.abs(mean - truth)[unsure].mean() > 1.0
     # Two fronto-parallel surfaces (20 and 8 px) that the guide does not separate, the unsure block mostly
@@ -109,7 +115,7 @@ def test_a_slanted_surface_keeps_its_slope_and_a_step_gets_none():
     unsure[20:80, 28:64] = True
     disp = np.where(unsure, 14.0, step).astype(np.float32)
     conf = np.where(unsure, 0.1, 0.95).astype(np.float32)
-    out = refine_disparity(disp, conf, image)
+    out = refine_disparity(disp, conf, image, config=PLAIN)
     assert out[unsure].min() >= 8.0 - 0.5 and out[unsure].max() <= 20.0 + 0.5
 
 
@@ -119,7 +125,8 @@ def test_a_16_bit_guide_is_read_over_its_range():
     disp = rng.random((24, 40)).astype(np.float32) * 20
     conf = rng.random((24, 40)).astype(np.float32)
     wide = image.astype(np.uint16) * 257  # the same picture over 0..65535
-    np.testing.assert_allclose(refine_disparity(disp, conf, wide), refine_disparity(disp, conf, image), atol=1e-3)
+    np.testing.assert_allclose(refine_disparity(disp, conf, wide, config=PLAIN),
+                               refine_disparity(disp, conf, image, config=PLAIN), atol=1e-3)
 
 
 def test_non_finite_disparities_stay_and_weigh_nothing():
@@ -128,7 +135,7 @@ def test_non_finite_disparities_stay_and_weigh_nothing():
     disp[5, 7] = np.nan
     disp[2, 2] = np.inf
     conf = np.full((16, 24), 0.3, np.float32)
-    out = refine_disparity(disp, conf, image)
+    out = refine_disparity(disp, conf, image, config=PLAIN)
     assert np.isnan(out[5, 7]) and np.isinf(out[2, 2])
     finite = np.isfinite(disp)
     np.testing.assert_allclose(out[finite], 8.0, atol=1e-4)
@@ -139,18 +146,19 @@ def test_bad_arguments_are_refused():
     with pytest.raises(ValueError, match="one size"):
         refine_disparity(np.zeros((8, 8)), np.zeros((8, 9)), image)
     with pytest.raises(ValueError, match="invalid refinement"):
-        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, keep_low=1.0)
+        RefineConfig(keep_low=1.0)
     with pytest.raises(ValueError, match="order=2"):
-        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, order=2)
+        RefineConfig(order=2)
     with pytest.raises(ValueError, match="ridge=0"):
-        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, ridge=0.0)
+        RefineConfig(ridge=0.0)
     with pytest.raises(ValueError, match="strip_above"):
-        refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, strip_above=float("nan"))
+        RefineConfig(strip_above=float("nan"))
     for margin in (float("nan"), -1.0):
         with pytest.raises(ValueError, match="background_margin"):
-            refine_disparity(np.zeros((8, 8)), np.zeros((8, 8)), image, background_margin=margin)
-    with pytest.raises(ValueError, match="refine mode"):
-        StereoPredictor("lightstereo_s", device="cpu", max_disp=48, refine="yes")
+            RefineConfig(background_margin=margin)
+    for mode in ("yes", "on"):  # on, the refinement without the mirrored pass, was removed
+        with pytest.raises(ValueError, match="refine mode"):
+            StereoPredictor("lightstereo_s", backend="torch", device="cpu", max_disp=48, refine=mode)
 
 
 def _wall_and_box(h=40, w=200, edge=0.5):
@@ -215,34 +223,33 @@ def test_the_strip_s_line_is_the_weighted_least_squares_line_its_docstring_defin
 def test_refinement_takes_the_strip_s_line_where_it_is_above_the_answer():
     truth, answer, guide, strip = _wall_and_box()
     conf = np.where(strip, 0.3, 1.0).astype(np.float32)
-    off = refine_disparity(answer, conf, guide)
-    on = refine_disparity(answer, conf, guide, strip_above=3.0)
+    off = refine_disparity(answer, conf, guide, config=PLAIN)
+    on = refine_disparity(answer, conf, guide, config=replace(PLAIN, strip=True, strip_above=3.0))
     assert np.abs(off - truth)[strip].mean() > 5.0
     assert np.abs(on - truth)[strip].mean() < 0.5
     np.testing.assert_allclose(on[:, 120:], truth[:, 120:], atol=1e-3)
     # A line no more than 3 px above the answer leaves the answer as it was.
     close = np.where(strip, truth - 2.0, truth)
-    np.testing.assert_allclose(refine_disparity(close, np.ones_like(conf), guide, strip_above=3.0), close, atol=1e-4)
+    strip_3 = replace(PLAIN, strip=True, strip_above=3.0)
+    np.testing.assert_allclose(refine_disparity(close, np.ones_like(conf), guide, config=strip_3), close, atol=1e-4)
 
 
 def test_the_predictor_refines_only_when_asked(monkeypatch):
     torch.manual_seed(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        plain = StereoPredictor("lightstereo_s", device="cpu", max_disp=48, scale=1.0)
-    refined = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="on")
+        plain = StereoPredictor("lightstereo_s", backend="torch", pipeline="network", device="cpu", max_disp=48)
+    calls = []
+    real = run_mod.refine_disparity
+    monkeypatch.setattr(run_mod, "refine_disparity", lambda *args, **kw: calls.append(kw) or real(*args, **kw))
     rng = np.random.default_rng(4)
     left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
-    a, b = plain(left, right), refined(left, right)
-    expected = refine_disparity(a.disparity, a.confidence, left.astype(np.float32) / 255.0,
-                                strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0)
-    np.testing.assert_allclose(b.disparity, expected, rtol=0, atol=1e-4)
-    np.testing.assert_array_equal(b.confidence, a.confidence)
-    calls = []
-    monkeypatch.setattr(refine_mod, "refine_disparity", lambda *args, **kw: calls.append(1))
     plain(left, right)
     assert not calls
+    refined = StereoPredictor(plain.model, backend="torch", pipeline="network", device="cpu", refine="lr")
+    b = refined(left, right)
+    assert len(calls) == 1 and calls[0]["config"] == RefineConfig() and "refine" in b.timings
 
 
 def test_refinement_lowers_the_shipped_weights_error_on_noisy_rooms():
@@ -253,8 +260,8 @@ def test_refinement_lowers_the_shipped_weights_error_on_noisy_rooms():
 
     scenes = SyntheticStereo(num_samples=3, layout="room", height=192, width=256, max_disp=64, seed=4100001,
                              sensor_noise=2.0)
-    plain = StereoPredictor("lightstereo_s", weights="synthetic", device="cpu", scale=1.0)
-    refined = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="on")
+    plain = StereoPredictor("lightstereo_s", backend="torch", pipeline="network", weights="synthetic", device="cpu", scale=1.0)
+    refined = StereoPredictor(plain.model, backend="torch", pipeline="network", device="cpu", scale=1.0, refine="lr")
     bad = {"off": [], "on": []}
     for i in range(len(scenes)):
         s = scenes[i]
@@ -271,15 +278,15 @@ def test_a_failed_left_right_check_lowers_a_pixel_s_weight():
     image = np.full((32, 48), 120, np.uint8)
     disp = np.full((32, 48), 10.0, np.float32)
     disp[:, 20:24] = 30.0
-    conf = np.full((32, 48), 0.99, np.float32)  # above REFINE_KEEP_LOW: mostly kept unless marked
+    conf = np.full((32, 48), 0.99, np.float32)  # above keep_low: mostly kept unless marked
     consistent = np.ones((32, 48), bool)
     consistent[:, 20:24] = False
-    marked = refine_disparity(disp, conf, image, consistent=consistent)
-    unmarked = refine_disparity(disp, conf, image)
+    marked = refine_disparity(disp, conf, image, consistent=consistent, config=PLAIN)
+    unmarked = refine_disparity(disp, conf, image, config=PLAIN)
     assert np.abs(marked[:, 20:24] - 10.0).max() < 3.0
     assert unmarked[:, 20:24].min() > 22.0
     with pytest.raises(ValueError, match="left-right mask"):
-        refine_disparity(disp, conf, image, consistent=consistent[:, :40])
+        refine_disparity(disp, conf, image, consistent=consistent[:, :40], config=PLAIN)
 
 
 def _background_and_object():
@@ -331,32 +338,32 @@ def test_refinement_with_a_background_margin_applies_it_to_the_refined_map():
     image = np.full(network.shape, 100, np.uint8)
     image[:, 60:90] = 110  # a weak edge: the fill carries the object across it
     conf = np.where(consistent, 0.99, 0.5).astype(np.float32)
-    plain = refine_disparity(network, conf, image, consistent=consistent)
-    with_background = refine_disparity(network, conf, image, consistent=consistent, background_margin=2.0)
+    plain = refine_disparity(network, conf, image, consistent=consistent, config=PLAIN)
+    background = replace(PLAIN, background=True, background_margin=2.0)
+    with_background = refine_disparity(network, conf, image, consistent=consistent, config=background)
     np.testing.assert_array_equal(with_background, occluded_background(plain, network, consistent, 2.0))
     assert (with_background[:, 42:60] <= plain[:, 42:60]).all()
     # Without a left-right mask there is nothing to read occlusion from: the margin does nothing.
-    np.testing.assert_array_equal(refine_disparity(network, conf, image, background_margin=2.0),
-                                  refine_disparity(network, conf, image))
+    np.testing.assert_array_equal(refine_disparity(network, conf, image, config=background),
+                                  refine_disparity(network, conf, image, config=PLAIN))
 
 
 def test_the_lr_mode_runs_the_mirrored_pass_and_masks_only_with_lr_check():
     torch.manual_seed(0)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        plain = StereoPredictor("lightstereo_s", device="cpu", max_disp=48, scale=1.0, lr_check=True)
-    lr = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="lr")
-    lr_checked = StereoPredictor(plain.model, device="cpu", scale=1.0, refine="lr", lr_check=True)
+        plain = StereoPredictor("lightstereo_s", backend="torch", pipeline="network", device="cpu", max_disp=48, scale=1.0, lr_check=True)
+    lr = StereoPredictor(plain.model, backend="torch", pipeline="network", device="cpu", scale=1.0, refine="lr")
+    lr_checked = StereoPredictor(plain.model, backend="torch", pipeline="network", device="cpu", scale=1.0, refine="lr", lr_check=True)
     rng = np.random.default_rng(8)
     left = rng.integers(0, 256, (64, 96, 3), dtype=np.uint8)
     right = np.roll(left, -4, axis=1)
     raw = plain(left, right)
-    consistent = lr_consistency(raw.disparity, raw.disparity_right, refine_mod.REFINE_LR_THRESHOLD)
+    consistent = lr_consistency(raw.disparity, raw.disparity_right, RefineConfig().lr_threshold)
     expected = refine_disparity(raw.disparity, raw.confidence, left.astype(np.float32) / 255.0, consistent=consistent,
-                                strip_above=refine_mod.REFINE_STRIP_ABOVE, limit=48.0,
-                                background_margin=refine_mod.REFINE_BACKGROUND_MARGIN)
+                                limit=48.0)
     a, b = lr(left, right), lr_checked(left, right)
     np.testing.assert_allclose(a.disparity, expected, rtol=0, atol=1e-4)
     np.testing.assert_array_equal(a.disparity, b.disparity)
     assert a.valid.all()  # no check asked: every pixel stays valid
-    np.testing.assert_array_equal(b.valid, lr_consistency(b.disparity, b.disparity_right, lr_checked.lr_threshold))
+    np.testing.assert_array_equal(b.valid, lr_consistency(b.disparity, b.disparity_right, lr_checked.pipeline.lr_threshold))

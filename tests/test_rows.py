@@ -1,4 +1,4 @@
-"""lightstereo.rows: a pair's vertical offset measured from tracked corners, the predictor's rows modes and
+"""lightstereo.pipeline.rows: a pair's vertical offset measured from tracked corners, the predictor's rows modes and
 ``lightstereo predict --rows``."""
 from __future__ import annotations
 
@@ -13,9 +13,9 @@ import pytest
 from lightstereo.cli import main
 from lightstereo.data.io import write_image
 from lightstereo.data.synthetic import SyntheticStereo
-from lightstereo import rows
+from lightstereo.pipeline import rows
 from lightstereo.predict import StereoPredictor
-from lightstereo.rows import (FIX_DY, RowOffset, checked_correction, match_ratio, row_correction, row_offset,
+from lightstereo.pipeline.rows import (FIX_DY, RowOffset, checked_correction, match_ratio, row_correction, row_offset,
                               shift_rows, tilt_correction)
 
 
@@ -156,7 +156,7 @@ def test_no_estimate_without_corners_or_with_unrelated_views():
 def _predictor(rows):
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        return StereoPredictor("lightstereo_s", device="cpu", backend="torch", scale=1, rows=rows)
+        return StereoPredictor("lightstereo_s", device="cpu", backend="torch", pipeline="network", scale=1, rows=rows)
 
 
 def test_predictor_fix_moves_the_right_view_and_off_does_nothing():
@@ -260,7 +260,7 @@ def test_eval_rows_fix_scores_the_corrected_pair(tmp_path, capsys):
         assert main([*base, "--rows", rows, "--json", str(out)]) == 0
         doc = json.loads(out.read_text())
         epe[rows] = doc["regions"]["all"]["per_image_mean"]["epe"]
-        assert ("rows fixed" in doc["method"]) == (rows == "fix")
+        assert ("rows fix," in doc["method"]) == (rows == "fix")
     assert epe["fix"] < 0.8 * epe["off"], epe
     capsys.readouterr()
     assert main([*base, "--method", "sgbm", "--rows", "fix"]) == 2

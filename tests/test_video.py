@@ -14,12 +14,27 @@ import numpy as np
 import pytest
 
 from lightstereo.cli import main
-from lightstereo.commands.predict import CLI_DENOISE, VIDEO_REFINE
+from lightstereo.pipeline import PipelineConfig
 from lightstereo.data.io import read_kitti_disparity, write_image
 from lightstereo.data.synthetic import SyntheticStereo
 from lightstereo.video import DisparityVideoWriter, PipelineStats, run_pipeline, split_side_by_side
 
 FAST = ["--device", "cpu", "--backend", "torch", "--max-disp", "48", "--scale", "1"]  # untrained, small: speed only
+
+
+def _video_predictor(backend: str = "torch", mode: str = "latency", **pipeline):
+    """The predictor ``video`` builds with ``FAST``'s options (rows measured by the stream, not the
+    predictor), seeded as the CLI seeds it: the same untrained network."""
+    import argparse
+
+    from lightstereo.commands.predict import build_predictor
+
+    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend=backend,
+                              precision="fp32" if backend == "openvino" else None)
+    config = PipelineConfig(scale=1.0, rows="off").replace(**pipeline)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return build_predictor(args, config, mode=mode)
 
 
 def _write_video(path: Path, frames: list[np.ndarray], fps: float, fourcc: str = "FFV1") -> None:
@@ -87,8 +102,7 @@ def test_sbs_video_matches_predict_and_ground_truth(tmp_path, capsys):
         write_image(tmp_path / "left" / f"{i:06d}.png", left)
         write_image(tmp_path / "right" / f"{i:06d}.png", right)
     assert main(["predict", str(tmp_path / "left"), str(tmp_path / "right"), "-o", str(tmp_path / "pred"),
-                 "--device", "cpu", "--backend", "torch", "--scale", "auto", "--refine", VIDEO_REFINE,
-                 "--fuse", "off"]) == 0
+                 "--device", "cpu", "--backend", "torch"]) == 0
     capsys.readouterr()
     for i, s in enumerate(samples):
         d_video, v_video = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
@@ -103,9 +117,6 @@ def test_sbs_video_matches_predict_and_ground_truth(tmp_path, capsys):
 def test_image_folders_max_frames_and_fps(tmp_path, capsys):
     """Folders of left and right images, paired by name; --max-frames and --fps; the frames equal
     StereoPredictor's output on the same pairs, built as predict builds it."""
-    from lightstereo.commands.predict import build_predictor
-    import argparse
-
     frames = _random_sbs(3)
     for i, f in enumerate(frames):
         left, right = split_side_by_side(f)
@@ -120,11 +131,7 @@ def test_image_folders_max_frames_and_fps(tmp_path, capsys):
     video, fps = _read_video(tmp_path / "out" / "disparity.mp4")
     assert len(video) == 2 and fps == pytest.approx(5.0)
     assert sorted(p.name for p in (tmp_path / "out" / "frames").iterdir()) == ["000000_disp.png", "000001_disp.png"]
-    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1",
-                              refine=VIDEO_REFINE, denoise=CLI_DENOISE)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        predictor = build_predictor(args, lr_check=False)
+    predictor = _video_predictor()
     capsys.readouterr()
     for i in range(2):
         left, right = split_side_by_side(frames[i])
@@ -137,10 +144,6 @@ def test_image_folders_max_frames_and_fps(tmp_path, capsys):
 def test_denoise_auto_measures_the_noise_once_and_smooths_every_frame_for_it(tmp_path, capsys):
     """A noisy camera looking at a plain wall: the first frame's noise is measured and printed, and
     every frame equals predict with --denoise at that level (one pass each)."""
-    import argparse
-
-    from lightstereo.commands.predict import build_predictor
-
     rng = np.random.default_rng(4)
     wall = np.linspace(70.0, 180.0, 100)[None, :].repeat(64, 0)
     for i in range(3):
@@ -157,21 +160,17 @@ def test_denoise_auto_measures_the_noise_once_and_smooths_every_frame_for_it(tmp
     readings = re.search(r"frames 0-2 read ([\d., ]+) grey levels", line[0]).group(1).split(", ")
     level = float(re.search(r"smoothed for (\d+\.\d+)", line[0]).group(1))
     assert len(readings) == 3 and 1.5 < level < 2.5 and "every frame smoothed" in line[0]
-    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend="torch", scale="1",
-                              refine=VIDEO_REFINE, denoise="auto")
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        predictor = build_predictor(args, lr_check=False)
+    predictor = _video_predictor()
     from lightstereo.data.io import read_image
 
     measured = [predictor.noise_level(*[read_image(tmp_path / "cam" / f"{side}_{i:03d}.png") for side in ("left", "right")])
                 for i in range(3)]
     assert [f"{m:.2f}" for m in measured] == readings
-    predictor.denoise = sorted(measured)[1]
-    assert f"{predictor.denoise:.2f}" == f"{level:.2f}"
+    predictor.pipeline = predictor.pipeline.replace(denoise=sorted(measured)[1])
+    assert f"{predictor.pipeline.denoise:.2f}" == f"{level:.2f}"
     for i in range(3):
         r = predictor(tmp_path / "cam" / f"left_{i:03d}.png", tmp_path / "cam" / f"right_{i:03d}.png")
-        assert r.denoised == predictor.denoise
+        assert r.denoised == predictor.pipeline.denoise
         d, _ = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
         np.testing.assert_array_equal(d, np.clip(np.rint(r.disparity * 256), 1, 65535) / 256.0)
 
@@ -180,7 +179,7 @@ class _Readings:
     """A predictor whose noise readings are given, one per frame, recording what it was set to."""
 
     def __init__(self, readings):
-        self.denoise, self.readings, self.read = "auto", list(readings), []
+        self.pipeline, self.readings, self.read = PipelineConfig(), list(readings), []
 
     def noise_level(self, left, right):
         self.read.append(int(left[0, 0]))
@@ -204,7 +203,7 @@ def test_the_stream_s_noise_is_the_median_of_its_first_frames(readings, level, d
     pairs = _numbered(6)
     seen = []
     for left, _ in _frames(pairs[0], iter(pairs[1:]), None, None, (32, 32), noise=meter):
-        seen.append((int(left[0, 0]), predictor.denoise))  # what the predictor is set to when the frame is yielded
+        seen.append((int(left[0, 0]), predictor.pipeline.denoise))  # what the predictor is set to when the frame is yielded
     assert predictor.read == [0, 1, 2]  # three frames read, each once
     assert seen == [(i, denoise) for i in range(6)]  # every frame in order, none before the decision
     assert meter.level == level
@@ -218,7 +217,7 @@ def test_a_stream_shorter_than_the_noise_frames_is_decided_on_what_it_has():
     meter = NoiseMeter(predictor, frames=3)
     pairs = _numbered(2)
     assert len(list(_frames(pairs[0], iter(pairs[1:]), None, None, (32, 32), noise=meter))) == 2
-    assert meter.level == 0.0 and predictor.denoise == "off"  # the lower of two readings
+    assert meter.level == 0.0 and predictor.pipeline.denoise == "off"  # the lower of two readings
     assert meter.summary().startswith("denoise: frames 0-1 read 3.00, 0.00: not noisy")
     predictor = _Readings([3.0])
     meter = NoiseMeter(predictor, frames=3)
@@ -485,8 +484,7 @@ def test_video_with_calib_equals_predict_with_calib(tmp_path, capsys):
             write_image(tmp_path / "raw" / f"{i:06d}_left.png", left)
             write_image(tmp_path / "raw" / f"{i:06d}_right.png", right)
         assert main(["predict", str(tmp_path / "raw" / "*_left.png"), str(tmp_path / "raw" / "*_right.png"),
-                     "--calib", str(tmp_path / "stereo.yaml"), "-o", str(tmp_path / "pred"), *FAST,
-                     "--refine", VIDEO_REFINE, "--fuse", "off"]) == 0
+                     "--calib", str(tmp_path / "stereo.yaml"), "-o", str(tmp_path / "pred"), *FAST]) == 0
     capsys.readouterr()
     for i in range(2):
         d_video, _ = read_kitti_disparity(tmp_path / "out" / "frames" / f"{i:06d}_disp.png")
@@ -527,16 +525,7 @@ def ov_cache(tmp_path_factory):
 
 
 def _predictor(mode: str, backend: str = "openvino"):
-    import argparse
-
-    from lightstereo.commands.predict import build_predictor
-
-    args = argparse.Namespace(model="lightstereo_s", weights=None, device="cpu", max_disp=48, backend=backend,
-                              scale="1", precision="fp32", refine=VIDEO_REFINE,
-                              denoise=CLI_DENOISE)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore")
-        return build_predictor(args, lr_check=False, mode=mode)  # seeded: the same untrained network
+    return _video_predictor(backend, mode)
 
 
 @pytest.mark.skipif(not HAS_OV, reason="openvino is not installed")

@@ -5,7 +5,7 @@ from .models import (CheckpointError, LightStereo, LightStereoConfig, create_mod
                      save_checkpoint)
 
 __all__ = ["__version__", "LightStereo", "LightStereoConfig", "create_model", "list_models", "load_model", "model_config",
-           "save_checkpoint", "CheckpointError", "StereoPredictor", "StereoResult"]
+           "save_checkpoint", "CheckpointError", "StereoPredictor", "StereoResult", "PipelineConfig"]
 
 
 def __getattr__(name):  # the predictor pulls in image I/O; load it only when asked for
@@ -13,4 +13,8 @@ def __getattr__(name):  # the predictor pulls in image I/O; load it only when as
         from . import predict
 
         return getattr(predict, name)
+    if name == "PipelineConfig":
+        from .pipeline import PipelineConfig
+
+        return PipelineConfig
     raise AttributeError(name)

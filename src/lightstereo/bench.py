@@ -253,8 +253,8 @@ def summarize(ms: list[float]) -> dict[str, float]:
 
 def stage_times(model: nn.Module, left: torch.Tensor, right: torch.Tensor, repeat: int, warmup: int,
                 device: torch.device) -> dict[str, dict[str, float]]:
-    """Per-stage latency of eager fp32 PyTorch (:data:`lightstereo.models.fuse.STAGES`), synchronised."""
-    from .models.fuse import STAGES, staged_forward
+    """Per-stage latency of eager fp32 PyTorch (:data:`lightstereo.models.stages.STAGES`), synchronised."""
+    from .models.stages import STAGES, staged_forward
 
     times: dict[str, list[float]] = {s: [] for s in STAGES}
     totals: list[float] = []
@@ -486,17 +486,18 @@ def run_bench(model: nn.Module, *, weights: str, trained: bool, height: int = 54
             optimal number of requests) and reports milliseconds per pair (wall time of a round / pairs)
             and ``pairs_per_s``; latency rows run one call at a time.
         profile: add OpenVINO's per-layer counters of each OpenVINO row (``profile`` key of the row).
-        refine: also time :func:`lightstereo.refine.refine_disparity` on the eager network's map of the
+        refine: also time :func:`lightstereo.pipeline.refine.refine_disparity` on the eager network's map of the
             first pair (``refine`` key: its median and percentiles, and its ratio to the eager row's median).
         denoise: also time ``predict --denoise auto``'s work on the first pair (``denoise`` key): its two
-            noise gates (:func:`lightstereo.predict.noise_statistics` on the left view and
-            :func:`lightstereo.predict.residual_noise` with the eager network's map, ``gates``) and the
-            filter of both views for 2 grey levels of noise (:func:`lightstereo.predict.denoise_views`,
+            noise gates (:func:`lightstereo.pipeline.denoise.noise_statistics` on the left view and
+            :func:`lightstereo.pipeline.denoise.residual_noise` with the eager network's map, ``gates``) and the
+            filter of both views for 2 grey levels of noise (:func:`lightstereo.pipeline.denoise.denoise_views`,
             ``filter``), each with its ratio to the eager row's median.
         fuse: also time the work of ``predict``'s default fusion with the shipped weights
-            (:data:`lightstereo.predict.AUTO_FUSE`) on the first pair (``fuse`` key, its ``mode`` too):
-            SGBM on both views, the model's features and its choice, and what the mode does with them
-            (:data:`lightstereo.fuse.FUSERS`), on the eager network's map standing in for the refined one.
+            (``planes``) on the first pair (``fuse`` key, its ``mode`` too):
+            SGBM on both views, the model's features and its choice, the seeded refinement and the
+            planes (:func:`lightstereo.pipeline.fuse.fuse_planes`), on the eager network's map standing in
+            for the refined one.
         log: progress printer (None for silence).
     """
     from .export import check_size, real_pair
@@ -590,15 +591,15 @@ def _timed(call, repeat: int, warmup: int) -> dict:
 
 
 def _time_refine(views: dict, repeat: int, warmup: int) -> dict:
-    """Milliseconds of :func:`lightstereo.refine.refine_disparity` on the network's map of one pair."""
-    from .refine import refine_disparity
+    """Milliseconds of :func:`lightstereo.pipeline.refine.refine_disparity` on the network's map of one pair."""
+    from .pipeline.refine import refine_disparity
 
     return _timed(lambda: refine_disparity(views["disp"], views["conf"], views["left"]), repeat, warmup)
 
 
 def _time_denoise(views: dict, repeat: int, warmup: int) -> dict:
     """Milliseconds of ``--denoise auto``'s two noise gates and of its filter of both views, on one pair."""
-    from .predict import denoise_views, noise_statistics, residual_noise
+    from .pipeline.denoise import denoise_views, noise_statistics, residual_noise
 
     def gates():
         noise_statistics(views["left"])
@@ -609,16 +610,15 @@ def _time_denoise(views: dict, repeat: int, warmup: int) -> dict:
 
 
 def _time_fuse(views: dict, max_disp: int, repeat: int, warmup: int) -> dict:
-    """Milliseconds of ``predict --fuse auto``'s work on one pair with the shipped weights (the mode
-    :data:`lightstereo.predict.AUTO_FUSE`): SGBM, the features, the model's choice and the mode's use of it."""
-    from .fuse import FUSERS
-    from .predict import AUTO_FUSE
+    """Milliseconds of ``predict``'s fusion with the shipped weights (``planes``,
+    :func:`lightstereo.pipeline.fuse.fuse_planes`) on one pair: SGBM, the features, the model's choice,
+    the seeded refinement and the planes."""
+    from .pipeline.fuse import FusionInputs, fuse_planes
 
-    consistent = np.ones(views["disp"].shape, dtype=bool)
-    fuser = FUSERS[AUTO_FUSE]
-    timed = _timed(lambda: fuser(views["disp"], views["disp"], views["conf"], consistent, views["left"],
-                                 views["right"], 0.0, max_disp), repeat, warmup)
-    return {**timed, "mode": AUTO_FUSE}
+    inputs = FusionInputs(disparity=views["disp"], network=views["disp"], confidence=views["conf"],
+                          consistent=np.ones(views["disp"].shape, dtype=bool), left=views["left"],
+                          right=views["right"], noise=0.0, max_disp=max_disp)
+    return {**_timed(lambda: fuse_planes(inputs), repeat, warmup), "mode": "planes"}
 
 
 # ---------------------------------------------------------------------------------------- tables
@@ -663,13 +663,13 @@ def format_report(report: dict) -> str:
     if "refine" in report:
         r = report["refine"]
         ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
-        lines += ["", f"refinement (--refine on, after the network, one map): median {r['median_ms']:.1f} ms, p10 "
+        lines += ["", f"refinement (--refine lr, after the network, one map): median {r['median_ms']:.1f} ms, p10 "
                       f"{r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
     if "fuse" in report:
         r = report["fuse"]
         ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
         lines += ["", f"fusion with SGBM (--fuse {r['mode']}, one pair: SGBM, features, choice"
-                      f"{', seeded refinement' if r['mode'] != 'sgbm' else ''}): median {r['median_ms']:.1f} "
+                      f", seeded refinement, planes): median {r['median_ms']:.1f} "
                       f"ms, p10 {r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
     if "denoise" in report:
         parts = []

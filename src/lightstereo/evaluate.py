@@ -134,15 +134,15 @@ def region_mask(sample: Mapping[str, Any], region: str) -> np.ndarray | None:
 
 
 def sgbm_predict_fn(max_disp: int = 192, **overrides) -> PredictFn:
-    """OpenCV SGBM as a method (:mod:`lightstereo.sgbm`); its rejected pixels come back as NaN holes."""
-    from .sgbm import SGBM, SGBMConfig
+    """OpenCV SGBM as a method (:mod:`lightstereo.pipeline.sgbm`); its rejected pixels come back as NaN holes."""
+    from .pipeline.sgbm import SGBM, SGBMConfig
 
     return SGBM(SGBMConfig(max_disp=int(max_disp)), **overrides)
 
 
 def model_predict_fn(model: str | None = None, weights: str | None = None, device: str = "auto",
-                     max_disp: int | None = None, scale: float | str = 1.0, rows: str = "off",
-                     refine: str = "off", denoise: str | float = "off", fuse: str = "off") -> PredictFn:
+                     max_disp: int | None = None, pipeline: PipelineConfig | str = "network",
+                     backend: str = "torch") -> PredictFn:
     """A LightStereo network as a method, through :class:`lightstereo.predict.StereoPredictor`.
 
     The predictor pads each pair to a multiple of 32 (top and right, as the authors do) and crops the
@@ -155,18 +155,13 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
             when there are none and the network is untrained).
         device: ``auto``, ``cpu``, ``cuda``, ``cuda:1`` ...
         max_disp: disparity range, pixels (default: the checkpoint's, or 192).
-        scale: the predictor's inference scale (1.0, the benchmarks' protocol, or a factor, or
-            ``"auto"``; see :class:`lightstereo.predict.StereoPredictor`).
-        rows: the predictor's rows mode (``off``, the benchmarks' protocol: their pairs are rectified;
-            ``fix`` moves a misaligned right view back first; see :mod:`lightstereo.rows`).
-        refine: the predictor's refinement (``off``, the network's answer, ``on`` or ``lr``; see
-            :mod:`lightstereo.refine`).
-        denoise: the predictor's denoising (``off``, the views as given, ``auto``, or a noise level in
-            grey levels; see :func:`lightstereo.predict.denoise_views`).
-        fuse: the predictor's fusion with SGBM (``off``, ``sgbm`` or ``seed``; see :mod:`lightstereo.fuse`).
+        pipeline: the stages around the network (:class:`lightstereo.pipeline.PipelineConfig` or a
+            preset's name); ``network``, the default, is the benchmarks' protocol: the network alone, on
+            the pair at its own size.
+        backend: the predictor's backend; ``torch`` (fp32), the default, is the reference arithmetic.
 
     Returns:
-        ``predict_fn`` with a ``label`` attribute naming the network and weights.
+        ``predict_fn`` with a ``label`` attribute naming the network, the weights and the pipeline.
 
     Raises:
         ValueError: ``max_disp`` disagrees with the checkpoint's.
@@ -180,30 +175,18 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         if max_disp is not None and max_disp != net.config.max_disp:
             raise ValueError(f"{weights} was trained with max_disp {net.config.max_disp}, not {max_disp}: "
                              f"leave --max-disp out")
-        predictor = StereoPredictor(net, device=device, scale=scale, rows=rows, refine=refine, denoise=denoise,
-                                    fuse=fuse)
+        predictor = StereoPredictor(net, device=device, backend=backend, pipeline=pipeline)
     else:
         predictor = StereoPredictor(model=model or "lightstereo_s", weights=weights, device=device,
-                                    max_disp=192 if max_disp is None else max_disp, scale=scale, rows=rows,
-                                    refine=refine, denoise=denoise, fuse=fuse)
+                                    max_disp=192 if max_disp is None else max_disp, backend=backend,
+                                    pipeline=pipeline)
 
     def predict(left: np.ndarray, right: np.ndarray) -> np.ndarray:
         return np.asarray(predictor(left, right).disparity, dtype=np.float32)
 
     predict.label = predictor.config.name + (f" ({weights})" if weights is not None else " (untrained)"
                                               if predictor.untrained else f" ({predictor.weights})")
-    if predictor.scale != 1.0:
-        predict.label += f", scale {predictor.scale}"
-    if rows == "fix":
-        predict.label += ", rows fixed"
-    if refine != "off":
-        predict.label += ", refined" + (" (left-right)" if refine == "lr" else "")
-    if denoise == "auto":
-        predict.label += ", denoised when noisy and plain"
-    elif denoise != "off":
-        predict.label += f", denoised for {float(denoise):g} grey levels of noise"
-    if fuse != "off":
-        predict.label += ", fused with SGBM" + {"sgbm": "", "seed": " (seeds)"}.get(fuse, f" ({fuse})")
+    predict.label += f"; {predictor.pipeline.describe()}"
     return predict
 
 

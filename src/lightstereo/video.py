@@ -135,18 +135,18 @@ class _Images:
 
 
 def _is_image_spec(spec: str) -> bool:
-    from .commands.predict import IMAGE_SUFFIXES
+    from .pairs import IMAGE_SUFFIXES
 
     path = Path(spec)
     return globlib.has_magic(spec) or path.is_dir() or path.suffix.lower() in IMAGE_SUFFIXES
 
 
 def _open_one(spec: str, role: str, camera_size: tuple[int, int] | None = None):
-    from .commands.predict import _expand
+    from .pairs import expand_images
 
     if _CAMERA.match(spec) or not _is_image_spec(spec):
         return _Capture(spec, role, camera_size)
-    return _Images(_expand(spec, role)[1])
+    return _Images(expand_images(spec, role)[1])
 
 
 @dataclass
@@ -213,7 +213,7 @@ def open_stream(source: str, right: str | None = None, sbs: bool = False,
             sequences that do not pair up.
         FileNotFoundError: a file, folder or glob that finds nothing.
     """
-    from .commands.predict import match_pairs
+    from .pairs import match_pairs
 
     if sbs and right is not None:
         raise ValueError("give RIGHT or --sbs, not both")

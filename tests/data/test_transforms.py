@@ -329,7 +329,7 @@ def test_build_transforms_places_camera_effects_on_the_crop_before_normalising()
 
 @pytest.mark.parametrize("seed", [0, 5])
 def test_upsample_keeps_the_size_scales_disparity_and_keeps_the_identity(seed):
-    from lightstereo.predict import _resize
+    from lightstereo.pipeline.scale import resize as _resize
 
     for pair in (slanted_pair(), slanted_pair(b=0.0, c=0.0)):
         out = Upsample((1.5, 2.0))(pair, np.random.default_rng(seed))
@@ -392,7 +392,7 @@ def _plain_pair(noise: float, quality: int | None = None, h: int = 96, w: int = 
 
 
 def test_denoise_smooths_noisy_plain_pairs_as_predict_does():
-    from lightstereo.predict import between_noise_gate, denoise_views, left_noise_gate, noise_statistics
+    from lightstereo.pipeline.denoise import between_noise_gate, denoise_views, left_noise_gate, noise_statistics
 
     for pair, gate in ((_plain_pair(2.0), "left"), (_plain_pair(2.0, quality=85), "between")):
         left, right = pair["left"] / np.float32(255.0), pair["right"] / np.float32(255.0)

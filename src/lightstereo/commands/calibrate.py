@@ -34,7 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from ..calib import calibrate_stereo, parse_board
     from ..cli import CLIError
     from ..data.io import read_image
-    from .predict import match_pairs
+    from ..pairs import match_pairs
 
     board = parse_board(args.board)
     if not args.square > 0:
@@ -51,9 +51,9 @@ def run(args: argparse.Namespace) -> int:
         raise CLIError("give --left GLOB and --right GLOB, or --sbs GLOB for side-by-side views")
     if args.sbs is not None:
         from ..video import split_side_by_side
-        from .predict import _expand
+        from ..pairs import expand_images
 
-        files = _expand(args.sbs, "side-by-side")[1]
+        files = expand_images(args.sbs, "side-by-side")[1]
         halves = [split_side_by_side(read_image(f)) for f in files]
         lefts, rights, names = [h[0] for h in halves], [h[1] for h in halves], [f.stem for f in files]
     else:

@@ -1,6 +1,7 @@
 """``lightstereo demo``: the whole inference path on the built-in Middlebury Cones pair.
 
-Writes the files of ``lightstereo predict`` (stem ``cones``), a side-by-side picture
+Runs what ``lightstereo predict`` runs (the default pipeline, or the options given: ``--network-only``
+for the network alone) and writes its files (stem ``cones``), a side-by-side picture
 ``cones_side_by_side.png`` (left | disparity | confidence) and ``cones_error.png`` (KITTI error
 colours against the ground truth), then prints EPE and bad-2 on all pixels with ground truth and
 on the non-occluded ones (``mask0nocc.png == 255``), and the time taken.
@@ -19,9 +20,10 @@ CONES = Path(__file__).resolve().parent.parent / "assets" / "cones"
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("-o", "--output", default="demo_out", metavar="OUT_DIR",
                         help="output folder (default: ./demo_out)")
-    from .predict import add_model_arguments
+    from .predict import add_model_arguments, add_pipeline_arguments
 
     add_model_arguments(parser)
+    add_pipeline_arguments(parser)
     parser.add_argument("--lr-check", action="store_true", help="left-right consistency check")
     parser.add_argument("--compare-sgbm", action="store_true",
                         help="also score OpenCV SGBM on the pair (its holes count as errors)")
@@ -52,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     gt = read_pfm(CONES / "disp0GT.pfm")
     nonocc = read_image(CONES / "mask0nocc.png") == 255
 
-    predictor = build_predictor(args, args.lr_check)
+    predictor = build_predictor(args)
     t0 = time.perf_counter()
     result = predictor(left, right)
     elapsed = time.perf_counter() - t0
@@ -75,8 +77,8 @@ def run(args: argparse.Namespace) -> int:
     epe_noc, bad2_noc, n_noc = _metrics(disp, gt, nonocc)
     weights = predictor.weights if predictor.weights is not None else "none (UNTRAINED: expect large errors)"
     h, w = result.disparity.shape
-    at = f", run at scale {result.scale:.2f}" if result.scale != 1.0 else ""
-    at += {"on": ", refined", "lr": ", refined (left-right)"}.get(predictor.refine, "")
+    at = f"; {predictor.pipeline.describe()}"
+    at += f", run at scale {result.scale:.2f}" if result.scale != 1.0 else ""
     at += f", denoised ({result.denoised:.1f} grey levels of noise)" if result.denoised else ""
     at += f", {100.0 * result.fused:.1f}% of pixels from SGBM" if result.fused else ""
     print(f"Middlebury 2003 Cones, {w}x{h}, {predictor.config.name} (weights: {weights}) on {predictor.device}{at}")
@@ -84,7 +86,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"  non-occluded pixels ({n_noc}):            EPE {epe_noc:.3f} px   bad-2 {bad2_noc:.2f} %")
     print(f"  time: {elapsed:.2f} s for the pair (including padding and the copy back)")
     if args.compare_sgbm:
-        from ..sgbm import SGBM
+        from ..pipeline.sgbm import SGBM
 
         sgbm_disp = SGBM(max_disp=args.sgbm_max_disp)(left, right)
         s_epe, s_bad2, _ = _metrics(sgbm_disp, gt, None)

@@ -1,7 +1,9 @@
 """``lightstereo eval``: score a model (or OpenCV SGBM) on a benchmark with the benchmark's protocol.
 
-Prints the protocol and a table, and optionally writes the JSON of every number, the predictions as PFM,
-a self-contained HTML report and a KITTI submission. Under ``torchrun`` each process takes a shard of
+By default the network alone is scored, at each pair's own size (the benchmarks' protocol);
+``--pipeline`` scores the default pipeline that ``lightstereo predict`` runs. Prints the protocol and
+a table, and optionally writes the JSON of every number, the predictions as PFM, a self-contained HTML
+report and a KITTI submission. Under ``torchrun`` each process takes a shard of
 the images and rank 0 writes the merged result.
 """
 from __future__ import annotations
@@ -14,11 +16,11 @@ KITTI_DATASETS = ("kitti2012", "kitti2015")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from .predict import _denoise_argument
+    from .predict import add_pipeline_arguments
 
     parser.add_argument("--dataset", required=True,
                         help="sceneflow, kitti2012, kitti2015, middlebury2014, eth3d, drivingstereo, folder (your own "
-                             "pairs, see README) or synthetic")
+                             "pairs, see docs/own_data.md) or synthetic")
     parser.add_argument("--root", default=None, help="the dataset's root folder (not needed for synthetic)")
     parser.add_argument("--split", default=None,
                         help="train or test (default: the dataset protocol's, e.g. test for SceneFlow); folder: "
@@ -39,23 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--device", default="auto", help="auto, cpu, cuda, cuda:1, ...")
     parser.add_argument("--max-disp", type=int, default=None,
                         help="disparity range of the method, pixels (default: the checkpoint's, or 192)")
-    parser.add_argument("--scale", default="1", metavar="FACTOR|auto",
-                        help="resize each pair by FACTOR for the network, or 'auto' (see lightstereo predict "
-                             "--help); default 1, the benchmarks' protocol")
-    parser.add_argument("--rows", choices=("off", "fix"), default="off",
-                        help="off (default: the benchmarks' pairs are rectified), or fix: measure each pair's "
-                             "vertical offset and move the right view back first, as predict --rows fix")
-    parser.add_argument("--refine", choices=("off", "on", "lr"), default="off",
-                        help="off (default: the network's answer, as the benchmarks score methods), or on / lr: "
-                             "refine unsure pixels as predict --refine on / lr does")
-    parser.add_argument("--denoise", type=_denoise_argument, default="off", metavar="off|auto|LEVEL",
-                        help="off (default: the views as given), auto: smooth noisy plain pairs first, as "
-                             "predict --denoise auto does, or LEVEL: smooth every pair for that noise (grey levels)")
-    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid", "planes"), default="off",
-                        help="off (default: the network's answer), sgbm: take OpenCV SGBM's disparity where "
-                             "it is more likely right, as predict --fuse sgbm does, seed: refine again from "
-                             "those answers, as predict --fuse seed does, or hybrid / planes: as predict --fuse "
-                             "hybrid / planes")
+    parser.add_argument("--pipeline", action="store_true",
+                        help="score the default pipeline that lightstereo predict runs (rows, denoise, auto scale, "
+                             "refinement, fusion) instead of the network alone, the benchmarks' protocol")
+    add_pipeline_arguments(parser, base="network")
     parser.add_argument("--max-samples", type=int, default=None, help="evaluate only the first N images")
     parser.add_argument("--json", default=None, metavar="OUT.json", help="write every number to this JSON file")
     parser.add_argument("--save-preds", default=None, metavar="DIR", help="save each prediction as DIR/<name>.pfm")
@@ -99,16 +88,10 @@ def _check_args(args: argparse.Namespace) -> None:
         raise CLIError("--method evaluates another method: do not combine it with --model/--weights")
     if args.max_samples is not None and args.max_samples < 1:
         raise CLIError(f"--max-samples must be at least 1, got {args.max_samples}")
-    from ..predict import parse_scale
-
-    try:
-        scale = parse_scale(args.scale)
-    except ValueError as exc:
-        raise CLIError(f"--scale: {exc}") from None
-    if args.method is not None and scale != 1.0:
-        raise CLIError("--scale applies to the network; --method runs another method at the pair's own size")
-    if args.method is not None and args.rows != "off":
-        raise CLIError("--rows applies to the network; --method runs another method on the pair as given")
+    stages = [f"--{k}" for k in ("rows", "denoise", "scale", "refine", "fuse") if getattr(args, k) is not None]
+    if args.method is not None and (args.pipeline or stages):
+        given = "--pipeline" if args.pipeline else stages[0]
+        raise CLIError(f"{given} applies to the network; --method runs another method on the pair as given")
     if args.max_disp is not None and args.max_disp < 1:
         raise CLIError(f"--max-disp must be positive, got {args.max_disp}")
     if args.report_images < 0:
@@ -131,8 +114,10 @@ def _check_args(args: argparse.Namespace) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..evaluate import evaluate, format_table, get_protocol, init_distributed, load_method, model_predict_fn
+    from .predict import pipeline_from_args
 
     _check_args(args)
+    pipeline = pipeline_from_args(args, base="default" if args.pipeline else "network")
     protocol = get_protocol(args.protocol or args.dataset)
     # The split follows the dataset, even when another protocol scores it.
     split = args.split or get_protocol(args.dataset).default_split or "train"
@@ -163,10 +148,12 @@ def run(args: argparse.Namespace) -> int:
             device = args.device
             if use_cuda and dist_info.world_size > 1:
                 device = f"cuda:{dist_info.local_rank}"
-            predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp, scale=args.scale,
-                                          rows=args.rows, refine=args.refine, denoise=args.denoise,
-                                          fuse=args.fuse)
+            predict_fn = model_predict_fn(args.model, args.weights, device, args.max_disp, pipeline=pipeline)
             method = predict_fn.label
+            if dist_info.is_main:
+                print("scoring " + ("the network alone, at each pair's own size: the benchmarks' protocol "
+                                    "(--pipeline scores what lightstereo predict runs)" if pipeline.network_only
+                                    else f"the pipeline: {pipeline.describe()}"))
 
         on_sample = _make_on_sample(args)
         result = evaluate(dataset, predict_fn, protocol, max_samples=args.max_samples, dist_info=dist_info,

@@ -46,7 +46,7 @@ def run(args: argparse.Namespace) -> int:
     from ..cli import CLIError
     from ..data.io import read_image, write_image
     from ..utils import atomic_path
-    from .predict import match_pairs, validate_pairs
+    from ..pairs import match_pairs, validate_pairs
 
     calib = load_rectifying_calibration(args.calib)
     pairs = match_pairs(args.left, args.right)

@@ -8,12 +8,12 @@ RIGHT is the right view's video, folder or glob, or leave it out and give --sbs 
   frame rate (image sequences: --fps); the colour scale is the first frame's range unless --color-range;
 - with --save-frames, frames/{index:06d}_disp.png: uint16 round(256 * d), 0 = invalid (KITTI's encoding).
 
-Each frame's disparity is what `lightstereo predict` gives for the same pair and settings (the default
---scale is 1 here, auto in predict: give the same --scale to both; --rows and --denoise are measured
-once per stream, on its first frames, below; --refine is on here, lr in predict). Decoding,
-inference and encoding overlap. A file that ends early (truncated), a camera that disconnects, or Ctrl-C
-end the run with what was written kept: the MP4 is finalised. A live camera drops frames while the
-network is busy, so the video shows the latest view; the frame numbers in frames/ then have gaps.
+Each frame's disparity is what `lightstereo predict` gives for the same pair and options: the same
+pipeline (docs/pipeline.md), with the stages that measure the camera measured once per stream, on its
+first frames, as below (--network-only: the network alone, at its own frame rate). Decoding, the
+pipeline and encoding overlap. A file that ends early (truncated), a camera that disconnects, or
+Ctrl-C end the run with what was written kept: the MP4 is finalised. A live camera drops frames while
+the pipeline is busy, so the video shows the latest view; the frame numbers in frames/ then have gaps.
 frames/ keeps only this run's frames: an earlier run's {index:06d}_disp.png files that this run did not
 write are removed (other files there are left alone).
 
@@ -28,17 +28,16 @@ the first frame that gives an estimate (at most the first 10), and moves every l
 by it: a rig's offset is its own, and one measurement keeps the frames consistent. check only reports
 it; off skips it.
 
---refine on (the default) refines each frame's unsure pixels after the network (about 130 ms per
-640x480 frame on two cores); --refine lr, predict's default, also distrusts pixels that fail a
-left-right check, at the cost of a second network pass per frame; --refine off gives the network's
-own frame rate.
-
 --denoise auto (the default, as in predict) reads the camera's noise on its first 3 frames and takes
 the lower median of the readings (one frame may read wrong), as --rows measures its offset once: when
 it is noise over plain surface, every frame's views are smoothed for that level before the network
 (about 50 ms per 640x480 view), as with --denoise LEVEL, in one pass; else frames are matched as
 given. Those first frames wait for the decision. A line after the summary says which. --denoise off
 skips it.
+
+--scale auto (the default, as in predict) decides each frame's factor from a first pass; a compiled
+backend (OpenVINO, ONNX Runtime) builds each new input shape once, so the first frames of a stream
+are slow. --scale 1 keeps one shape.
 """
 from __future__ import annotations
 
@@ -52,7 +51,7 @@ import numpy as np
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from .predict import VIDEO_REFINE, add_model_arguments
+    from .predict import add_model_arguments, add_pipeline_arguments
 
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.epilog = __doc__.split("\n\n", 1)[1]
@@ -78,23 +77,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="throughput: several frames in flight (OpenVINO only), latency: one at a time "
                              "(default: throughput for files and image sequences on the openvino backend, "
                              "auto included where it picks OpenVINO; latency for camera:N and other backends)")
-    parser.add_argument("--rows", choices=("fix", "check", "off"), default="fix",
-                        help="fix: measure the right view's vertical offset on the first frames and move every "
-                             "frame back by it when it is over 0.25 px and clear of the estimate's noise; check: "
-                             "measure and report only; off: neither (default: %(default)s)")
     add_model_arguments(parser)
-    # One factor for every frame keeps one input shape: compiled backends (OpenVINO, ONNX Runtime) build
-    # once, and the colours do not jump with a per-frame factor. auto still works, frame by frame as in predict.
-    # --fuse sgbm reads the left-right check, a second network pass per frame that --refine on skips: off here.
-    parser.set_defaults(scale="1", refine=VIDEO_REFINE, fuse="off")
-    parser._option_string_actions["--scale"].help = (
-        "resize each pair by FACTOR for the network, as in predict (default: 1); auto decides per frame, as "
-        "predict does per pair, but each new factor is a new input shape, which a compiled backend "
-        "(OpenVINO, ONNX Runtime) builds anew: slow")
+    add_pipeline_arguments(parser)
 
 
 def _check_size(left: np.ndarray, right: np.ndarray, expected_size) -> None:
-    from ..predict import MIN_SIDE
+    from ..pipeline.scale import MIN_SIDE
 
     h, w = left.shape[:2]
     if right.shape[:2] != (h, w):
@@ -111,11 +99,11 @@ NOISE_FRAMES = 3  # --denoise auto: frames whose noise is read; the lower median
 
 
 class RowFixer:
-    """The rig's vertical offset, measured once (:func:`lightstereo.rows.row_offset` on the first frame
+    """The rig's vertical offset, measured once (:func:`lightstereo.pipeline.rows.row_offset` on the first frame
     that gives one, of at most ``ROW_FRAMES``), and with ``fix`` every later right frame moved back by
-    it when that frame's views match better moved (:func:`lightstereo.rows.checked_correction`). When
+    it when that frame's views match better moved (:func:`lightstereo.pipeline.rows.checked_correction`). When
     none of those frames gives an estimate, ``fix`` searches the last one's pixels for the shift
-    (:func:`lightstereo.rows.searched_shift`)."""
+    (:func:`lightstereo.pipeline.rows.searched_shift`)."""
 
     def __init__(self, mode: str) -> None:
         self.mode = mode
@@ -126,7 +114,7 @@ class RowFixer:
         self.tried = 0
 
     def __call__(self, index: int, left: np.ndarray, right: np.ndarray) -> np.ndarray:
-        from ..rows import checked_correction, row_offset, searched_shift, shift_rows
+        from ..pipeline.rows import checked_correction, row_offset, searched_shift, shift_rows
 
         if self.mode != "off" and self.offset is None and self.tried < ROW_FRAMES:
             self.tried += 1
@@ -158,7 +146,7 @@ class RowFixer:
                            + (f", tilted {self.tilt:+.2f} px across" if self.tilt else ""))
         if self.mode != "fix":
             return line
-        from ..rows import row_correction, tilt_correction
+        from ..pipeline.rows import row_correction, tilt_correction
 
         refused = row_correction(self.offset) or tilt_correction(self.offset)
         return line + ("; left alone: the views match worse moved" if refused else "; left alone")
@@ -174,7 +162,7 @@ class NoiseMeter:
 
     def __init__(self, predictor, frames: int = NOISE_FRAMES) -> None:
         self.predictor = predictor
-        self.mode = predictor.denoise  # "off", "auto" or a level given
+        self.mode = predictor.pipeline.denoise  # "off", "auto" or a level given
         self.frames = frames
         self.readings: list[float] = []
         self.level = None              # what was decided (auto)
@@ -195,7 +183,7 @@ class NoiseMeter:
         """Set the level from the readings so far (the stream may end before ``frames`` of them)."""
         if self.deciding and self.readings:
             self.level = float(sorted(self.readings)[(len(self.readings) - 1) // 2])  # a reading actually taken
-            self.predictor.denoise = self.level if self.level else "off"
+            self.predictor.pipeline = self.predictor.pipeline.replace(denoise=self.level if self.level else "off")
 
     def summary(self) -> str | None:
         """One line on what was measured and done, or None when nothing was."""
@@ -325,7 +313,7 @@ def run(args: argparse.Namespace) -> int:
 
     from ..cli import CLIError
     from ..video import DEFAULT_FPS, DisparityVideoWriter, open_stream, run_pipeline
-    from .predict import build_predictor
+    from .predict import build_predictor, pipeline_from_args
 
     out_dir, camera_size = _checked_arguments(args)
     rectifier, expected_size = _calibration(args.calib)
@@ -346,7 +334,8 @@ def run(args: argparse.Namespace) -> int:
         fps = args.fps or stream.fps or DEFAULT_FPS
         mode = args.mode or default_mode(args.backend, args.device, stream.live)
         # Rows are the RowFixer's, measured once for the stream: the predictor does not measure each pair again.
-        predictor = build_predictor(argparse.Namespace(**{**vars(args), "rows": "off"}), lr_check=False, mode=mode)
+        pipeline = pipeline_from_args(args)
+        predictor = build_predictor(args, pipeline.replace(rows="off"), mode=mode)
         # Built now (OpenVINO compiles here), so that the number of requests in flight is known.
         requests = predictor.prepare(*(rectifier(*first)[0] if rectifier is not None else first[0]).shape[:2])
         writer = DisparityVideoWriter(out_dir / "disparity.mp4", fps,
@@ -358,7 +347,7 @@ def run(args: argparse.Namespace) -> int:
         bar = tqdm(total=None if stream.live else total, desc="video", unit="frame", file=sys.stderr,
                    disable=total is not None and total < 2)
         written_indices: set[int] = set()
-        rows = RowFixer(args.rows)
+        rows = RowFixer(pipeline.rows)
         noise = NoiseMeter(predictor)
 
         def on_written(index: int) -> None:
@@ -391,7 +380,7 @@ def run(args: argparse.Namespace) -> int:
         backend = f"{backend}: {resolved}"
     backend += f", {mode}" + (f" x{requests} requests" if mode == "throughput" else "")
     line = (f"{written} frames ({w}x{h}) with {predictor.config.name} (weights: {weights}, backend "
-            f"{backend}, device {predictor.device}, scale {args.scale}) in {stats.wall_s:.2f} s: {stats.fps:.2f} frames/s, "
+            f"{backend}, device {predictor.device}; {predictor.pipeline.replace(rows=pipeline.rows).describe()}) in {stats.wall_s:.2f} s: {stats.fps:.2f} frames/s, "
             f"median latency {1000 * np.median(stats.latency_s):.0f} ms (inference {1000 * np.median(stats.infer_s):.0f} ms)")
     if stats.dropped:
         line += f", {stats.dropped} frames dropped while the network was busy"

@@ -482,7 +482,7 @@ class VerticalJitter:
             return sample
         dy = rng.uniform(-self.max_shift, self.max_shift)
         tilt = rng.uniform(-self.max_tilt, self.max_tilt) if self.max_tilt > 0 else 0.0
-        from ..rows import shift_rows
+        from ..pipeline.rows import shift_rows
 
         # Row y of column x comes down to y + dy + tilt * (x / (w - 1) - 1/2). Masks mark nothing in
         # the rows moved in; images and maps repeat their edge there.
@@ -652,7 +652,7 @@ class Denoise:
         self.prob = float(prob)
 
     def __call__(self, sample: dict, rng: np.random.Generator) -> dict:
-        from ..predict import between_noise_gate, denoise_views, left_noise_gate
+        from ..pipeline.denoise import between_noise_gate, denoise_views, left_noise_gate
 
         if rng.random() >= self.prob:
             return sample

@@ -30,18 +30,16 @@ that fail the check (occluded background beside an object, most often) keep only
 confidence, so that their surface's consistent pixels fill them. Across a weak image edge that
 surface can be the nearer object, so the failing pixels that the network's own map hides from the
 right camera then take the background on their left where it is lower (:func:`occluded_background`,
-``REFINE_BACKGROUND_MARGIN``).
+``RefineConfig.background_margin``).
 
 The pixels whose match lies at or past the right view's left edge (disparity >= column) have
 nothing to match, and on plain walls the network reads them far too far: a strip as wide as the
 disparity. Before the fill, :func:`edge_strip_fill` continues their surface into it, a line per row
 (a plane is one) fitted to the matched pixels on their right; they then weigh as confidence
-``REFINE_STRIP_CONFIDENCE``, just below ``REFINE_KEEP_LOW``, so that the fill smooths their rows
-together (``REFINE_STRIP_ABOVE``; ``StereoPredictor`` passes it, ``refine_disparity`` leaves it off
-unless given).
+``strip_confidence``, just below ``keep_low``, so that the fill smooths their rows together.
 
 The defaults were chosen on exploration seeds and kept by rules on the validation sets
-(docs/model_card_lineage.md, "Refinement", "Following the surface's slope", "Continuing the
+(research/lineage.md, "Refinement", "Following the surface's slope", "Continuing the
 surface into the strip the right view does not see", "The left-right check's and the blend's
 constants, after the strip" and "The background of the pixels the network's map occludes");
 ``lightstereo predict --refine off`` turns it off.
@@ -49,29 +47,69 @@ constants, after the strip" and "The background of the pixels the network's map 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import Literal
 
 import cv2
 import numpy as np
 import torch
 
-__all__ = ["refine_disparity", "domain_transform", "edge_strip_fill", "REFINE_SIGMA_S", "REFINE_SIGMA_R",
-           "REFINE_POWER", "REFINE_KEEP_LOW", "REFINE_ORDER", "REFINE_RIDGE", "REFINE_LR_THRESHOLD",
-           "REFINE_LR_FLOOR", "REFINE_STRIP_ABOVE", "REFINE_STRIP_SIGMA_S", "REFINE_STRIP_SUPPORT",
-           "REFINE_STRIP_CONFIDENCE", "REFINE_BACKGROUND_MARGIN", "occluded_background"]
+__all__ = ["RefineConfig", "refine_disparity", "domain_transform", "edge_strip_fill", "occluded_background",
+           "lr_consistency"]
 
-REFINE_SIGMA_S = 30.0   # spatial extent, pixels of the map
-REFINE_SIGMA_R = 0.1    # guide step (grey levels / 255, summed over channels) that counts as an edge
-REFINE_POWER = 4.0      # weight = confidence ** power
-REFINE_KEEP_LOW = 0.95  # confidence from which the network's own answer is blended back in, fully at 1
-REFINE_ORDER = 1        # 0: the weighted mean of the surface; 1: with its slope (a plane)
-REFINE_RIDGE = 0.05     # ridge on the plane's slope, in units of sigma_s squared
-REFINE_LR_THRESHOLD = 2.0  # refine="lr": pixels whose left-right check fails by more than this, px ...
-REFINE_LR_FLOOR = 0.1      # ... keep this share of their confidence
-REFINE_STRIP_ABOVE: float | None = -math.inf  # pixels whose match leaves the image take their row's line (-inf: all)
-REFINE_STRIP_SIGMA_S = 150.0  # ... the line's reach, pixels to the right
-REFINE_STRIP_SUPPORT = 0.6    # ... fitted to the pixels inside the image with at least this confidence
-REFINE_STRIP_CONFIDENCE = 0.94  # ... and then weighs as this confidence: below KEEP_LOW, the plane over them smooths their rows
-REFINE_BACKGROUND_MARGIN: float | None = 2.0  # px; refine="lr": occluded pixels take their background (None: off)
+
+@dataclass(frozen=True, kw_only=True)
+class RefineConfig:
+    """The refinement's settings, as ``predict`` runs it.
+
+    Attributes:
+        sigma_s: the fill's spatial extent, pixels of the map.
+        sigma_r: the guide step (grey levels / 255, summed over channels) that counts as an edge.
+        power: weight = confidence ** power.
+        keep_low: the confidence from which the network's own answer is blended back in, fully at 1.
+        order: 0: the weighted mean of the surface; 1: with its slope (a plane).
+        ridge: ridge on the plane's slope, in units of sigma_s squared.
+        lr_threshold: pixels whose left-right check fails by more than this, px, ...
+        lr_floor: ... keep this share of their confidence.
+        strip: the pixels whose match leaves the image take their row's line (:func:`edge_strip_fill`)
+            where it is more than ``strip_above`` px above their disparity (-inf: all of them) ...
+        strip_above: see ``strip``.
+        strip_sigma_s: ... the line's reach, pixels to the right ...
+        strip_support: ... fitted to the pixels inside the image with at least this confidence ...
+        strip_confidence: ... and they then weigh as this confidence: below ``keep_low``, so that the
+            plane over them smooths their rows.
+        background: with a left-right mask, the occluded pixels take their background
+            (:func:`occluded_background`) ...
+        background_margin: ... hidden by this many pixels.
+    """
+
+    sigma_s: float = 30.0
+    sigma_r: float = 0.1
+    power: float = 4.0
+    keep_low: float = 0.95
+    order: Literal[0, 1] = 1
+    ridge: float = 0.05
+    lr_threshold: float = 2.0
+    lr_floor: float = 0.1
+    strip: bool = True
+    strip_above: float = -math.inf
+    strip_sigma_s: float = 150.0
+    strip_support: float = 0.6
+    strip_confidence: float = 0.94
+    background: bool = True
+    background_margin: float = 2.0
+
+    def __post_init__(self) -> None:
+        if not (self.sigma_s > 0 and self.sigma_r > 0 and self.power > 0 and 0.0 <= self.keep_low < 1.0
+                and self.order in (0, 1) and self.ridge > 0):
+            raise ValueError(f"invalid refinement settings: sigma_s={self.sigma_s}, sigma_r={self.sigma_r}, "
+                             f"power={self.power}, keep_low={self.keep_low}, order={self.order}, ridge={self.ridge}")
+        if not self.background_margin >= 0.0:
+            raise ValueError(f"background_margin must be a number of pixels >= 0, got {self.background_margin}")
+        if math.isnan(self.strip_above):
+            raise ValueError("strip_above must be a number of pixels (or -inf: every strip pixel), got nan")
+
+
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
 _BLOCK = 8              # pixels per block of the recursion
@@ -187,8 +225,8 @@ def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float,
     return np.where(empty, dc, fit) + ref
 
 
-def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float = REFINE_STRIP_SIGMA_S,
-                    sigma_r: float = REFINE_SIGMA_R, limit: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float = 150.0,
+                    sigma_r: float = 0.1, limit: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """For the pixels whose match lies at or past the right view's left edge (disparity >= column),
     the line their row's surface follows, fitted on the pixels to their right and extrapolated.
 
@@ -286,24 +324,21 @@ def occluded_background(refined: np.ndarray, disparity: np.ndarray, consistent: 
 
 
 def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.ndarray,
-                     sigma_s: float = REFINE_SIGMA_S, sigma_r: float = REFINE_SIGMA_R,
-                     power: float = REFINE_POWER, keep_low: float = REFINE_KEEP_LOW,
-                     consistent: np.ndarray | None = None, order: int = REFINE_ORDER,
-                     ridge: float = REFINE_RIDGE, strip_above: float | None = None,
-                     limit: float | None = None, background_margin: float | None = None) -> np.ndarray:
+                     consistent: np.ndarray | None = None, *, limit: float | None = None,
+                     config: RefineConfig = RefineConfig()) -> np.ndarray:
     """Refine ``disparity`` ``[H, W]`` with its ``confidence`` ``[H, W]`` (in [0, 1]) within the edges of
     ``image`` (the left view, ``[H, W]`` or ``[H, W, C]``, integers over their type's range or floats in
-    [0, 1]), as the module says. ``consistent`` (bool ``[H, W]``, optional): the pixels that pass a
-    left-right check; the others keep ``REFINE_LR_FLOOR`` of their confidence. ``order``: 1 fills with
-    the surface's plane, 0 with its weighted mean; ``ridge`` holds the plane's slope back where its
-    support is thin. ``strip_above`` (pixels; None: off): the pixels whose match leaves the image
-    take their row's line (:func:`edge_strip_fill`, fitted to the pixels of at least
-    ``REFINE_STRIP_SUPPORT`` confidence, at most ``limit``) where it is more than this above their
-    disparity, and then weigh as confidence ``REFINE_STRIP_CONFIDENCE``; the line's edges are the
-    guide's at ``sigma_r``, as the fill's. ``background_margin`` (pixels; None: off; needs
-    ``consistent``): the occluded pixels then take their background (:func:`occluded_background`).
-    Returns float32 ``[H, W]``; pixels whose disparity is not finite stay as they are and weigh
-    nothing."""
+    [0, 1]), as the module says, with the settings of ``config``.
+
+    Args:
+        consistent: bool ``[H, W]``, the pixels that pass a left-right check; the others keep
+            ``config.lr_floor`` of their confidence, and with ``config.background`` the occluded ones
+            take their background (:func:`occluded_background`). None: no check.
+        limit: the most a strip pixel's line may say (the network's range), px; None: no limit.
+
+    Returns:
+        float32 ``[H, W]``; pixels whose disparity is not finite stay as they are and weigh nothing.
+    """
     d = np.asarray(disparity, dtype=np.float32)
     c = np.asarray(confidence, dtype=np.float32)
     img = np.asarray(image)
@@ -312,31 +347,58 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
         raise ValueError(f"refine_disparity needs a disparity, a confidence, an image (and a left-right mask) of one "
                          f"size, got {d.shape}, {c.shape}, {img.shape[:2]}"
                          + ("" if mask is None else f" and {mask.shape}"))
-    if not (sigma_s > 0 and sigma_r > 0 and power > 0 and 0.0 <= keep_low < 1.0 and order in (0, 1) and ridge > 0):
-        raise ValueError(f"invalid refinement settings: sigma_s={sigma_s}, sigma_r={sigma_r}, power={power}, "
-                         f"keep_low={keep_low}, order={order}, ridge={ridge}")
-    if background_margin is not None and not background_margin >= 0.0:
-        raise ValueError(f"background_margin must be a number of pixels >= 0 or None, got {background_margin}")
-    if strip_above is not None and math.isnan(strip_above):
-        raise ValueError("strip_above must be a number of pixels (or -inf: every strip pixel) or None, got nan")
+    power = config.power
     if mask is not None:
-        c = np.where(mask, c, c * np.float32(REFINE_LR_FLOOR))
+        c = np.where(mask, c, c * np.float32(config.lr_floor))
     full = float(np.iinfo(img.dtype).max) if np.issubdtype(img.dtype, np.integer) else 1.0
     guide = img.astype(np.float32) / np.float32(full)
     if _GUIDE_BLUR:
         guide = cv2.GaussianBlur(guide, (0, 0), _GUIDE_BLUR)
     finite = np.isfinite(d)
     d0 = np.where(finite, d, np.float32(0.0))
-    if strip_above is not None:
-        support = np.where(finite & (c >= REFINE_STRIP_SUPPORT), np.clip(c, 1e-3, 1.0) ** np.float32(power), 0.0)
-        fill, strip = edge_strip_fill(d0, support, guide, sigma_s=REFINE_STRIP_SIGMA_S, sigma_r=sigma_r, limit=limit)
-        take = strip & finite & (fill > d0 + np.float32(strip_above))
+    if config.strip:
+        support = np.where(finite & (c >= config.strip_support), np.clip(c, 1e-3, 1.0) ** np.float32(power), 0.0)
+        fill, strip = edge_strip_fill(d0, support, guide, sigma_s=config.strip_sigma_s, sigma_r=config.sigma_r,
+                                      limit=limit)
+        take = strip & finite & (fill > d0 + np.float32(config.strip_above))
         d0 = np.where(take, fill, d0)
-        c = np.where(take, np.float32(REFINE_STRIP_CONFIDENCE), c)
+        c = np.where(take, np.float32(config.strip_confidence), c)
     weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
-    smooth = _fill(d0, weight, guide, sigma_s, sigma_r, order, ridge)
-    a = np.clip((c.astype(np.float64) - keep_low) / (1.0 - keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
+    smooth = _fill(d0, weight, guide, config.sigma_s, config.sigma_r, config.order, config.ridge)
+    a = np.clip((c.astype(np.float64) - config.keep_low) / (1.0 - config.keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
     out = (a * d0 + (1.0 - a) * smooth).astype(np.float32)
-    if background_margin is not None and mask is not None:
-        out = occluded_background(out, np.where(finite, d, np.float32(0.0)), mask & finite, float(background_margin))
+    if config.background and mask is not None:
+        out = occluded_background(out, np.where(finite, d, np.float32(0.0)), mask & finite, config.background_margin)
     return np.where(finite, out, d).astype(np.float32)
+
+
+def lr_consistency(disp_left: np.ndarray, disp_right: np.ndarray, threshold: float = 1.0) -> np.ndarray:
+    """Left-right consistency check.
+
+    Each left pixel ``(y, x)`` with disparity ``d`` is compared with the right view's disparity at
+    ``x - d`` (linear interpolation along the row); it is consistent when the two differ by at most
+    ``threshold`` pixels. A pixel whose match ``x - d`` falls outside the right image has nothing to be
+    checked against and is marked inconsistent.
+
+    Args:
+        disp_left: ``[H, W]`` left-view disparity, pixels.
+        disp_right: ``[H, W]`` right-view disparity, pixels (``x_left = x_right + d``).
+        threshold: largest accepted difference, pixels.
+
+    Returns:
+        bool ``[H, W]``, True where consistent.
+    """
+    dl = np.asarray(disp_left, dtype=np.float64)
+    dr = np.asarray(disp_right, dtype=np.float64)
+    if dl.shape != dr.shape or dl.ndim != 2:
+        raise ValueError(f"lr_consistency: expected two [H, W] maps of one shape, got {dl.shape} and {dr.shape}")
+    h, w = dl.shape
+    xr = np.arange(w, dtype=np.float64)[None, :] - dl  # [H, W] matching column in the right view
+    inside = np.isfinite(xr) & (xr >= 0) & (xr <= w - 1)
+    xc = np.where(inside, xr, 0.0)
+    x0 = np.floor(xc).astype(np.int64)
+    x1 = np.minimum(x0 + 1, w - 1)
+    frac = xc - x0
+    rows = np.arange(h)[:, None]
+    warped = (1.0 - frac) * dr[rows, x0] + frac * dr[rows, x1]
+    return inside & (np.abs(dl - warped) <= threshold)
