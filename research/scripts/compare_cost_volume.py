@@ -34,7 +34,7 @@ from lightstereo.backends import openvino_core
 from lightstereo.bench import machine_info, summarize
 from lightstereo.export import build_model, export_onnx, openvino_config, real_pair, reference_disparity
 from lightstereo.models import cost_volume
-from lightstereo.models.fuse import fold_batchnorm
+from lightstereo.models.folding import fold_batchnorm
 
 ROOT = Path(__file__).resolve().parents[2]
 SOURCE = "src/lightstereo/models/cost_volume.py"

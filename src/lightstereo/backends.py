@@ -197,7 +197,7 @@ class TorchBackend(Backend):
     """Eager PyTorch on a folded (BN merged into convs), channels-last copy of the network.
 
     Reduced precision runs the convolutions in bf16/fp16 and the softmaxes, soft-argmax and upsampling in
-    float32 (:func:`lightstereo.models.fuse.staged_forward`).
+    float32 (:func:`lightstereo.models.stages.staged_forward`).
     """
 
     name = "torch"
@@ -206,7 +206,7 @@ class TorchBackend(Backend):
                  with_confidence: bool = True, optimize: bool = True) -> None:
         super().__init__(device, height, width, precision, with_confidence)
         from .export import ExportableStereo
-        from .models.fuse import optimize_for_inference
+        from .models.folding import optimize_for_inference
 
         if device.type == "cuda":
             torch.backends.cudnn.benchmark = True  # one fixed size per backend: autotuning pays off
@@ -292,7 +292,7 @@ def _cached_onnx(model: nn.Module, root: Path, key: str, height: int, width: int
                  with_confidence: bool, batch: int = 1) -> tuple[Path, bool]:
     """Path of the cached fp32 static-size ONNX graph (exported on a miss) and whether it was a hit."""
     from .export import export_onnx
-    from .models.fuse import fold_batchnorm
+    from .models.folding import fold_batchnorm
 
     final = root / key
     path = final / "model.onnx"

@@ -30,7 +30,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from .models.fuse import staged_forward
+from .models.stages import staged_forward
 from .models.heads import context_upsample, peak_confidence
 from .models.lightstereo import IMAGENET_MEAN, IMAGENET_STD, SIZE_MULTIPLE
 

@@ -75,6 +75,18 @@ def test_bf16_weights_and_fp32_are_unchanged_paths(monkeypatch):
     assert not layers._cpu_bf16_active(torch.zeros(1, device="meta"))
 
 
+def test_conv_norm_act_takes_timms_norm_layer_and_act_layer():
+    block = layers.ConvNormAct(3, 8, 3, 1, 1, norm_layer=nn.BatchNorm2d, act_layer=nn.ReLU)
+    assert [type(m) for m in block.block] == [nn.Conv2d, nn.BatchNorm2d, nn.ReLU]
+    # The authors' key layout: conv weight without bias, then the norm, under ``block``.
+    assert list(block.state_dict()) == ["block.0.weight", "block.1.weight", "block.1.bias", "block.1.running_mean",
+                                        "block.1.running_var", "block.1.num_batches_tracked"]
+    up = layers.DeconvNormAct(8, 4, norm_layer=nn.InstanceNorm2d, act_layer=layers.leaky_relu_02)
+    assert [type(m) for m in up.block] == [nn.ConvTranspose2d, nn.InstanceNorm2d, nn.LeakyReLU]
+    assert up(torch.zeros(1, 8, 5, 7)).shape == (1, 4, 10, 14)
+    assert [type(m) for m in layers.ConvNormAct(3, 8).block] == [nn.Conv2d]
+
+
 def test_network_under_bf16_autocast_stays_within_bf16_tolerance():
     torch.manual_seed(0)
     model = lightstereo.create_model("lightstereo_s", max_disp=32).eval().to(memory_format=torch.channels_last)

@@ -104,3 +104,30 @@ def test_regression_stays_float32_under_cpu_bf16_autocast():
     # The expectation is computed from float32 probabilities: recomputing it in float64 agrees to 1e-4.
     exact = (prob.double() * torch.arange(prob.shape[1], dtype=torch.float64).view(1, -1, 1, 1)).sum(1, keepdim=True)
     assert (disp_quarter.double() - exact).abs().max().item() < 1e-4
+
+
+def test_variants_are_registered_builders_and_create_model_calls_them(monkeypatch):
+    from lightstereo.models import lightstereo as network
+    from lightstereo.models.weights import infer_config
+
+    # The builder and create_model build the same network, draw for draw.
+    torch.manual_seed(0)
+    built = network.lightstereo_s(max_disp=32)
+    torch.manual_seed(0)
+    created = lightstereo.create_model("lightstereo_s", max_disp=32)
+    assert built.config == created.config == lightstereo.model_config("lightstereo_s", max_disp=32)
+    assert built.state_dict().keys() == created.state_dict().keys()
+    assert all(torch.equal(v, created.state_dict()[k]) for k, v in built.state_dict().items())
+    # A new builder, registered with its architecture, is known by its name alone everywhere.
+    monkeypatch.setattr(network, "_MODELS", dict(network._MODELS))
+    monkeypatch.setattr(network, "_ARCHITECTURES", dict(network._ARCHITECTURES))
+
+    @network.register_model(backbone="mobilenetv2_100", aggregation_blocks=(1, 1, 1), expansion=2)
+    def lightstereo_tiny(max_disp=192, pretrained_backbone=False):
+        return lightstereo.LightStereo(lightstereo.model_config("lightstereo_tiny", max_disp), pretrained_backbone)
+
+    assert lightstereo.list_models() == sorted([*PARAMS, "lightstereo_tiny"])
+    tiny = lightstereo.create_model("lightstereo-tiny", max_disp=32)
+    assert tiny.config == lightstereo.LightStereoConfig("lightstereo_tiny", "mobilenetv2_100", (1, 1, 1), 2, 32)
+    assert len(tiny.cost_agg.conv0) == 1 and tiny.cost_agg.conv0[0].pwconv[0].out_channels == 8 * 2
+    assert infer_config(tiny.state_dict()) == tiny.config

@@ -69,7 +69,7 @@ class Backbone(nn.Module):
         self.fpn_layer4 = FPNLayer(c32, c16)
         self.fpn_layer3 = FPNLayer(c16, c8)
         self.fpn_layer2 = FPNLayer(c8, c4)
-        self.out_conv = ConvNormAct(c4, c4, 3, 1, 1, norm=nn.InstanceNorm2d, padding_mode="replicate")
+        self.out_conv = ConvNormAct(c4, c4, 3, 1, 1, norm_layer=nn.InstanceNorm2d, padding_mode="replicate")
 
     def forward(self, images: torch.Tensor) -> list[torch.Tensor]:
         x = self.act1(self.bn1(self.conv_stem(images)))  # [B, C, H/2, W/2]

@@ -40,7 +40,8 @@ class DepthwiseConv2d(nn.Conv2d):
     ``Conv2d``. Its parameters and state-dict keys are those of ``nn.Conv2d``.
     """
 
-    def __init__(self, channels: int, kernel_size, stride=1, padding=0, bias: bool = True) -> None:
+    def __init__(self, channels: int, kernel_size: int | tuple[int, int], stride: int | tuple[int, int] = 1,
+                 padding: int | tuple[int, int] = 0, bias: bool = True) -> None:
         super().__init__(channels, channels, kernel_size, stride, padding, groups=channels, bias=bias)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -58,7 +59,10 @@ def leaky_relu_02() -> nn.Module:
 
 
 class ConvNormAct(nn.Module):
-    """Conv2d or ConvTranspose2d (no bias) -> optional norm -> optional activation, in ``self.block``."""
+    """Conv2d or ConvTranspose2d (no bias) -> optional norm -> optional activation, in ``self.block``.
+
+    ``norm_layer`` is called with the output channels and ``act_layer`` with no argument (timm's names).
+    """
 
     def __init__(
         self,
@@ -67,8 +71,8 @@ class ConvNormAct(nn.Module):
         kernel_size: int = 3,
         stride: int = 1,
         padding: int = 0,
-        norm: NormFactory = None,
-        act: ActFactory = None,
+        norm_layer: NormFactory = None,
+        act_layer: ActFactory = None,
         padding_mode: str = "zeros",
         transpose: bool = False,
     ) -> None:
@@ -77,10 +81,10 @@ class ConvNormAct(nn.Module):
         layers: list[nn.Module] = [
             conv(in_channels, out_channels, kernel_size, stride, padding, bias=False, padding_mode=padding_mode)
         ]
-        if norm is not None:
-            layers.append(norm(out_channels))
-        if act is not None:
-            layers.append(act())
+        if norm_layer is not None:
+            layers.append(norm_layer(out_channels))
+        if act_layer is not None:
+            layers.append(act_layer())
         self.block = nn.Sequential(*layers)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
@@ -88,9 +92,10 @@ class ConvNormAct(nn.Module):
 
 
 def DeconvNormAct(in_channels: int, out_channels: int, kernel_size: int = 4, stride: int = 2, padding: int = 1,
-                  norm: NormFactory = None, act: ActFactory = None) -> ConvNormAct:
+                  norm_layer: NormFactory = None, act_layer: ActFactory = None) -> ConvNormAct:
     """The 2x learned upsampling step: a transposed conv (k4, s2, p1 by default) + norm + act."""
-    return ConvNormAct(in_channels, out_channels, kernel_size, stride, padding, norm=norm, act=act, transpose=True)
+    return ConvNormAct(in_channels, out_channels, kernel_size, stride, padding, norm_layer=norm_layer,
+                       act_layer=act_layer, transpose=True)
 
 
 class FPNLayer(nn.Module):
@@ -102,9 +107,9 @@ class FPNLayer(nn.Module):
     def __init__(self, coarse_channels: int, skip_channels: int) -> None:
         super().__init__()
         self.deconv = DeconvNormAct(coarse_channels, skip_channels, 4, 2, 1,
-                                    norm=nn.BatchNorm2d, act=leaky_relu_02)
+                                    norm_layer=nn.BatchNorm2d, act_layer=leaky_relu_02)
         self.conv = ConvNormAct(skip_channels * 2, skip_channels, 3, 1, 1,
-                                norm=nn.BatchNorm2d, act=leaky_relu_02)
+                                norm_layer=nn.BatchNorm2d, act_layer=leaky_relu_02)
 
     def forward(self, coarse: torch.Tensor, skip: torch.Tensor) -> torch.Tensor:
         up = self.deconv(coarse)

@@ -1,10 +1,11 @@
-"""The LightStereo network, its config and the registered variants."""
+"""The LightStereo network, its config, and the registered variants that build it."""
 from __future__ import annotations
 
 import dataclasses
 import os
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import Any
 
 import torch
 import torch.nn.functional as F
@@ -78,11 +79,11 @@ class LightStereo(nn.Module):
                                         (c4, c8, c16), config.left_attention)
         # Context upsampling weights from left features at 1/4 and a light image stem at 1/2.
         self.refine_1 = nn.Sequential(
-            ConvNormAct(c4, 24, 3, 1, 1, norm=nn.InstanceNorm2d, act=nn.LeakyReLU),
-            ConvNormAct(24, 24, 3, 1, 1, norm=nn.InstanceNorm2d, act=nn.ReLU))
+            ConvNormAct(c4, 24, 3, 1, 1, norm_layer=nn.InstanceNorm2d, act_layer=nn.LeakyReLU),
+            ConvNormAct(24, 24, 3, 1, 1, norm_layer=nn.InstanceNorm2d, act_layer=nn.ReLU))
         self.stem_2 = nn.Sequential(
-            ConvNormAct(3, 16, 3, 2, 1, norm=nn.BatchNorm2d, act=nn.LeakyReLU),
-            ConvNormAct(16, 16, 3, 1, 1, norm=nn.BatchNorm2d, act=nn.ReLU))
+            ConvNormAct(3, 16, 3, 2, 1, norm_layer=nn.BatchNorm2d, act_layer=nn.LeakyReLU),
+            ConvNormAct(16, 16, 3, 1, 1, norm_layer=nn.BatchNorm2d, act_layer=nn.ReLU))
         self.refine_2 = FPNLayer(24, 16)
         self.refine_3 = DeconvNormAct(16, 9, 4, 2, 1)
 
@@ -98,7 +99,9 @@ class LightStereo(nn.Module):
             raise ValueError(f"input height and width must be multiples of {SIZE_MULTIPLE}, got {h}x{w} "
                              f"(pad the images, e.g. with lightstereo.StereoPredictor which pads and crops back)")
 
-    def _run(self, left: torch.Tensor, right: torch.Tensor):
+    def _run(self, left: torch.Tensor,
+             right: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
+        """``(disp [B,1,H,W], disp_quarter [B,1,H/4,W/4], prob [B,D/4,H/4,W/4], spx [B,9,H,W])``."""
         self.check_inputs(left, right)
         b = left.shape[0]
         # One backbone call for both views (batch 2B): half the kernel launches, better CPU utilisation.
@@ -116,7 +119,7 @@ class LightStereo(nn.Module):
         disp = context_upsample(disp_quarter * 4.0, spx)  # [B, 1, H, W]
         return disp, disp_quarter, prob, spx
 
-    def forward(self, left: torch.Tensor, right: torch.Tensor):
+    def forward(self, left: torch.Tensor, right: torch.Tensor) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         disp, disp_quarter, _, _ = self._run(left, right)
         if self.training:
             disp_4 = F.interpolate(disp_quarter, size=left.shape[-2:], mode="bilinear", align_corners=False) * 4.0
@@ -136,48 +139,76 @@ class LightStereo(nn.Module):
 
 
 # ----------------------------------------------------------------------------------------- registry
+#
+# As in timm, a variant is a registered function that builds it, its architecture in the decorator beside
+# it: the name alone fixes the network, and the config is had without building one (model_config).
+# Weights are loaded by lightstereo.models.create_model, which calls the builder: weights.py builds on
+# this module, so a builder here cannot reach it without an import cycle.
 
-_MODEL_CONFIGS: dict[str, Callable[..., LightStereoConfig]] = {}
+ModelBuilder = Callable[..., LightStereo]
 
-
-def register_model(fn: Callable[..., LightStereoConfig]) -> Callable[..., LightStereoConfig]:
-    _MODEL_CONFIGS[fn.__name__] = fn
-    return fn
-
-
-@register_model
-def lightstereo_s(max_disp: int = 192) -> LightStereoConfig:
-    return LightStereoConfig("lightstereo_s", "mobilenetv2_100", (1, 2, 4), 4, max_disp)
+_MODELS: dict[str, ModelBuilder] = {}
+_ARCHITECTURES: dict[str, LightStereoConfig] = {}
 
 
-@register_model
-def lightstereo_m(max_disp: int = 192) -> LightStereoConfig:
-    # The paper's text says (4, 8, 14); its tables and the authors' release use (4, 8, 16).
-    return LightStereoConfig("lightstereo_m", "mobilenetv2_100", (4, 8, 16), 4, max_disp)
+def register_model(**architecture: Any) -> Callable[[ModelBuilder], ModelBuilder]:
+    """Register the decorated builder as the variant named after it.
+
+    Args:
+        **architecture: the variant's :class:`LightStereoConfig` fields but ``name`` (the builder's) and
+            ``max_disp`` (the builder's argument).
+    """
+
+    def register(builder: ModelBuilder) -> ModelBuilder:
+        _ARCHITECTURES[builder.__name__] = LightStereoConfig(builder.__name__, **architecture)
+        _MODELS[builder.__name__] = builder
+        return builder
+
+    return register
 
 
-@register_model
-def lightstereo_l(max_disp: int = 192) -> LightStereoConfig:
-    return LightStereoConfig("lightstereo_l", "mobilenetv2_100", (8, 16, 32), 8, max_disp)
+@register_model(backbone="mobilenetv2_100", aggregation_blocks=(1, 2, 4), expansion=4)
+def lightstereo_s(max_disp: int = 192, pretrained_backbone: bool | str | os.PathLike = False) -> LightStereo:
+    """LightStereo-S: MobileNetV2 trunk, 3.4 M parameters, random weights (create_model loads some)."""
+    return LightStereo(model_config("lightstereo_s", max_disp), pretrained_backbone)
 
 
-@register_model
-def lightstereo_h(max_disp: int = 192) -> LightStereoConfig:
-    # Released as "lightstereo_lx": L's aggregation on an EfficientNetV2-S trunk.
-    return LightStereoConfig("lightstereo_h", "efficientnetv2_rw_s", (8, 16, 32), 8, max_disp)
+# The paper's text says (4, 8, 14); its tables and the authors' release use (4, 8, 16).
+@register_model(backbone="mobilenetv2_100", aggregation_blocks=(4, 8, 16), expansion=4)
+def lightstereo_m(max_disp: int = 192, pretrained_backbone: bool | str | os.PathLike = False) -> LightStereo:
+    """LightStereo-M: MobileNetV2 trunk, 7.6 M parameters, random weights (create_model loads some)."""
+    return LightStereo(model_config("lightstereo_m", max_disp), pretrained_backbone)
+
+
+@register_model(backbone="mobilenetv2_100", aggregation_blocks=(8, 16, 32), expansion=8)
+def lightstereo_l(max_disp: int = 192, pretrained_backbone: bool | str | os.PathLike = False) -> LightStereo:
+    """LightStereo-L: MobileNetV2 trunk, 24.3 M parameters, random weights (create_model loads some)."""
+    return LightStereo(model_config("lightstereo_l", max_disp), pretrained_backbone)
+
+
+# Released as "lightstereo_lx": L's aggregation on an EfficientNetV2-S trunk.
+@register_model(backbone="efficientnetv2_rw_s", aggregation_blocks=(8, 16, 32), expansion=8)
+def lightstereo_h(max_disp: int = 192, pretrained_backbone: bool | str | os.PathLike = False) -> LightStereo:
+    """LightStereo-H: EfficientNetV2-S trunk, 45.6 M parameters, random weights (create_model loads some)."""
+    return LightStereo(model_config("lightstereo_h", max_disp), pretrained_backbone)
 
 
 def list_models() -> list[str]:
     """Registered variant names."""
-    return sorted(_MODEL_CONFIGS)
+    return sorted(_MODELS)
 
 
 def canonical_name(name: str) -> str:
     key = name.strip().lower().replace("-", "_")
-    if key not in _MODEL_CONFIGS:
+    if key not in _MODELS:
         raise ValueError(f"unknown model {name!r}; available: {', '.join(list_models())}")
     return key
 
 
+def model_builder(name: str) -> ModelBuilder:
+    """The registered function that builds variant ``name`` (``lightstereo-s`` also accepted)."""
+    return _MODELS[canonical_name(name)]
+
+
 def model_config(name: str, max_disp: int = 192) -> LightStereoConfig:
-    return _MODEL_CONFIGS[canonical_name(name)](max_disp=max_disp)
+    return dataclasses.replace(_ARCHITECTURES[canonical_name(name)], max_disp=max_disp)

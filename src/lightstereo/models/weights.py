@@ -26,7 +26,7 @@ import torch
 
 from ..utils import atomic_path
 from .errors import CheckpointError
-from .lightstereo import LightStereo, LightStereoConfig, model_config
+from .lightstereo import LightStereo, LightStereoConfig, list_models, model_builder, model_config
 
 FORMAT_VERSION = "1"
 
@@ -174,7 +174,7 @@ def infer_config(state: dict[str, torch.Tensor]) -> LightStereoConfig:
     n1 = 1 + len({k.split(".")[2] for k in state if k.startswith("cost_agg.conv2.")})
     n2 = 1 + len({k.split(".")[2] for k in state if k.startswith("cost_agg.conv4.")})
     blocks = (n0, n1, n2)
-    for name in ("lightstereo_s", "lightstereo_m", "lightstereo_l", "lightstereo_h"):
+    for name in list_models():
         cfg = model_config(name, max_disp=num_disp * 4)
         if (cfg.backbone, cfg.aggregation_blocks, cfg.expansion) == (backbone, blocks, expansion):
             return cfg
@@ -212,7 +212,8 @@ def load_state_strict(model: LightStereo, state: dict[str, torch.Tensor], source
 
 def create_model(name: str, *, weights: str | os.PathLike | None = None, max_disp: int = 192,
                  pretrained_backbone: bool | str | os.PathLike = False) -> LightStereo:
-    """Build a registered variant, optionally loading weights.
+    """Build a registered variant with its builder (:func:`lightstereo.models.lightstereo.model_builder`),
+    optionally loading weights.
 
     Args:
         name: ``lightstereo_s|m|l|h`` (``lightstereo-s`` also accepted).
@@ -222,18 +223,32 @@ def create_model(name: str, *, weights: str | os.PathLike | None = None, max_dis
         pretrained_backbone: ImageNet weights for the trunk: False, True (download via timm), or a
             local file path.
     """
-    cfg = model_config(name, max_disp=max_disp)
-    model = LightStereo(cfg, pretrained_backbone=pretrained_backbone)
+    model = model_builder(name)(max_disp=max_disp, pretrained_backbone=pretrained_backbone)
     if weights is not None:
-        from .registry import resolve_weights
-
-        path = resolve_weights(weights, cfg.name)
-        state, file_cfg = read_checkpoint(path)
-        file_cfg = file_cfg or infer_config(state)
-        if (file_cfg.name, file_cfg.max_disp) != (cfg.name, cfg.max_disp):
-            raise CheckpointError(f"{path} holds {_describe(file_cfg)}, not {_describe(cfg)}")
-        load_state_strict(model, state, str(path))
+        load_weights(model, weights)
     return model
+
+
+def load_weights(model: LightStereo, weights: str | os.PathLike) -> None:
+    """Load a checkpoint into ``model``, which must be the file's variant and disparity range.
+
+    Args:
+        model: the network to fill (e.g. fresh from its builder, as :func:`create_model` does).
+        weights: a checkpoint path (authors' or the project's format) or a registered weights tag.
+
+    Raises:
+        FileNotFoundError, WeightsNotAvailable: see :func:`lightstereo.models.registry.resolve_weights`.
+        CheckpointError: the file holds another variant or range, or a key or shape does not fit.
+    """
+    from .registry import resolve_weights
+
+    cfg = model.config
+    path = resolve_weights(weights, cfg.name)
+    state, file_cfg = read_checkpoint(path)
+    file_cfg = file_cfg or infer_config(state)
+    if (file_cfg.name, file_cfg.max_disp) != (cfg.name, cfg.max_disp):
+        raise CheckpointError(f"{path} holds {_describe(file_cfg)}, not {_describe(cfg)}")
+    load_state_strict(model, state, str(path))
 
 
 def load_model(path: str | os.PathLike) -> LightStereo:

@@ -1,4 +1,4 @@
-"""Inference-time rewrites of a trained network that leave its checkpoint format untouched.
+"""Batch-norm folding: inference-time rewrites of a trained network that leave its checkpoint format untouched.
 
 Everything here works on a deep copy: the original module, its parameter names and its state dict are
 never modified, so a folded model is for running, not for saving.
@@ -45,7 +45,7 @@ def _find_conv_bn_pairs(model: nn.Module, example: tuple[torch.Tensor, ...]) -> 
     keep_alive: list[torch.Tensor] = []  # ids are only unique while the tensors live
     bn_input: dict[nn.Module, nn.Module] = {}  # bn -> conv that produced its input
 
-    def pre_hook(mod, args):
+    def pre_hook(mod: nn.Module, args: tuple) -> None:
         for a in args:
             if isinstance(a, torch.Tensor) and id(a) in readers:
                 readers[id(a)].append(mod)
@@ -53,7 +53,7 @@ def _find_conv_bn_pairs(model: nn.Module, example: tuple[torch.Tensor, ...]) -> 
                 if isinstance(mod, nn.BatchNorm2d) and isinstance(src, _CONVS):
                     bn_input[mod] = src
 
-    def post_hook(mod, args, out):
+    def post_hook(mod: nn.Module, args: tuple, out: object) -> None:
         calls[mod] = calls.get(mod, 0) + 1
         if isinstance(out, torch.Tensor):
             producer[id(out)] = mod  # an in-place op returning its input re-labels the tensor
@@ -178,50 +178,3 @@ def optimize_for_inference(model: nn.Module, channels_last: bool = True,
     if channels_last:
         fast = fast.to(memory_format=torch.channels_last)
     return fast
-
-
-STAGES = ("backbone", "cost_volume", "aggregation", "regression", "upsampling")
-
-
-def staged_forward(model: nn.Module, left: torch.Tensor, right: torch.Tensor, dtype: torch.dtype | None = None,
-                   timer=None) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor]:
-    """``LightStereo._run`` split into the paper's stages, optionally in mixed precision.
-
-    The convolutions run in ``dtype`` (default: the model's); the softmaxes, the soft-argmax and the context
-    upsampling stay float32, since a bf16/fp16 expectation over 48 candidates loses about 0.1 px.
-    In float32 the result equals ``model._run`` exactly (tested).
-
-    Args:
-        model: a :class:`~lightstereo.models.LightStereo` (possibly folded), already cast to ``dtype``.
-        left, right: ImageNet-normalised ``[B, 3, H, W]``.
-        dtype: compute dtype of the convolutions.
-        timer: optional context-manager factory ``timer(stage_name)`` wrapped around each stage
-            (:data:`STAGES`), e.g. to time them.
-
-    Returns:
-        ``(disp [B,1,H,W], disp_quarter [B,1,H/4,W/4], prob [B,D/4,H/4,W/4], spx [B,9,H,W])``, float32.
-    """
-    from contextlib import nullcontext
-
-    from .cost_volume import correlation_volume
-    from .heads import context_upsample, soft_argmax
-
-    stage = timer or (lambda name: nullcontext())
-    dtype = dtype or next(model.parameters()).dtype
-    b = left.shape[0]
-    with stage("backbone"):
-        features = model.backbone(torch.cat([left, right], 0).to(dtype))
-        feat_left = [f[:b] for f in features]
-    with stage("cost_volume"):
-        cost = correlation_volume(feat_left[0], features[0][b:], model.num_disp)  # [B, D/4, H/4, W/4]
-    with stage("aggregation"):
-        cost = model.cost_agg(cost, feat_left)
-    with stage("regression"):
-        prob = torch.softmax(cost.float(), dim=1)
-        disp_quarter = soft_argmax(prob)  # [B, 1, H/4, W/4], 1/4-resolution pixels
-    with stage("upsampling"):
-        spx = model.refine_1(feat_left[0])
-        spx = model.refine_2(spx, model.stem_2(left.to(dtype)))
-        spx = torch.softmax(model.refine_3(spx).float(), dim=1)  # [B, 9, H, W]
-        disp = context_upsample(disp_quarter * 4.0, spx)
-    return disp, disp_quarter, prob, spx
