@@ -44,6 +44,8 @@ data:
     vertical_jitter: false
 train:
   batch_size: 2
+  freeze_bn: true           # norm layers in eval mode: running statistics as loaded, not re-estimated
+                            # from batches of 2 (docs/training.md, "Fine-tuning")
   steps: 2000
   epochs: null
   lr: 2.0e-5

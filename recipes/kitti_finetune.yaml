@@ -28,6 +28,8 @@ data:
     vertical_jitter: false
 train:
   batch_size: 2
+  freeze_bn: true           # norm layers in eval mode (the paper's run re-estimated the statistics):
+                            # statistics as loaded, not from batches of 2 (docs/training.md, "Fine-tuning")
   epochs: 500
   steps: null
   lr: 2.0e-4

@@ -168,6 +168,55 @@ def test_overfitting_four_pairs_halves_the_epe(tmp_path):
     assert after < 0.5 * before, f"EPE {before:.3f} -> {after:.3f} px"
 
 
+def _lr0_run(tmp_path: Path, name: str, **train_overrides) -> torch.nn.Module:
+    """Three steps of batch 2 from the shipped weights at learning rate 0, validated between them (which
+    puts the network back in train mode); the network it wrote, in eval mode."""
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    cfg = build_config({"model": {"max_disp": 192, "weights": "synthetic"},
+                        "data": {"num_workers": 0, "augment": {"crop": [64, 128], "color_jitter": True}},
+                        "train": {"batch_size": 2, "steps": 3, "lr": 0.0, "val_every": 2, "ckpt_every": 1000,
+                                  "device": "cpu", "threads": 1, "tensorboard": False, **train_overrides}})
+    pairs = SyntheticStereo(4, 64, 128, max_disp=32, seed=11)
+    result = train(cfg, tmp_path / name, train_dataset=pairs, val_dataset=SyntheticStereo(1, 64, 128, seed=12),
+                   progress=False)
+    assert result.finished
+    return lightstereo.load_model(tmp_path / name / "model.safetensors").eval()
+
+
+def test_frozen_norms_at_learning_rate_zero_leave_the_outputs_unchanged(tmp_path):
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    sample = SyntheticStereo(1, 64, 128, max_disp=32, seed=13)[0]
+    left, right = (torch.from_numpy(sample[k]).permute(2, 0, 1)[None].float() / 255.0 for k in ("left", "right"))
+    nets = {"shipped": lightstereo.create_model("lightstereo_s", weights="synthetic").eval(),
+            "frozen": _lr0_run(tmp_path, "frozen", freeze_bn=True),
+            "moving": _lr0_run(tmp_path, "moving", freeze_bn=False)}
+    with torch.no_grad():
+        shipped, frozen, moving = (nets[k](left, right) for k in ("shipped", "frozen", "moving"))
+    assert torch.equal(frozen, shipped)  # bit for bit: nothing of the network changed
+    # Without the option, the running statistics of three small batches alone move the answer.
+    assert (moving - shipped).abs().max() > 0.1
+
+
+def test_frozen_affine_norms_keep_their_scale_and_shift_while_the_rest_learns(tmp_path, capsys):
+    net = _lr0_run(tmp_path, "affine", freeze_bn=True, freeze_bn_affine=True, lr=1e-3)
+    shipped = lightstereo.create_model("lightstereo_s", weights="synthetic").state_dict()
+    state = net.state_dict()
+    norms = {f"{n}.{p}" for n, m in net.named_modules() if isinstance(m, torch.nn.modules.batchnorm._NormBase)
+             for p, _ in m.named_parameters(recurse=False)}
+    norms |= {f"{n}.{b}" for n, m in net.named_modules() if isinstance(m, torch.nn.modules.batchnorm._NormBase)
+              for b, _ in m.named_buffers(recurse=False)}
+    assert len(norms) > 200
+    assert all(torch.equal(state[k], shipped[k]) for k in norms)
+    assert sum(not torch.equal(state[k], shipped[k]) for k in state if k not in norms) > 50
+    assert "norm statistics frozen (and their affine parameters)" in capsys.readouterr().out
+    with pytest.raises(ValueError, match="freeze_bn_affine needs train.freeze_bn"):
+        build_config({"train": {"steps": 1, "freeze_bn_affine": True}})
+    with pytest.raises(ValueError, match="train.freeze_bn must be true or false"):
+        build_config({"train": {"steps": 1, "freeze_bn": "yes"}})
+
+
 def test_resume_equals_an_uninterrupted_run(tmp_path):
     recipe = tiny_recipe(tmp_path, val_every=100)
     common = ["train", "--config", str(recipe), "--no-progress", "--set", "data.num_workers=1"]
@@ -507,6 +556,9 @@ def test_shipped_recipes_merge():
         t = cfg["train"]
         assert t["weight_decay"] == 1e-5 and t["grad_clip"] == 0.1, name
         assert t["pct_start"] == 0.01 if name in paper else 0 < t["pct_start"] <= 0.1, name
+        # Every fine-tune keeps the norm layers' statistics; training from scratch and the shipped
+        # weights' stages (large batches of the data the statistics came from) estimate them.
+        assert t["freeze_bn"] is name.startswith(("finetune_", "kitti_finetune", "adapt")), name
     assert [batches[f"lightstereo_{v}_sceneflow.yaml"] for v in "smlh"] == [24, 12, 8, 8]
     kitti = build_config(load_recipe(REPO / "recipes" / "kitti_finetune.yaml"))
     assert kitti["train"]["epochs"] == 500 and kitti["train"]["lr"] == 2e-4 and len(kitti["data"]["train"]) == 2

@@ -60,6 +60,11 @@ DEFAULT_CONFIG: dict[str, Any] = {
         "max_minutes": None,  # checkpoint and stop after this wall time (e.g. a time-limited GPU slot)
         "stop_at_step": None,  # checkpoint and stop at this step without ending the schedule
         "sync_bn": True,  # SyncBatchNorm under DDP, as the authors
+        # Fine-tuning: keep every norm layer in eval mode, so that its running statistics stay those of
+        # the weights loaded. Re-estimated from small augmented batches (batch 2 on a few hundred pairs)
+        # they drift from what the network was trained with and cost more than the learning gains.
+        "freeze_bn": False,
+        "freeze_bn_affine": False,  # with freeze_bn: also keep the norm layers' scale and shift fixed
         "tensorboard": True,  # when the tensorboard package is installed
         "save_rank_hashes": False,  # test aid: each rank writes a hash of its weights at the end
     },
@@ -178,6 +183,12 @@ def check_config(cfg: dict) -> None:
         raise ValueError(f"train.precision must be one of {', '.join(PRECISIONS)}, got {t['precision']!r}")
     if t["channels_last"] not in (None, True, False):
         raise ValueError(f"train.channels_last must be true, false or null (auto), got {t['channels_last']!r}")
+    for key in ("freeze_bn", "freeze_bn_affine"):
+        if not isinstance(t[key], bool):
+            raise ValueError(f"train.{key} must be true or false, got {t[key]!r}")
+    if t["freeze_bn_affine"] and not t["freeze_bn"]:
+        raise ValueError("train.freeze_bn_affine needs train.freeze_bn: true (affine parameters fixed under "
+                         "statistics that still move would not be frozen layers)")
     if int(t["batch_size"]) < 1:
         raise ValueError(f"train.batch_size must be >= 1, got {t['batch_size']}")
     if t["steps"] is None and t["epochs"] is None:

@@ -101,6 +101,7 @@ def _set_up(cfg: dict, out_dir: Path, resume, train_dataset, val_dataset) -> tup
     prepare_outputs(run, fresh=resume_path is None)
     run.bn_buffers = [b for m in run.net.modules() if isinstance(m, torch.nn.modules.batchnorm._BatchNorm)
                       for b in m.buffers()]
+    run.frozen_norms = setup.frozen_norms
     return run, resume_path
 
 
@@ -117,7 +118,9 @@ def _announce(run: Run, resume_path: Path | None) -> None:
     say(f"training {run.cfg['model']['name']} on {len(data.train_dataset)} samples, {world} process(es) on "
         f"{run.device}, batch {batch} x {world}, max lr {run.max_lr:.3g}, {data.total_steps} steps "
         f"({data.steps_per_epoch} per epoch), precision {run.precision}"
-        f"{', channels-last' if run.memory_format == torch.channels_last else ''}")
+        f"{', channels-last' if run.memory_format == torch.channels_last else ''}"
+        f"{', norm statistics frozen' if t_cfg['freeze_bn'] else ''}"
+        f"{' (and their affine parameters)' if t_cfg['freeze_bn_affine'] else ''}")
     if data.mixture is not None:
         say(f"mixing {data.mixture.describe()}")
 

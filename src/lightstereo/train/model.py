@@ -1,7 +1,7 @@
 """The network, optimiser and learning-rate schedule of a run, as its config gives them."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 
@@ -17,12 +17,14 @@ class ModelSetup:
         net: the bare network.
         memory_format: ``torch.channels_last`` or ``torch.contiguous_format`` (parameters and batches).
         average_bn_buffers: average the batch-norm statistics across ranks before use (CPU DDP).
+        frozen_norms: the norm layers kept in eval mode (``train.freeze_bn``), else empty.
     """
 
     model: torch.nn.Module
     net: torch.nn.Module
     memory_format: torch.memory_format
     average_bn_buffers: bool
+    frozen_norms: list[torch.nn.Module] = field(default_factory=list)
 
     @property
     def channels_last(self) -> bool:
@@ -33,7 +35,9 @@ def build_model(cfg: dict, device: torch.device, dist: DistInfo) -> ModelSetup:
     """Create the network of ``cfg["model"]`` on ``device``, in the memory layout of ``train.channels_last``.
 
     channels-last (NHWC) is oneDNN's faster layout on the CPU, so ``None`` means on for the CPU and off
-    on CUDA. Under torchrun the network is wrapped for DDP.
+    on CUDA. Under torchrun the network is wrapped for DDP. With ``train.freeze_bn`` every norm layer
+    (:func:`norm_layers`) is put in eval mode, and with ``train.freeze_bn_affine`` its scale and shift
+    stop taking gradients.
     """
     from ..models import create_model
 
@@ -44,10 +48,30 @@ def build_model(cfg: dict, device: torch.device, dist: DistInfo) -> ModelSetup:
     memory_format = torch.channels_last if channels_last else torch.contiguous_format
     model = model.to(memory_format=memory_format)  # before the optimiser sees the parameters
     model.train()
+    if t_cfg["freeze_bn_affine"]:  # before DDP, which registers the parameters that take gradients
+        for norm in norm_layers(model):
+            norm.requires_grad_(False)
     net, average = model, False
     if dist.enabled:
         model, net, average = wrap_for_ddp(model, device, bool(t_cfg["sync_bn"]))
-    return ModelSetup(model, net, memory_format, average)
+    frozen = norm_layers(net) if t_cfg["freeze_bn"] else []  # after DDP, whose SyncBatchNorm replaces them
+    keep_in_eval(frozen)
+    return ModelSetup(model, net, memory_format, average, frozen)
+
+
+def norm_layers(net: torch.nn.Module) -> list[torch.nn.Module]:
+    """Every batch-norm and instance-norm layer of ``net`` (timm's BatchNormAct2d and SyncBatchNorm included)."""
+    return [m for m in net.modules() if isinstance(m, torch.nn.modules.batchnorm._NormBase)]
+
+
+def keep_in_eval(norms: list[torch.nn.Module]) -> None:
+    """Put ``norms`` in eval mode: they normalise by their running statistics and leave them unchanged.
+
+    The rest of the network stays in train mode (its forward returns the training outputs). Called
+    before every step, as validation puts the whole network back in train mode after it.
+    """
+    for norm in norms:
+        norm.eval()
 
 
 def build_optimisation(t_cfg: dict, net: torch.nn.Module, total_steps: int, world_size: int, precision: str,

@@ -41,6 +41,7 @@ class Run:
     last_checkpoint: Path | None = None
     writer: Any = None  # a TensorBoard SummaryWriter on rank 0, when enabled
     bn_buffers: list[torch.Tensor] = field(default_factory=list)
+    frozen_norms: list[torch.nn.Module] = field(default_factory=list)  # train.freeze_bn's layers
 
     @property
     def ckpt_dir(self) -> Path:

@@ -9,6 +9,7 @@ import torch
 
 from .. import losses
 from .logs import jsonl_append
+from .model import keep_in_eval
 from .precision import autocast
 from .signals import StopFlag
 from .state import Run
@@ -50,6 +51,7 @@ def train_step(run: Run, sample: dict, stop: StopFlag, deadline: float | None) -
         TrainingError: the loss was non-finite for ``train.max_nonfinite`` steps in a row.
     """
     device, fmt = run.device, run.memory_format
+    keep_in_eval(run.frozen_norms)  # train.freeze_bn: validation put them back in train mode
     left = sample["left"].to(device, non_blocking=True).contiguous(memory_format=fmt)
     right = sample["right"].to(device, non_blocking=True).contiguous(memory_format=fmt)
     gt = sample["disp"].to(device, non_blocking=True)
