@@ -494,8 +494,9 @@ class DisparityVideoWriter:
             raise ValueError("OpenCV cannot write MP4 (mp4v) video here: its FFmpeg backend is missing")
         self.size = (width, height)
 
-    def write(self, index: int, result) -> None:
-        """Add one frame: ``result`` has ``disparity`` (float ``[H, W]``, pixels) and ``valid`` (bool)."""
+    def write(self, index: int, result) -> np.ndarray:
+        """Add one frame: ``result`` has ``disparity`` (float ``[H, W]``, pixels) and ``valid`` (bool).
+        Returns the colourised frame written, RGB uint8 ``[H, W, 3]`` (for a live view)."""
         import cv2
 
         from .data.io import write_kitti_disparity
@@ -519,6 +520,7 @@ class DisparityVideoWriter:
         if self.frames_dir is not None:
             write_kitti_disparity(self.frames_dir / f"{index:06d}_disp.png", disp, valid)
         self.frames += 1
+        return rgb
 
     def close(self) -> int:
         """Finalise the MP4 and move it into place; returns the frames it holds (no file for none)."""
