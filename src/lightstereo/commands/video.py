@@ -38,6 +38,16 @@ skips it.
 --scale auto (the default, as in predict) decides each frame's factor from a first pass; a compiled
 backend (OpenVINO, ONNX Runtime) builds each new input shape once, so the first frames of a stream
 are slow. --scale 1 keeps one shape.
+
+--serve [HOST:]PORT shows the run live in a browser: http://localhost:PORT/ is a page with the left
+view beside the colourised disparity as each frame is written (an MJPEG stream, /stream.mjpg; no GUI
+needed, so it works on a headless robot through an SSH tunnel: ssh -L 8080:localhost:8080 robot). It
+binds 127.0.0.1, this machine only, unless HOST is given (0.0.0.0: every interface, so anyone on the
+network can watch); port 0 picks a free port. The URL is printed before the first frame; the server
+stops when the run ends (--serve-linger SECONDS keeps the last frame up that long). Each viewer gets
+the newest frame whenever its connection takes one: a slow or stalled viewer misses frames, never the
+run or its files. --show opens a window instead where OpenCV has a GUI; the opencv-python-headless
+that lightstereo installs has none, and --show then says so and stops before anything is written.
 """
 from __future__ import annotations
 
@@ -77,6 +87,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="throughput: several frames in flight (OpenVINO only), latency: one at a time "
                              "(default: throughput for files and image sequences on the openvino backend, "
                              "auto included where it picks OpenVINO; latency for camera:N and other backends)")
+    parser.add_argument("--serve", default=None, metavar="[HOST:]PORT",
+                        help="watch it live: a page with the left view and the disparity at http://HOST:PORT/ "
+                             "(HOST: 127.0.0.1, this machine only, unless given; 0.0.0.0 for every interface; "
+                             "port 0 picks a free one)")
+    parser.add_argument("--serve-linger", type=float, default=0.0, metavar="SECONDS",
+                        help="with --serve, keep the page up with the last frame this long after the run (default: 0)")
+    parser.add_argument("--show", action="store_true",
+                        help="show the left view and the disparity in a window (OpenCV with a GUI only: the "
+                             "headless build installed with lightstereo has none, use --serve there)")
     add_model_arguments(parser)
     add_pipeline_arguments(parser)
 
@@ -266,9 +285,11 @@ def remove_stale_frames(frames_dir: Path, written: set[int]) -> list[Path]:
     return removed
 
 
-def _checked_arguments(args: argparse.Namespace) -> tuple[Path, tuple[int, int] | None]:
-    """Refuse bad options before anything is opened; returns the output folder and ``--camera-size``."""
+def _checked_arguments(args: argparse.Namespace) -> tuple[Path, tuple[int, int] | None, tuple[str, int] | None]:
+    """Refuse bad options before anything is opened; returns the output folder, ``--camera-size`` and
+    ``--serve``'s ``(host, port)``."""
     from ..cli import CLIError
+    from ..serve import parse_serve_address, window_refusal
 
     if args.max_frames is not None and args.max_frames < 1:
         raise CLIError(f"--max-frames must be at least 1, got {args.max_frames}")
@@ -287,7 +308,14 @@ def _checked_arguments(args: argparse.Namespace) -> tuple[Path, tuple[int, int] 
         if not m or min(int(m.group(1)), int(m.group(2))) < 1:
             raise CLIError(f"--camera-size must be WIDTHxHEIGHT in pixels, e.g. 2560x720, got {args.camera_size!r}")
         camera_size = (int(m.group(1)), int(m.group(2)))
-    return out_dir, camera_size
+    serve = parse_serve_address(args.serve) if args.serve is not None else None
+    if not (np.isfinite(args.serve_linger) and args.serve_linger >= 0):
+        raise CLIError(f"--serve-linger must be 0 or more seconds, got {args.serve_linger}")
+    if args.serve_linger and serve is None:
+        raise CLIError("--serve-linger keeps the page of --serve up: give --serve [HOST:]PORT too")
+    if args.show and (why := window_refusal()) is not None:
+        raise CLIError(why)
+    return out_dir, camera_size, serve
 
 
 def _calibration(path: str | None):
@@ -308,14 +336,50 @@ def _calibration(path: str | None):
     return None, ((c.width, c.height) if c.width is not None and c.height is not None else None)
 
 
+def _start_live_views(args: argparse.Namespace, serve: tuple[str, int] | None) -> list:
+    """``--serve``'s server (bound here: a port in use is refused before anything is opened) and ``--show``'s
+    window, started, so that they are up before the first frame."""
+    from ..serve import LiveServer, LiveWindow
+
+    views = []
+    if serve is not None:
+        server = LiveServer(*serve, title=f"lightstereo video {Path(args.source).name}")
+        views.append(server.start())
+        where = " (every interface)" if server.host in ("0.0.0.0", "::") else ""
+        print(f"live view at {server.url}{where}", file=sys.stderr)
+    if args.show:
+        views.append(LiveWindow().start())
+    return views
+
+
 def run(args: argparse.Namespace) -> int:
+    import time
+
+    out_dir, camera_size, serve = _checked_arguments(args)
+    views = _start_live_views(args, serve)
+    try:
+        stats = _run(args, out_dir, camera_size, views)
+        if serve is not None and args.serve_linger > 0 and stats.stopped != "Ctrl-C":
+            print(f"live view: the last frame stays up at {views[0].url} for {args.serve_linger:g} s (Ctrl-C "
+                  f"ends it)", file=sys.stderr)
+            try:
+                time.sleep(args.serve_linger)
+            except KeyboardInterrupt:
+                pass  # the outputs are complete: ending the page early is no failure
+        return 0
+    finally:
+        for view in views:
+            view.close()
+
+
+def _run(args: argparse.Namespace, out_dir: Path, camera_size: tuple[int, int] | None, views: list):
+    """The run itself, each frame also handed to ``views``; returns the pipeline's stats."""
     from tqdm import tqdm
 
     from ..cli import CLIError
     from ..video import DEFAULT_FPS, DisparityVideoWriter, open_stream, run_pipeline
     from .predict import build_predictor, pipeline_from_args
 
-    out_dir, camera_size = _checked_arguments(args)
     rectifier, expected_size = _calibration(args.calib)
     stream = open_stream(args.source, args.right, args.sbs, camera_size)
     try:
@@ -354,9 +418,15 @@ def run(args: argparse.Namespace) -> int:
             written_indices.add(index)
             bar.update(1)
 
+        def write(index: int, inferred) -> None:
+            left, result = inferred
+            colours = writer.write(index, result)
+            for view in views:  # only hands the frame on: the views encode and send in their own threads
+                view.publish(left, colours)
+
         try:
             stats = run_pipeline(_frames(first, rest, rectifier, args.max_frames, expected_size, rows, noise),
-                                 lambda pair: predictor(*pair), writer.write, queue_size=max(2, requests),
+                                 lambda pair: (pair[0], predictor(*pair)), write, queue_size=max(2, requests),
                                  requests=requests, live=stream.live, on_written=on_written)
         finally:
             bar.close()
@@ -390,4 +460,4 @@ def run(args: argparse.Namespace) -> int:
             print(fixer.summary())
     print(f"outputs in {out_dir}: disparity.mp4 ({written} frames, {fps:g} fps, colour scale "
           f"{writer.color_range[0]:.2f}..{writer.color_range[1]:.2f} px)" + (", frames/" if args.save_frames else ""))
-    return 0
+    return stats
