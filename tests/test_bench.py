@@ -174,3 +174,22 @@ def test_bench_throughput_rows_and_openvino_profile(tmp_path, capsys):
         kinds = {p["layer_type"] for p in r["profile"]}
         assert {"Convolution", "GroupConvolution", "Softmax"} <= kinds and all(p["ms"] >= 0 for p in r["profile"])
     assert "throughput" in text and "per-layer counters" in text
+
+
+def test_bench_pipeline_times_the_default_pipeline_beside_the_network_and_each_stage(capsys):
+    assert main(["bench", "--weights", "random", "--max-disp", "48", "--height", "64", "--width", "96",
+                 "--backends", "torch", "--repeat", "2", "--warmup", "0", "--pipeline", "96x64,80x48",
+                 "--pipeline-backend", "torch"]) == 0
+    out = capsys.readouterr().out
+    table = out[out.index("default pipeline ("):].splitlines()
+    assert "beside the network alone, torch fp32" in table[0]
+    header = [c.strip() for c in table[1].strip("|").split("|")]
+    assert header[:5] == ["size", "network alone", "pipeline", "ratio", "scale"]
+    assert {"rows", "denoise", "network", "refine"} <= set(header[5:])
+    rows = [[c.strip() for c in line.strip("|").split("|")] for line in table[3:5]]
+    assert [r[0] for r in rows] == ["96x64", "80x48"]
+    for r in rows:
+        network, pipeline, ratio = float(r[1]), float(r[2]), float(r[3].rstrip("x"))
+        assert pipeline > network > 0 and ratio == pytest.approx(pipeline / network, rel=0.1, abs=0.1)
+    with pytest.raises(SystemExit):
+        main(["bench", "--pipeline", "640by480"])

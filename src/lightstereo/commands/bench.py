@@ -1,4 +1,5 @@
-"""``lightstereo bench``: latency, memory, MACs and accuracy of each inference backend."""
+"""``lightstereo bench``: latency, memory, MACs and accuracy of each inference backend, and with
+``--pipeline`` the default pipeline's time per pair beside the network alone's."""
 from __future__ import annotations
 
 import argparse
@@ -33,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", action="store_true",
                         help="also print OpenVINO's per-layer performance counters (PERF_COUNT) of each OpenVINO row")
     parser.add_argument("--refine", action="store_true",
-                        help="also time the refinement of predict --refine on (after the network) on one map")
+                        help="also time the refinement of predict --refine lr (after the network) on one map")
     parser.add_argument("--denoise", action="store_true",
                         help="also time predict --denoise auto's work on one pair: its two noise gates and the "
                              "filter of both views")
@@ -41,6 +42,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also time the work of predict's default fusion (--fuse auto with the shipped "
                              "weights) on one pair: SGBM, the model's features and its choice, and the mode's "
                              "seeded refinement where it has one")
+    parser.add_argument("--pipeline", nargs="?", const="", default=None, metavar="WxH[,WxH...]",
+                        help="also time the default pipeline beside the network alone per pair, and each of its "
+                             "stages, on the Cones pair resized to each size (default: --width x --height), e.g. "
+                             "--pipeline 640x480,1242x375")
+    parser.add_argument("--pipeline-backend", default="auto",
+                        help="the backend both run on for --pipeline (default: %(default)s, as predict)")
     parser.add_argument("--json", default=None, help="write the report as JSON here")
     parser.add_argument("--cache-dir", default=None, help="backends' cache (default $LIGHTSTEREO_CACHE or "
                                                          "~/.cache/lightstereo)")
@@ -72,6 +79,11 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"unknown mode(s) {', '.join(bad_modes) or '(none)'}; choose from latency, throughput")
     if args.threads is not None and args.threads < 1:
         raise ValueError(f"--threads must be >= 1, got {args.threads}")
+    sizes = None
+    if args.pipeline is not None:
+        from ..pipeline_bench import parse_sizes
+
+        sizes = parse_sizes(args.pipeline or f"{args.width}x{args.height}")
     device = resolve_device(args.device)
     model, weights, trained = build_model(args.model, args.weights, args.max_disp)
     print(f"benchmarking {model.config.name} at {args.batch}x3x{args.height}x{args.width} on {device}; "
@@ -82,6 +94,15 @@ def run(args: argparse.Namespace) -> int:
                        cache_dir=args.cache_dir, modes=tuple(modes), profile=args.profile,
                        refine=args.refine, denoise=args.denoise, fuse=args.fuse)
     print(format_report(report))
+    if sizes is not None:
+        from ..pipeline_bench import format_pipeline, time_pipeline
+
+        random = args.weights is not None and str(args.weights) == "random"  # the instance: random weights
+        report["pipeline"] = time_pipeline(model if random else args.model, None if random else args.weights,
+                                           sizes, backend=args.pipeline_backend,
+                                           device=str(device), repeat=args.repeat, warmup=args.warmup)
+        print()
+        print(format_pipeline(report["pipeline"]))
     if args.json:
         with atomic_path(args.json) as tmp:
             tmp.write_text(json.dumps(report, indent=2))
