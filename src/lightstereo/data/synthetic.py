@@ -119,7 +119,7 @@ class SyntheticStereo:
     (``synthetic_<seed>_<index>`` for the default family, ``synthetic_<family>_<seed>_<index>`` otherwise).
     """
 
-    def __init__(self, num_samples: int = 1000, height: int = 320, width: int = 736, max_disp: int = 192,
+    def __init__(self, num_samples: int = 1000, height: int = 320, width: int = 736, max_disp: int = 192, *,
                  seed: int = 0, nonocc: bool = False, transform=None, num_objects: tuple[int, int] = (25, 70),
                  far_background: float = 0.0, layout: str | dict[str, float] = "default",
                  road_disp: tuple[float, float] = ROAD_DISP, weak_facades: float = 0.0,
