@@ -34,14 +34,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--profile", action="store_true",
                         help="also print OpenVINO's per-layer performance counters (PERF_COUNT) of each OpenVINO row")
     parser.add_argument("--refine", action="store_true",
-                        help="also time the refinement of predict --refine lr (after the network) on one map")
+                        help="also time the refinement's fill (as predict --refine lr runs it, without the "
+                             "left-right mask) on the network's map of one pair")
     parser.add_argument("--denoise", action="store_true",
                         help="also time predict --denoise auto's work on one pair: its two noise gates and the "
                              "filter of both views")
     parser.add_argument("--fuse", action="store_true",
-                        help="also time the work of predict's default fusion (--fuse auto with the shipped "
-                             "weights) on one pair: SGBM, the model's features and its choice, and the mode's "
-                             "seeded refinement where it has one")
+                        help="also time predict's fusion (planes, --fuse auto with the shipped weights) on one "
+                             "pair: SGBM, the model's features and its choice, the seeded refinement and the planes")
     parser.add_argument("--pipeline", nargs="?", const="", default=None, metavar="WxH[,WxH...]",
                         help="also time the default pipeline beside the network alone per pair, and each of its "
                              "stages, on the Cones pair resized to each size (default: --width x --height), e.g. "
