@@ -23,6 +23,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "eval": ("evaluate", "evaluate on a benchmark with its exact metrics"),
     "check-data": ("check_data", "check a dataset tree: counts, sizes, disparity range, problems"),
     "train": ("train", "train or fine-tune from a recipe"),
+    "adapt": ("adapt", "fine-tune the network on your camera's pairs, labelled by the default pipeline"),
     "export-weights": ("export_weights", "turn training checkpoints into inference weights (one, or the mean of several)"),
     "export": ("export", "export to ONNX, OpenVINO, torch.export (pt2) or TorchScript and verify against PyTorch"),
     "bench": ("bench", "latency, memory, MACs and accuracy of each inference backend"),

@@ -34,7 +34,8 @@ class TrainResult:
 
 
 def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, train_dataset=None,
-          val_dataset=None, progress: bool = True) -> TrainResult:
+          val_dataset=None, progress: bool = True,
+          continue_with: str = "continue with --resume auto") -> TrainResult:
     """Run (or resume) training as ``cfg`` describes, writing everything under ``out_dir``.
 
     Args:
@@ -44,6 +45,7 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
             ``out_dir/checkpoints/last.ckpt`` when present) or a checkpoint path.
         train_dataset, val_dataset: datasets of sample dicts to use instead of ``cfg["data"]`` specs.
         progress: show a tqdm bar on rank 0 (when stderr is a terminal).
+        continue_with: what the line printed after a stop says to do next.
 
     Returns:
         A :class:`TrainResult`.
@@ -73,7 +75,7 @@ def train(cfg: dict, out_dir: str | os.PathLike, *, resume: str | None = None, t
     total = run.data.total_steps
     if stop_reason != "finished" and run.dist.is_main:
         say(f"stopped at step {run.step}/{total} ({stop_reason}); checkpoint {run.last_checkpoint}; "
-            f"continue with --resume auto")
+            f"{continue_with}")
     return TrainResult(run.step, total, run.step >= total, stop_reason, run.last_checkpoint, run.best_epe)
 
 

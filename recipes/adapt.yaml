@@ -1,0 +1,1 @@
+../src/lightstereo/assets/adapt.yaml
