@@ -184,6 +184,23 @@ def _lr0_run(tmp_path: Path, name: str, **train_overrides) -> torch.nn.Module:
     return lightstereo.load_model(tmp_path / name / "model.safetensors").eval()
 
 
+@pytest.mark.parametrize("steps, pct_start", [(100, 0.01), (20, 0.05), (7, 0.3)])
+def test_a_one_step_warm_up_or_any_other_builds_and_runs_its_schedule(steps, pct_start):
+    from lightstereo.train.model import build_optimisation
+
+    net = torch.nn.Linear(2, 2)
+    t_cfg = build_config({"train": {"steps": steps, "lr": 1e-3, "pct_start": pct_start}})["train"]
+    _, scheduler, _, _ = build_optimisation(t_cfg, net, steps, 1, "fp32", torch.device("cpu"))
+    lrs = [scheduler.get_last_lr()[0]]
+    for _ in range(steps - 1):
+        scheduler.step()
+        lrs.append(scheduler.get_last_lr()[0])
+    assert lrs[0] == pytest.approx(1e-3 / 25)  # OneCycle's start: max / div_factor
+    assert 0.95e-3 < max(lrs) <= 1e-3 and lrs[-1] < lrs[0]
+    with pytest.raises(ValueError, match="pct_start"):
+        build_config({"train": {"steps": steps, "pct_start": 0.0}})
+
+
 def test_frozen_norms_at_learning_rate_zero_leave_the_outputs_unchanged(tmp_path):
     from lightstereo.data.synthetic import SyntheticStereo
 

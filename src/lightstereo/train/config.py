@@ -201,6 +201,8 @@ def check_config(cfg: dict) -> None:
         raise ValueError(f"data.augment.crop must be [height, width] of at least 32 each, got {crop}")
     if crop is not None and any(int(c) % 32 for c in crop):
         raise ValueError(f"data.augment.crop sides must be multiples of 32 (the network's stride), got {crop}")
+    if not 0.0 < float(t["pct_start"]) < 1.0:
+        raise ValueError(f"train.pct_start (the warm-up's share of the schedule) must lie in (0, 1), got {t['pct_start']}")
     for key in ("log_every", "val_every", "ckpt_every"):
         if int(t[key]) < 1:
             raise ValueError(f"train.{key} must be >= 1, got {t[key]}")

@@ -87,8 +87,14 @@ def build_optimisation(t_cfg: dict, net: torch.nn.Module, total_steps: int, worl
     effective_batch = int(t_cfg["batch_size"]) * world_size
     max_lr = float(t_cfg["lr"]) if t_cfg["lr"] is not None else float(t_cfg["lr_per_sample"]) * effective_batch
     optimizer = torch.optim.AdamW(net.parameters(), lr=max_lr, weight_decay=float(t_cfg["weight_decay"]))
+    pct_start = float(t_cfg["pct_start"])
+    if abs(pct_start * total_steps - 1.0) < 1e-9:
+        # OneCycleLR divides by the warm-up's length in steps minus one: a warm-up of exactly one step
+        # (1 % of 100 steps, 5 % of 20) would divide by zero. A hair longer, step 0 warms up and step 1
+        # starts the descent, as one step of warm-up means.
+        pct_start = (1.0 + 1e-6) / total_steps
     scheduler = torch.optim.lr_scheduler.OneCycleLR(optimizer, max_lr=max_lr, total_steps=total_steps,
-                                                    pct_start=float(t_cfg["pct_start"]),
+                                                    pct_start=pct_start,
                                                     cycle_momentum=bool(t_cfg["cycle_momentum"]))
     scaler = torch.amp.GradScaler(device.type, enabled=precision == "fp16")
     return optimizer, scheduler, scaler, max_lr
