@@ -230,6 +230,12 @@ def test_side_by_side_frames_and_a_calibration_of_another_size(tmp_path, capsys)
     calib = StereoCalibration.from_rig(K, np.zeros(5), K, np.zeros(5), np.eye(3), np.array([[-0.1], [0.0], [0.0]]),
                                        (160, 120))
     calib.save(tmp_path / "stereo.yaml")
+    from lightstereo.commands.adapt import _rectified
+
+    raw = SyntheticStereo(1, 120, 160, max_disp=16, seed=6300098)[0]
+    (name, left, right), = _rectified([("p", raw["left"], raw["right"])], calib)
+    want = calib.rectifier()(raw["left"], raw["right"])
+    assert name == "p" and np.array_equal(left, want[0]) and np.array_equal(right, want[1])
     rc = cli_main(["adapt", str(tmp_path / "sbs"), "--sbs", "--calib", str(tmp_path / "stereo.yaml"), "-o",
                    str(tmp_path / "a.safetensors"), "--backend", "torch"])
     err = capsys.readouterr().err

@@ -38,7 +38,7 @@ data:
 train:
   batch_size: 2
   freeze_bn: true
-  steps: 1000
+  steps: 500
   epochs: null
   lr: 5.0e-5
   weight_decay: 1.0e-5

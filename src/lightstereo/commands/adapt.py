@@ -34,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="stereo.yaml from lightstereo calibrate: the frames are raw, rectified first")
     parser.add_argument("--every", type=int, default=1, metavar="N",
                         help="take every N-th pair or frame (neighbouring video frames are nearly the same picture)")
-    parser.add_argument("--steps", type=int, default=None, help="fine-tuning steps (default: the recipe's, 1000)")
+    parser.add_argument("--steps", type=int, default=None, help="fine-tuning steps (default: the recipe's, 500)")
     parser.add_argument("--held-out", type=float, default=None, metavar="SHARE",
                         help="share of the pairs held out to score on, spread evenly by name (default 0.1)")
     parser.add_argument("--work", default=None, metavar="DIR", help="work folder (default: OUT's name + .adapt)")
