@@ -9,7 +9,12 @@ STAMP := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
+	@# opencv-contrib-python-headless replaces the plain packages (all own cv2/): an env made before the
+	@# switch drops them first, and one that had both gets contrib's files laid down whole again.
+	$(PY) -m pip uninstall --quiet --quiet --yes opencv-python-headless opencv-python
 	$(PY) -m pip install --quiet -e '.[dev]'
+	$(PY) -c "import cv2; cv2.ximgproc.createDTFilter" 2>/dev/null \
+		|| $(PY) -m pip install --quiet --force-reinstall --no-deps opencv-contrib-python-headless
 	@touch $(STAMP)
 
 install: $(STAMP)

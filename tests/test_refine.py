@@ -1,4 +1,4 @@
-"""lightstereo.pipeline.refine: the blocked recursion against a plain loop, edge stopping, what stays
+"""lightstereo.pipeline.refine: the domain transform against a plain loop, edge stopping, what stays
 untouched, and the predictor's refine stage."""
 from __future__ import annotations
 
@@ -10,7 +10,6 @@ import numpy as np
 import pytest
 import torch
 
-from lightstereo.pipeline import refine as refine_mod
 from lightstereo.pipeline import run as run_mod
 from lightstereo.pipeline.refine import (RefineConfig, domain_transform, edge_strip_fill, lr_consistency,
                                          occluded_background, refine_disparity)
@@ -20,9 +19,7 @@ PLAIN = RefineConfig(strip=False, background=False)  # the fill alone
 
 
 def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """The recursion one pixel at a time: left to right with w[:, x] linking x-1 and x, then back,
-    with the module's floor on the weights."""
-    w = np.maximum(w, refine_mod._W_MIN)
+    """The recursion one pixel at a time: left to right with w[:, x] linking x-1 and x, then back."""
     y = v.astype(np.float64).copy()
     for x in range(1, y.shape[-1]):
         y[..., x] += w[:, x] * (y[..., x - 1] - y[..., x])
@@ -32,6 +29,7 @@ def _loop_pass(v: np.ndarray, w: np.ndarray) -> np.ndarray:
 
 
 def _loop_domain_transform(values, guide, sigma_s, sigma_r, iterations=3):
+    """Gastal & Oliveira's RF filter as the docstring writes it, in float64."""
     g = guide[..., None] if guide.ndim == 2 else guide
     h, w = g.shape[:2]
     dx = np.concatenate([np.zeros((h, 1)), 1 + sigma_s / sigma_r * np.abs(np.diff(g, axis=1)).sum(-1)], 1)
@@ -45,15 +43,34 @@ def _loop_domain_transform(values, guide, sigma_s, sigma_r, iterations=3):
     return out
 
 
-@pytest.mark.parametrize("shape", [(7, 5), (20, 33), (16, 48)])  # narrower than, not a multiple of, one block
-def test_blocked_recursion_matches_the_pixel_loop(shape):
+@pytest.mark.parametrize("shape, channels, guide_channels, sigma_r", [
+    ((7, 5), 2, 3, 0.5), ((20, 33), 5, 3, 0.5), ((16, 48), 1, 1, 0.5),
+    ((24, 40), 4, 1, 0.002),  # below OpenCV's sigmaColor floor (0.01) in the guide's units
+])
+def test_the_filter_matches_the_pixel_loop(shape, channels, guide_channels, sigma_r):
     rng = np.random.default_rng(1)
-    values = rng.random((2, *shape)) * 50
-    guide = rng.random((*shape, 3))
-    fast = domain_transform(values, guide, sigma_s=8.0, sigma_r=0.5)
-    slow = _loop_domain_transform(values, guide, sigma_s=8.0, sigma_r=0.5)
+    values = rng.random((channels, *shape)) * 50
+    guide = rng.random((*shape, guide_channels)) * (0.05 if sigma_r < 0.01 else 1.0)
+    guide = guide[..., 0] if guide_channels == 1 else guide
+    fast = domain_transform(values, guide, sigma_s=8.0, sigma_r=sigma_r)
+    slow = _loop_domain_transform(values, guide, sigma_s=8.0, sigma_r=sigma_r)
+    assert fast.dtype == np.float32 and fast.shape == values.shape
     np.testing.assert_allclose(fast, slow, rtol=1e-5, atol=1e-4)  # float32 against float64
-    assert not np.allclose(fast, values)  # it did filter
+    assert np.abs(fast - values).mean() > 1.0  # it did filter
+    np.testing.assert_allclose(domain_transform(values, guide, 8.0, sigma_r, iterations=1),
+                               _loop_domain_transform(values, guide, 8.0, sigma_r, iterations=1), rtol=1e-5, atol=1e-4)
+
+
+def test_the_filter_refuses_what_opencv_would_floor_or_reject():
+    values, guide = np.zeros((2, 8, 9)), np.zeros((8, 9, 3))
+    with pytest.raises(ValueError, match="of one size"):
+        domain_transform(values, guide[:7], 8.0, 0.1)
+    with pytest.raises(ValueError, match="of one size"):
+        domain_transform(values, np.zeros((8, 9, 5)), 8.0, 0.1)
+    with pytest.raises(ValueError, match="sigma_s >= 1 px"):
+        domain_transform(values, guide, 0.5, 0.1)
+    with pytest.raises(ValueError, match="iterations >= 1"):
+        domain_transform(values, guide, 8.0, 0.1, iterations=0)
 
 
 def test_a_constant_map_stays_constant_and_confident_pixels_are_kept():

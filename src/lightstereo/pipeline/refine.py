@@ -22,8 +22,8 @@ separate is fitted badly by a plane, so it gets little of the slope and is not e
 ``F`` is the domain transform's recursive filter (Gastal & Oliveira, SIGGRAPH 2011): a first-order
 recursion along rows and then columns, both ways, whose feedback ``exp(-sqrt(2) / sigma) ** (1 +
 sigma_s / sigma_r * |dI|)`` falls at the guide's edges, repeated three times with shrinking sigmas.
-The recursion runs in blocks of ``_BLOCK`` pixels solved at once with cumulative products (torch
-tensors on the CPU).
+OpenCV contrib's ``cv2.ximgproc`` DTFilter runs it (``DTF_RF`` mode: the same distance, feedback
+and pass order), four channels a call.
 
 With a left-right mask (``StereoPredictor(refine="lr")``, which runs the mirrored pass), the pixels
 that fail the check (occluded background beside an object, most often) keep only a share of their
@@ -52,7 +52,6 @@ from typing import Literal
 
 import cv2
 import numpy as np
-import torch
 
 __all__ = ["RefineConfig", "refine_disparity", "domain_transform", "edge_strip_fill", "occluded_background",
            "lr_consistency"]
@@ -112,83 +111,48 @@ class RefineConfig:
 
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
 _ITERATIONS = 3
-_BLOCK = 8              # pixels per block of the recursion
-_CHANNELS = 2           # channels filtered together (the plane's ten moments take five rounds)
-_W_MIN = 1e-4           # floor of the feedback weights: a block's product stays above 1e-32 (float32)
-
-
-def _scan(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-    """``y[x] = (1 - w[x]) v[x] + w[x] y[x - 1]`` along the last axis, starting at ``y[0] = v[0]``.
-
-    ``values`` ``[K, H, W]`` and ``weights`` ``[H, W]`` float32, W a multiple of ``_BLOCK``. Within a
-    block, with ``c`` the running product of the weights, ``y = c * (y_start + cumsum((1 - w) v / c))``;
-    the blocks are then chained by their last value.
-    """
-    k, h, w = values.shape
-    nb = w // _BLOCK
-    wb = weights.clamp_min(_W_MIN).reshape(h, nb, _BLOCK)
-    c = torch.cumprod(wb, dim=-1)
-    local = torch.cumsum((1.0 - wb) / c * values.reshape(k, h, nb, _BLOCK), dim=-1).mul_(c)
-    # Each block's start: the previous block's last value, chained over the blocks' ends only (a loop on
-    # contiguous [K, H] slices), then added to every block at once.
-    ends = local[..., -1].permute(2, 0, 1).contiguous()
-    c_ends = c[..., -1].T.contiguous()
-    starts = torch.empty_like(ends)
-    carry = values[:, :, 0]
-    for b in range(nb):
-        starts[b] = carry
-        carry = ends[b] + c_ends[b] * carry
-    return local.add_(c * starts.permute(1, 2, 0)[..., None]).reshape(k, h, w)
-
-
-def _scan_padded(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-    """:func:`_scan` of any width: padded at the end to whole blocks (the padding follows the map and
-    never feeds it), then cut back."""
-    k, h, w = values.shape
-    pad = (-w) % _BLOCK
-    if pad:
-        values = torch.cat([values, values[:, :, -1:].expand(k, h, pad)], dim=-1)
-        weights = torch.cat([weights, weights.new_zeros(h, pad)], dim=-1)
-    return _scan(values, weights)[:, :, :w]
-
-
-def _pass(values: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
-    """One left-to-right and one right-to-left recursion along the last axis; ``weights[:, x]`` links
-    pixel ``x - 1`` to pixel ``x`` (column 0 is unused)."""
-    y = _scan_padded(values, weights)
-    # Right to left, pixel x is linked to x + 1 by weights[:, x + 1].
-    back = torch.cat([weights[:, 1:], weights.new_zeros(weights.shape[0], 1)], dim=1).flip(-1).contiguous()
-    return _scan_padded(y.flip(-1).contiguous(), back).flip(-1)
+_GROUP = 4              # channels per DTFilter call: OpenCV's most, and the fastest (2 a call take 1.6x the time)
 
 
 def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float,
                      iterations: int = _ITERATIONS) -> np.ndarray:
     """The domain transform's recursive edge-aware filter of ``values`` ``[K, H, W]`` guided by
-    ``guide`` ``[H, W]`` or ``[H, W, C]`` (floats, edges of size ~``sigma_r``), in float32 (values up
-    to ~1e4 keep float32's precision through the block products). Runs on the CPU with torch's
-    threads."""
-    g = torch.from_numpy(np.ascontiguousarray(guide, dtype=np.float32))
+    ``guide`` ``[H, W]`` or ``[H, W, C]`` (floats, C <= 4, edges of size ~``sigma_r``), in float32.
+
+    Each iteration ``i`` (of ``iterations``) runs ``y[x] = (1 - a) v[x] + a y[x - 1]`` along the rows,
+    left to right from ``y[0] = v[0]`` and back, then along the columns, with ``a = exp(-sqrt(2) /
+    sigma_i) ** (1 + sigma_s / sigma_r * sum_c |dI_c|)`` between neighbours and ``sigma_i = sigma_s
+    sqrt(3) 2 ** (iterations - i - 1) / sqrt(4 ** iterations - 1)`` (Gastal & Oliveira's RF filter),
+    as ``cv2.ximgproc``'s DTFilter in ``DTF_RF`` mode does it, with OpenCV's threads.
+
+    Args:
+        sigma_s: spatial sigma, px (at least 1: OpenCV's floor).
+        sigma_r: the guide step that counts as an edge, in the guide's units.
+        iterations: at least 1.
+
+    Raises:
+        ValueError: on shapes that do not match, more than 4 guide channels, or sigmas or iterations
+            out of range.
+    """
+    v = np.ascontiguousarray(values, dtype=np.float32)
+    g = np.asarray(guide, dtype=np.float32)
     g = g[..., None] if g.ndim == 2 else g
-    h, w = g.shape[:2]
-    ratio = sigma_s / sigma_r
-    # Distances in the transformed domain between neighbours (column / row 0: unused).
-    dx = torch.cat([g.new_zeros(h, 1), 1.0 + ratio * (g[:, 1:] - g[:, :-1]).abs().sum(-1)], dim=1)
-    dy = torch.cat([g.new_zeros(1, w), 1.0 + ratio * (g[1:] - g[:-1]).abs().sum(-1)], dim=0).T.contiguous()
-    every = torch.from_numpy(np.ascontiguousarray(values, dtype=np.float32))
-    with torch.inference_mode():
-        feedback = []
-        for i in range(iterations):
-            sigma = sigma_s * math.sqrt(3.0) * 2.0 ** (iterations - i - 1) / math.sqrt(4.0 ** iterations - 1.0)
-            log_a = -math.sqrt(2.0) / sigma  # feedback a ** d = exp(d log a)
-            feedback.append((torch.exp(log_a * dx), torch.exp(log_a * dy)))
-        done = []
-        for first in range(0, every.shape[0], _CHANNELS):  # a few channels at a time stay in the caches
-            out = every[first:first + _CHANNELS]
-            for along_x, along_y in feedback:
-                out = _pass(out, along_x)
-                out = _pass(out.transpose(1, 2).contiguous(), along_y).transpose(1, 2)
-            done.append(out.contiguous())
-        return torch.cat(done).numpy()
+    if v.ndim != 3 or g.ndim != 3 or v.shape[1:] != g.shape[:2] or not 1 <= g.shape[2] <= 4:
+        raise ValueError(f"domain_transform needs values [K, H, W] and a guide [H, W] or [H, W, C <= 4] of one "
+                         f"size, got {np.shape(values)} and {np.shape(guide)}")
+    if not (sigma_s >= 1.0 and sigma_r > 0.0 and iterations >= 1):
+        raise ValueError(f"domain_transform needs sigma_s >= 1 px, sigma_r > 0 and iterations >= 1, got "
+                         f"sigma_s={sigma_s}, sigma_r={sigma_r}, iterations={iterations}")
+    # OpenCV floors sigmaColor at 0.01: the guide in units of sigma_r (sigmaColor 1) keeps every sigma_r
+    # exact, since the distance reads only |dI| / sigma_r.
+    dtf = cv2.ximgproc.createDTFilter(np.ascontiguousarray(g / np.float32(sigma_r)), float(sigma_s), 1.0,
+                                      cv2.ximgproc.DTF_RF, int(iterations))
+    out = np.empty_like(v)
+    for first in range(0, v.shape[0], _GROUP):
+        planes = list(v[first:first + _GROUP])
+        filtered = dtf.filter(cv2.merge(planes) if len(planes) > 1 else planes[0])  # [H, W, <= 4] or [H, W]
+        out[first:first + len(planes)] = np.moveaxis(filtered.reshape(*v.shape[1:], -1), -1, 0)
+    return out
 
 
 def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float, order: int,
