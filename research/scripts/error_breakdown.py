@@ -11,9 +11,9 @@ at what the network gets wrong, so it runs on the validation scenes, never on th
     python research/scripts/error_breakdown.py --weights runs/x/model.safetensors --samples 16
     python research/scripts/error_breakdown.py --fine-bins 0,4,8,16,32,64,96,128   # plus signed errors by bin
     python research/scripts/error_breakdown.py --layout room --seed 2800044 --height 480 --width 640 --scale auto \
-        --refine on                                   # the 640x480 rooms at auto, refined
+        --refine lr                                   # the 640x480 rooms at auto, refined
     python research/scripts/error_breakdown.py --layout room --seed 2800044 --samples 16 --height 480 --width 640 \
-        --scale auto --refine lr --denoise auto --fuse sgbm --data-option sensor_noise=2.0   # noisy, as predict runs them
+        --pipeline --data-option sensor_noise=2.0     # noisy, as predict runs them (the default pipeline)
     python research/scripts/error_breakdown.py --layout driving --road-disp 55,80 --seed 2800025 --samples 6 \
         --height 375 --width 1242 --max-disp 192 --fine-bins 0,10,20,40,80   # the driving_kitti set
     python research/scripts/error_breakdown.py --seed 2800022 --samples 6 --height 352 --width 640 --max-disp 192 \
@@ -24,6 +24,12 @@ depth edges (walls, floors, road), the mean of |e - local mean of e| for the err
 truth, the local mean over a ``ROUGHNESS_WINDOW`` square of those pixels. A smooth surface read a little
 too near or too far scores 0; blotches that follow the image texture score their size. It stands in
 for "smooth walls and floors" on a camera's frames, which no bad-2 figure measures.
+
+The predictor is the network alone at each pair's own size (``PipelineConfig.preset("network")``, torch,
+fp32) unless ``--pipeline`` starts from the default pipeline that ``lightstereo predict`` runs; ``--rows``,
+``--denoise``, ``--scale``, ``--refine`` and ``--fuse`` then change one stage each, as in ``lightstereo eval``
+(the refinement without the left-right check, ``--refine on``, and the fusion modes ``sgbm``, ``seed`` and
+``hybrid`` were removed from the library; their figures stay in research/lineage.md).
 
 ``--fine-bins`` adds a second table over the non-occluded pixels away from depth edges, in the given
 bins of true disparity, with the signed error (prediction minus truth): its mean and median show a
@@ -165,7 +171,25 @@ def _parse_bins(text: str) -> list[float]:
     return edges
 
 
+def pipeline_from_args(args: argparse.Namespace):
+    """The :class:`~lightstereo.pipeline.PipelineConfig` the options ask for: the network alone, or with
+    ``--pipeline`` the default pipeline, with each stage option given."""
+    from lightstereo.pipeline import PipelineConfig
+
+    config = PipelineConfig.preset("default" if args.pipeline else "network")
+    for name in ("rows", "denoise", "scale", "refine", "fuse"):  # one at a time, so that the error names its option
+        value = getattr(args, name)
+        if value is not None:
+            try:
+                config = config.replace(**{name: value})
+            except ValueError as exc:
+                raise ValueError(f"--{name}: {exc}") from None
+    return config
+
+
 def main(argv=None) -> int:
+    from lightstereo.pipeline.settings import FUSE_MODES, REFINE_MODES, ROW_MODES
+
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--model", default="lightstereo_s")
     ap.add_argument("--weights", default=None, help="weights file or tag (default: the shipped ones)")
@@ -178,14 +202,22 @@ def main(argv=None) -> int:
                     help="the scene family (default: the layered objects)")
     ap.add_argument("--road-disp", type=_parse_bins, default=None, metavar="LO,HI",
                     help="driving family: bottom-row disparity range on a 1242-wide frame (55,80: KITTI's rig)")
-    ap.add_argument("--scale", default="1", help="the predictor's inference scale (default 1: the network as is)")
-    ap.add_argument("--refine", choices=("off", "on", "lr"), default="off",
-                    help="the predictor's refinement (default off: the network as is; predict's default is lr)")
-    ap.add_argument("--denoise", choices=("off", "auto"), default="off",
-                    help="the predictor's denoising of noisy plain pairs (default off; predict's default is auto)")
-    ap.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid", "planes"), default="off",
-                    help="the predictor's fusion with SGBM (default off; predict's default, auto, is planes with "
-                         "the shipped weights)")
+    ap.add_argument("--pipeline", action="store_true",
+                    help="start from the default pipeline that lightstereo predict runs (rows fix, denoise auto, "
+                         "scale auto, refine lr, fuse auto) instead of the network alone at the pair's own size")
+    ap.add_argument("--rows", choices=ROW_MODES, default=None,
+                    help="the predictor's row check (default: the base's, off for the network alone)")
+    ap.add_argument("--scale", default=None,
+                    help="the predictor's inference scale, a factor or auto (default: the base's, 1 for the network "
+                         "alone)")
+    ap.add_argument("--refine", choices=REFINE_MODES, default=None,
+                    help="the predictor's refinement (default: the base's, off for the network alone)")
+    ap.add_argument("--denoise", default=None, metavar="off|auto|LEVEL",
+                    help="the predictor's denoising of noisy plain pairs (default: the base's, off for the network "
+                         "alone)")
+    ap.add_argument("--fuse", choices=FUSE_MODES, default=None,
+                    help="the predictor's fusion with SGBM (default: the base's, off for the network alone; auto "
+                         "is planes with the shipped weights)")
     ap.add_argument("--fine-bins", type=_parse_bins, default=None, metavar="EDGES",
                     help="comma-separated bin edges of true disparity (e.g. 0,4,8,16,32,64,96,128) for a "
                          "second table with signed errors")
@@ -206,8 +238,8 @@ def main(argv=None) -> int:
         extra.update(parse_data_options(args.data_option))
         scenes = SyntheticStereo(num_samples=args.samples, height=args.height, width=args.width,
                                  max_disp=args.max_disp, seed=args.seed, layout=args.layout, **extra)
-        predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", scale=args.scale,
-                                    refine=args.refine, denoise=args.denoise, fuse=args.fuse)
+        pipeline = pipeline_from_args(args)
+        predictor = StereoPredictor(args.model, weights=args.weights, backend="torch", pipeline=pipeline)
     except (CLIError, FileNotFoundError, ValueError, KeyError, RuntimeError, TypeError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -225,7 +257,8 @@ def main(argv=None) -> int:
         if args.fine_bins:
             signed_errors(fine, pred, sample, masks["noc, away from edges"], args.fine_bins)
     print(f"{args.model} ({args.weights or 'shipped weights'}) on {len(scenes)} synthetic {args.layout} pairs, "
-          f"seed {args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; pooled over pixels")
+          f"seed {args.seed}, {args.height}x{args.width}, d <= {args.max_disp}; {predictor.pipeline.describe()}; "
+          f"pooled over pixels")
     print(table(totals))
     roughness = f"{rough[0] / rough[1]:.3f} px" if rough[1] else "- (no such pixels)"
     print(f"roughness of plain surfaces ({PLAIN}, {ROUGHNESS_WINDOW} px window): {roughness}")

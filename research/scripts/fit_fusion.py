@@ -1,11 +1,12 @@
 #!/usr/bin/env python
-"""Fit the logistic model of ``lightstereo.fuse`` (where SGBM's answer replaces the network's) on the
+"""Fit the logistic model of ``lightstereo.pipeline.fuse`` (where SGBM's answer replaces the network's) on the
 exploration families of ``research/scripts/refine_sweep.py``, and score it on another draw of them.
 
 The network's part is cached by ``refine_sweep.py cache`` (both draws, about 5 minutes each); this script
 renders the same scenes again for their right views, runs SGBM on the views the network saw (denoised
-where ``predict`` denoised them), refines as ``predict`` does and builds the model's features
-(``lightstereo.fuse.fusion_features``)::
+where ``predict`` denoised them), refines as ``predict`` does (the shipped
+:class:`~lightstereo.pipeline.refine.RefineConfig`) and builds the model's features
+(``lightstereo.pipeline.fuse.fusion_features``)::
 
     python research/scripts/refine_sweep.py cache /tmp/cache_a
     python research/scripts/refine_sweep.py cache /tmp/cache_b --seed-offset 100000
@@ -13,8 +14,10 @@ where ``predict`` denoised them), refines as ``predict`` does and builds the mod
 
 It fits on the pixels where exactly one of the two answers is right (within 2 px on the bad-2 families,
 3 px on the D1 and bad-3 ones), each pixel weighted so that every image counts by its share of such
-pixels, as the per-image figures count it; then prints the constants to paste into ``lightstereo.fuse``
-and each family's figure without and with the fusion.
+pixels, as the per-image figures count it; then prints the constants to paste into
+``src/lightstereo/pipeline/fuse.py`` (its module constants ``FUSE_*``) and each family's figure without and
+with the fusion: the refined map, and SGBM's answers pasted where the model takes them (the model alone,
+without the planes that ``fuse_planes`` fits through them).
 """
 from __future__ import annotations
 
@@ -31,7 +34,7 @@ import refine_sweep  # noqa: E402  (the families, and what the fusion is given o
 
 def family_pixels(folder: Path, offset: int):
     """Per family and pair: (features, where SGBM answered, SGBM's, the refined disparity, truth, valid)."""
-    from lightstereo.fuse import fusion_features, sgbm_views
+    from lightstereo.pipeline.fuse import fusion_features, sgbm_views
 
     for path in sorted(folder.glob("*.pkl")):
         cache = pickle.loads(path.read_bytes())
@@ -84,7 +87,10 @@ def fit_logistic(x, y, w, l2: float = 1e-3, iterations: int = 50):
 
 
 def scores(families, model) -> list[tuple[str, float, float]]:
-    from lightstereo import fuse
+    """Each family's figure refined, and with SGBM's answers where ``model`` (mean, scale, weights, bias)
+    takes them. The model is swapped into the library's module constants for the call, so that the
+    library's own :func:`~lightstereo.pipeline.fuse.sgbm_wins` decides (it takes no model argument)."""
+    from lightstereo.pipeline import fuse
 
     saved = fuse.FUSE_MEAN, fuse.FUSE_SCALE, fuse.FUSE_WEIGHTS, fuse.FUSE_BIAS
     fuse.FUSE_MEAN, fuse.FUSE_SCALE, fuse.FUSE_WEIGHTS, fuse.FUSE_BIAS = model

@@ -79,6 +79,16 @@ second one at ``--seed-offset 300000``.
 
 The default sets are the first stage's (``default,driving,room,motorcycle``); ``--sets`` picks others.
 
+The network runs alone (``lightstereo eval``'s default, the stages' rules), at each set's scale as above;
+``--pipeline`` scores the default pipeline that ``lightstereo predict`` runs (``eval --pipeline``: rows
+fix, denoise auto, refine lr, fuse auto, and ``--synthetic-scale`` auto unless given), and ``--rows``,
+``--denoise``, ``--refine`` and ``--fuse`` change one stage of either. Every stage is passed to ``eval``
+explicitly, so a figure does not move with ``eval``'s defaults; ``eval``'s label of what it ran (the
+weights, and the stages with ``fuse auto`` resolved to ``planes`` or ``off``) is printed once per pipeline
+and written per set in the JSON's ``methods``. The modes ``--refine on`` and ``--fuse
+sgbm|seed|hybrid``, which earlier rules ran, were removed from the library; their figures stay in
+research/lineage.md.
+
 The Cones pair is deliberately absent: it is a test, never a criterion.
 """
 from __future__ import annotations
@@ -169,34 +179,59 @@ def run_eval(args: list[str]) -> dict:
         return json.loads(out.read_text())
 
 
+STAGE_OPTIONS = ("rows", "refine", "denoise", "fuse")  # passed to eval as given, or as the base pipeline has them
+
+
+def stages(args: argparse.Namespace) -> dict[str, str]:
+    """The stage options given to ``eval``: each as given, else as the base (the network alone, or with
+    ``--pipeline`` the default pipeline) has it."""
+    from lightstereo.pipeline import PipelineConfig
+
+    base = PipelineConfig.preset("default" if args.pipeline else "network")
+    return {k: getattr(args, k) or str(getattr(base, k)) for k in STAGE_OPTIONS}
+
+
 def main(argv: list[str] | None = None) -> int:
+    from lightstereo.pipeline.settings import FUSE_MODES, REFINE_MODES, ROW_MODES
+
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     who = parser.add_mutually_exclusive_group(required=True)
     who.add_argument("--weights", help="weights file or tag")
     who.add_argument("--method", help="another method, e.g. sgbm")
     parser.add_argument("--sets", default=",".join(FIRST_STAGE), help="comma-separated, of " + ", ".join(SETS))
-    parser.add_argument("--synthetic-scale", default="1", help="--scale of the synthetic sets (rule: 1)")
+    parser.add_argument("--synthetic-scale", default=None,
+                        help="--scale of the synthetic sets (rule: 1; the default: 1, or auto with --pipeline)")
     parser.add_argument("--motorcycle-scale", default="auto", help="--scale of Motorcycle (rule: auto)")
     parser.add_argument("--fixed-scale", default=None,
                         help="--scale of the sets that always run at one scale whatever --synthetic-scale says "
                              "(the 640x480 rooms and default_16: auto unless given; 1 for the model card's "
                              "scale-1 cells of the rooms)")
     parser.add_argument("--motorcycle-root", default=str(REPO / "data" / "motorcycle"))
-    parser.add_argument("--rows", choices=("off", "fix"), default="off",
-                        help="the network's rows mode (lightstereo eval --rows; the stages' rules: off)")
-    parser.add_argument("--refine", choices=("off", "on", "lr"), default="off",
-                        help="the network's refinement (lightstereo eval --refine; the stages' rules: off)")
-    parser.add_argument("--denoise", choices=("off", "auto"), default="off",
-                        help="the network's denoising of noisy plain pairs (lightstereo eval --denoise)")
-    parser.add_argument("--fuse", choices=("off", "sgbm", "seed", "hybrid", "planes"), default="off",
-                        help="the network's fusion with SGBM (lightstereo eval --fuse)")
+    parser.add_argument("--pipeline", action="store_true",
+                        help="score the default pipeline that lightstereo predict runs (lightstereo eval --pipeline) "
+                             "instead of the network alone (the stages' rules)")
+    parser.add_argument("--rows", choices=ROW_MODES, default=None,
+                        help="the network's rows mode (lightstereo eval --rows; default: the base's, off for the "
+                             "network alone, as the stages' rules ran)")
+    parser.add_argument("--refine", choices=REFINE_MODES, default=None,
+                        help="the network's refinement (lightstereo eval --refine; default: the base's, off for the "
+                             "network alone)")
+    parser.add_argument("--denoise", choices=("off", "auto"), default=None,
+                        help="the network's denoising of noisy plain pairs (lightstereo eval --denoise; default: the "
+                             "base's, off for the network alone)")
+    parser.add_argument("--fuse", choices=FUSE_MODES, default=None,
+                        help="the network's fusion with SGBM (lightstereo eval --fuse; default: the base's, off for "
+                             "the network alone)")
     parser.add_argument("--seed-offset", type=int, default=0,
                         help="add this to every synthetic set's seed: fresh draws of the same sets (a later "
                              "rule's; 0: the sets as above)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
-    if args.method and (args.rows != "off" or args.refine != "off" or args.denoise != "off" or args.fuse != "off"):
-        parser.error("--rows, --refine, --denoise and --fuse apply to the network, not to --method")
+    if args.method and (args.pipeline or any(getattr(args, k) is not None for k in STAGE_OPTIONS)):
+        parser.error("--pipeline, --rows, --refine, --denoise and --fuse apply to the network, not to --method")
+    if args.synthetic_scale is None:
+        args.synthetic_scale = "auto" if args.pipeline else "1"
+    stage = stages(args)
     names = [s for s in args.sets.split(",") if s]
     unknown = [s for s in names if s not in SETS]
     if unknown:
@@ -209,6 +244,7 @@ def main(argv: list[str] | None = None) -> int:
                              f"{(proc.stderr.strip().splitlines() or ['no message'])[-1]}")
     figures: dict[str, float] = {}
     reported: dict[str, float] = {}  # printed and written, not scored
+    methods: dict[str, str] = {}  # eval's label of what it ran: the weights and the stages, fuse auto resolved
     for name in names:
         data, protocol, metric = SETS[name]
         if name == "motorcycle":
@@ -223,9 +259,13 @@ def main(argv: list[str] | None = None) -> int:
         else:
             scale = args.motorcycle_scale if name == "motorcycle" else (
                 (args.fixed_scale or FIXED_SCALE[name]) if name in FIXED_SCALE else args.synthetic_scale)
-            who_args += ["--scale", scale, "--rows", args.rows, "--refine", args.refine, "--denoise", args.denoise,
-                         "--fuse", args.fuse]
+            who_args += [*(["--pipeline"] if args.pipeline else []), "--scale", scale,
+                         *(a for k in STAGE_OPTIONS for a in (f"--{k}", stage[k]))]
         result = run_eval([*data, *protocol, *who_args])
+        label = str(result.get("method", ""))
+        if label and label not in methods.values():  # once per pipeline: e.g. what fuse auto became
+            print(f"method: {label}", flush=True)
+        methods[name] = label
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
         figures[name] = float(region[metric])
         extra = ""
@@ -239,8 +279,8 @@ def main(argv: list[str] | None = None) -> int:
         record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
                   "fixed_scale": args.fixed_scale or "auto",
-                  "rows": args.rows, "refine": args.refine, "denoise": args.denoise,
-                  "fuse": args.fuse, "seed_offset": args.seed_offset}
+                  "pipeline": "default" if args.pipeline else "network", **stage, "seed_offset": args.seed_offset,
+                  "methods": methods}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0
 

@@ -7,7 +7,8 @@ that had learnt to read sub-pixel disparity from the blur that bilinear resampli
 right view (a cue real photographs lack) would lose precision on the bicubic renders. On
 non-occluded pixels it prints EPE and bad-0.5/1/2 for both renders, then the mean and mean absolute
 error of the pixels within 2 px, binned by the fractional part of the true disparity (an error
-that depends on it would show a network locked to whole pixels)::
+that depends on it would show a network locked to whole pixels). The network runs alone, at the pairs'
+own size (``pipeline="network"``: no refinement or fusion to blur its own precision)::
 
     python research/scripts/subpixel_check.py                       # the shipped weights
     python research/scripts/subpixel_check.py --weights FILE --samples 16
@@ -51,7 +52,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"error: --samples must be >= 1, got {args.samples}", file=sys.stderr)
         return 2
     try:
-        predictor = StereoPredictor("lightstereo_s", backend="torch", weights=args.weights, device="cpu", scale=1.0)
+        predictor = StereoPredictor("lightstereo_s", backend="torch", weights=args.weights, device="cpu",
+                                    pipeline="network")  # the network alone, at the pairs' own size
     except (ValueError, FileNotFoundError) as exc:
         print(f"error: {str(exc).splitlines()[0]}", file=sys.stderr)
         return 2

@@ -133,19 +133,32 @@ def test_main_prints_the_roughness_line(eb, capsys):
     assert "roughness of plain surfaces" in out and out.strip().splitlines()[-1].endswith(" px")
 
 
-def test_refine_and_denoise_reach_the_predictor(eb, capsys, monkeypatch):
+def test_the_stage_options_reach_the_predictor(eb, capsys, monkeypatch):
     import lightstereo.predict as predict_mod
+    from lightstereo.pipeline import PipelineConfig
 
-    modes = []
+    seen = []
     real = predict_mod.StereoPredictor.__init__
 
     def spy(self, *args, **kwargs):
-        modes.append((kwargs.get("refine", "off"), kwargs.get("denoise", "off")))
+        seen.append((kwargs.get("backend"), kwargs.get("pipeline")))
         real(self, *args, **kwargs)
 
     monkeypatch.setattr(predict_mod.StereoPredictor, "__init__", spy)
-    for refine, denoise in (("on", "auto"), ("off", "off")):
-        assert eb.main(["--samples", "1", "--height", "64", "--width", "96", "--max-disp", "32", "--layout", "room",
-                        "--refine", refine, "--denoise", denoise]) == 0
-    assert modes == [("on", "auto"), ("off", "off")]
-    assert "roughness of plain surfaces" in capsys.readouterr().out
+    small = ["--samples", "1", "--height", "64", "--width", "96", "--max-disp", "32", "--layout", "room"]
+    for options in (["--refine", "lr", "--denoise", "auto"], [], ["--pipeline", "--rows", "off", "--fuse", "off"]):
+        assert eb.main([*small, *options]) == 0
+    network = PipelineConfig.preset("network")
+    assert seen == [("torch", network.replace(refine="lr", denoise="auto")),  # the network alone, two stages on
+                    ("torch", network),  # no option: the network alone at the pair's own size, as before
+                    ("torch", PipelineConfig().replace(rows="off", fuse="off"))]  # predict's, two stages off
+    out = capsys.readouterr().out
+    assert out.count("roughness of plain surfaces") == 3 and "the network alone" in out
+    assert "rows off, denoise auto, scale auto, refine lr, fuse off" in out  # the pipeline said in the header
+    for bad, message in ((["--refine", "on"], "invalid choice"), (["--fuse", "hybrid"], "invalid choice")):
+        with pytest.raises(SystemExit) as e:  # removed from the library
+            eb.main([*small, *bad])
+        assert e.value.code == 2 and message in capsys.readouterr().err
+    assert eb.main([*small, "--scale", "9"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("error: --scale:") and err.count("\n") == 1

@@ -26,3 +26,14 @@ def test_an_unwritable_path_is_one_line(tmp_path):
                           capture_output=True, text=True)
     assert done.returncode == 1 and "Traceback" not in done.stderr
     assert done.stderr.startswith("error: could not write")
+
+
+def test_the_panels_run_predict_s_default_stages_with_rows_off(load_script):
+    from lightstereo.pipeline import PipelineConfig
+
+    runs = load_script("readme_room_picture").pipelines()
+    assert list(runs) == ["network", "refined", "denoised, refine lr", "and fused (default)"]
+    assert runs["network"] == PipelineConfig.preset("network").replace(scale="auto")  # the network alone, at auto
+    assert runs["refined"] is None  # the network's answer, refined by the script without the left-right mask
+    assert runs["denoised, refine lr"] == PipelineConfig().replace(rows="off", fuse="off")
+    assert runs["and fused (default)"] == PipelineConfig().replace(rows="off")

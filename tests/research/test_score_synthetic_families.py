@@ -1,4 +1,5 @@
 """research/scripts/score_synthetic_families.py: the mixed recipe's validation sets and their command line."""
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -17,9 +18,13 @@ def test_unknown_set_is_one_line_error():
     assert "Traceback" not in done.stderr
 
 
-def test_refine_is_refused_with_another_method():
-    done = _run("--method", "sgbm", "--sets", "room", "--refine", "on")
-    assert done.returncode == 2 and "apply to the network" in done.stderr.strip().splitlines()[-1]
+def test_the_stages_are_refused_with_another_method_and_the_removed_modes_everywhere():
+    for stage in (["--refine", "lr"], ["--pipeline"], ["--fuse", "off"]):
+        done = _run("--method", "sgbm", "--sets", "room", *stage)
+        assert done.returncode == 2 and "apply to the network" in done.stderr.strip().splitlines()[-1]
+    for removed in (["--refine", "on"], ["--fuse", "hybrid"], ["--fuse", "sgbm"]):
+        done = _run("--weights", "synthetic", "--sets", "room", *removed)
+        assert done.returncode == 2 and "invalid choice" in done.stderr.strip().splitlines()[-1]
 
 
 def test_weights_or_method_is_required():
@@ -38,14 +43,16 @@ def test_motorcycle_root_that_cannot_be_written_is_one_line_error_from_any_direc
     assert lines[0].startswith("error: could not write the Motorcycle pair into")
 
 
-def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_script, monkeypatch, tmp_path):
+def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_script, monkeypatch, tmp_path,
+                                                                          capsys):
     score = load_script("score_synthetic_families")
     calls = {}
 
     def fake_eval(args):
         name = next(a.split("=", 1)[1] for a in args if a.startswith("seed="))
         calls[name] = args
-        return {"regions": {"all": {"pooled": {"d1": 1.0, "epe": 1.0}, "per_image_mean": {"bad2": 2.0, "bad3": 3.0,
+        return {"method": "lightstereo_s (w.safetensors); " + ("pipeline" if "--pipeline" in args else "network"),
+                "regions": {"all": {"pooled": {"d1": 1.0, "epe": 1.0}, "per_image_mean": {"bad2": 2.0, "bad3": 3.0,
                                                                                             "epe": 4.0}}}}
 
     monkeypatch.setattr(score, "run_eval", fake_eval)
@@ -62,14 +69,32 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
     assert "height=480" in vga and "width=640" in vga and "layout=room" in vga
     assert opt(room32, "--max-samples") == "32" and "num_samples=32" in room32 and "height=256" in room32
     assert opt(clutter18, "--max-samples") == "18" and "num_objects=[40, 90]" in clutter18
-    import json
     record = json.loads(out.read_text())
     assert record["figures"] == {"room_32": 2.0, "room_vga": 2.0, "clutter_18": 3.0}
     assert record["reported"] == {"clutter_18_epe": 4.0}
-    assert opt(room32, "--refine") == "off" and record["refine"] == "off"  # the stages' rules: the network
+    # eval's label of what it ran, printed once per pipeline and written per set
+    label = "lightstereo_s (w.safetensors); network"
+    assert record["methods"] == dict.fromkeys(("room_32", "room_vga", "clutter_18"), label)
+    assert capsys.readouterr().out.count(f"method: {label}\n") == 1
+    # The stages' rules: the network alone, every stage given to eval explicitly.
+    assert "--pipeline" not in room32 and record["pipeline"] == "network"
+    for key, value in (("--rows", "off"), ("--refine", "off"), ("--denoise", "off"), ("--fuse", "off")):
+        assert opt(room32, key) == value and record[key[2:]] == value
     calls.clear()
-    assert score.main(["--weights", "w.safetensors", "--sets", "room_vga", "--refine", "on"]) == 0
-    assert opt(calls["2800044"], "--refine") == "on"
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_vga", "--refine", "lr"]) == 0
+    assert opt(calls["2800044"], "--refine") == "lr" and opt(calls["2800044"], "--fuse") == "off"
+    calls.clear()  # as predict runs it: eval --pipeline, its stages explicit, the synthetic sets at auto
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_32,room_vga", "--pipeline", "--fuse", "off",
+                       "--json", str(out)]) == 0
+    record = json.loads(out.read_text())
+    for args in calls.values():
+        assert "--pipeline" in args and opt(args, "--scale") == "auto"
+        assert [opt(args, k) for k in ("--rows", "--refine", "--denoise", "--fuse")] == ["fix", "lr", "auto", "off"]
+    assert record["pipeline"] == "default" and record["synthetic_scale"] == "auto"
+    assert (record["rows"], record["refine"], record["denoise"], record["fuse"]) == ("fix", "lr", "auto", "off")
+    calls.clear()
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_32", "--pipeline", "--synthetic-scale", "1"]) == 0
+    assert opt(calls["2800042"], "--scale") == "1" and opt(calls["2800042"], "--fuse") == "auto"
     calls.clear()  # the model card's scale-1 cells of the rooms: --fixed-scale moves them, and only them
     assert score.main(["--weights", "w.safetensors", "--sets", "room_32,room_vga", "--synthetic-scale", "auto",
                        "--fixed-scale", "1", "--json", str(out)]) == 0
@@ -77,9 +102,9 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
     assert json.loads(out.read_text())["fixed_scale"] == "1"
     calls.clear()  # fresh draws (the third fusion rule's): every synthetic seed moved, nothing else
     assert score.main(["--weights", "w.safetensors", "--sets", "room_32,room_vga_n2", "--seed-offset", "300000",
-                       "--fuse", "hybrid", "--json", str(out)]) == 0
+                       "--fuse", "planes", "--json", str(out)]) == 0
     assert sorted(calls) == ["3100042", "3100044"]
-    assert "sensor_noise=2.0" in calls["3100044"] and opt(calls["3100044"], "--fuse") == "hybrid"
+    assert "sensor_noise=2.0" in calls["3100044"] and opt(calls["3100044"], "--fuse") == "planes"
     assert json.loads(out.read_text())["seed_offset"] == 300000
 
 

@@ -19,10 +19,21 @@ def test_bicubic_render_changes_the_right_view_only_slightly_and_keeps_the_truth
     assert diff.mean() < 3  # ... on the same scene
 
 
-def test_report_and_sampler_restored(capsys, load_script):
+def test_report_and_sampler_restored(capsys, load_script, monkeypatch):
+    from lightstereo.pipeline import PipelineConfig
+
     script = load_script("subpixel_check")
+    built = []
+    real = script.StereoPredictor.__init__
+
+    def spy(self, *args, **kwargs):
+        real(self, *args, **kwargs)
+        built.append((self.backend, self.pipeline))
+
+    monkeypatch.setattr(script.StereoPredictor, "__init__", spy)
     original = synthetic.Layer.interpolation
     assert script.main(["--samples", "1"]) == 0
+    assert built == [("torch", PipelineConfig.preset("network"))]  # the network alone, at the pairs' own size
     assert synthetic.Layer.interpolation == original == cv2.INTER_LINEAR
     out = capsys.readouterr().out.splitlines()
     rows = {line.split()[0]: [float(v) for v in line.split()[1:]] for line in out if line.startswith(("bilinear", "bicubic"))}
