@@ -367,3 +367,11 @@ def test_eval_scores_the_network_alone_by_default_says_so_and_the_pipeline_when_
     np.testing.assert_allclose(read_pfm(tmp_path / "net" / "000000_10.pfm"), alone.disparity, atol=1e-5)
     np.testing.assert_allclose(read_pfm(tmp_path / "pipe" / "000000_10.pfm"), piped.disparity, atol=1e-5)
     assert not np.allclose(alone.disparity, piped.disparity, atol=1e-3)
+
+
+def test_eval_pipeline_with_the_shipped_weights_by_tag_fuses_as_predict_does(tmp_path):
+    out = tmp_path / "r.json"
+    assert main(["eval", "--dataset", "synthetic", "--data-option", "num_samples=1", "--data-option", "height=64",
+                 "--data-option", "width=96", "--data-option", "max_disp=32", "--weights", "synthetic",
+                 "--pipeline", "--scale", "1", "--device", "cpu", "--no-progress", "--json", str(out)]) == 0
+    assert "fuse planes" in json.loads(out.read_text())["method"]  # not off, as for an anonymous network

@@ -166,6 +166,7 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
     Raises:
         ValueError: ``max_disp`` disagrees with the checkpoint's.
     """
+    from .pipeline.settings import PipelineConfig
     from .predict import StereoPredictor
 
     if model is None and weights is not None:
@@ -175,7 +176,12 @@ def model_predict_fn(model: str | None = None, weights: str | None = None, devic
         if max_disp is not None and max_disp != net.config.max_disp:
             raise ValueError(f"{weights} was trained with max_disp {net.config.max_disp}, not {max_disp}: "
                              f"leave --max-disp out")
-        predictor = StereoPredictor(net, device=device, backend=backend, pipeline=pipeline)
+        config = PipelineConfig.preset(pipeline) if isinstance(pipeline, str) else pipeline
+        predictor = StereoPredictor(net, device=device, backend=backend, pipeline=config)
+        # Told its weights, the predictor resolves fuse="auto" as for the weights by name (planes for the
+        # package's synthetic weights, by tag or by file), not as for an anonymous instance.
+        predictor.weights = weights
+        predictor.pipeline = config
     else:
         predictor = StereoPredictor(model=model or "lightstereo_s", weights=weights, device=device,
                                     max_disp=192 if max_disp is None else max_disp, backend=backend,
