@@ -191,5 +191,6 @@ def test_bench_pipeline_times_the_default_pipeline_beside_the_network_and_each_s
     for r in rows:
         network, pipeline, ratio = float(r[1]), float(r[2]), float(r[3].rstrip("x"))
         assert pipeline > network > 0 and ratio == pytest.approx(pipeline / network, rel=0.1, abs=0.1)
-    with pytest.raises(SystemExit):
-        main(["bench", "--pipeline", "640by480"])
+    assert main(["bench", "--pipeline", "640by480"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("error: --pipeline expects sizes WIDTHxHEIGHT")

@@ -662,12 +662,12 @@ def format_report(report: dict) -> str:
                           f"sum {total:.1f}): {top}"]
     if "refine" in report:
         r = report["refine"]
-        ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
+        ratio = f", {r['ratio_to_eager']:.3f}x the eager row's median" if "ratio_to_eager" in r else ""
         lines += ["", f"refinement (--refine lr, after the network, one map): median {r['median_ms']:.1f} ms, p10 "
                       f"{r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
     if "fuse" in report:
         r = report["fuse"]
-        ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
+        ratio = f", {r['ratio_to_eager']:.3f}x the eager row's median" if "ratio_to_eager" in r else ""
         lines += ["", f"fusion with SGBM (--fuse {r['mode']}, one pair: SGBM, features, choice"
                       f", seeded refinement, planes): median {r['median_ms']:.1f} "
                       f"ms, p10 {r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio}"]
@@ -675,7 +675,7 @@ def format_report(report: dict) -> str:
         parts = []
         for key, what in (("gates", "the two noise gates"), ("filter", "the filter of both views")):
             r = report["denoise"][key]
-            ratio = f", {r['ratio_to_eager']:.2f}x the eager row's median" if "ratio_to_eager" in r else ""
+            ratio = f", {r['ratio_to_eager']:.3f}x the eager row's median" if "ratio_to_eager" in r else ""
             parts.append(f"{what} median {r['median_ms']:.1f} ms (p10 {r['p10_ms']:.1f}, p90 {r['p90_ms']:.1f}{ratio})")
         lines += ["", "denoising (--denoise auto, one pair): " + "; ".join(parts)]
     if "stages" in report:
