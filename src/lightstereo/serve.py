@@ -311,7 +311,7 @@ def _hostport(host: str, port: int) -> str:
 
 def gui_backend(build_information: str | None = None) -> str | None:
     """The GUI backend of the installed OpenCV (``GTK3``, ``QT5``, ``WIN32UI``, ``COCOA``, ...), or None for
-    a build without one (opencv-python-headless), read from ``cv2.getBuildInformation()``."""
+    a build without one (a headless one, as lightstereo installs), read from ``cv2.getBuildInformation()``."""
     if build_information is None:
         import cv2
 
@@ -340,7 +340,7 @@ def window_refusal(build_information: str | None = None, environ: dict | None = 
     """Why ``--show`` cannot open a window here (one line), or None when it can."""
     backend = gui_backend(build_information)
     if backend is None:
-        return ("--show needs OpenCV with a GUI, and this one has none (opencv-python-headless): use --serve PORT "
+        return ("--show needs OpenCV with a GUI, and this one has none (a headless build): use --serve PORT "
                 "and open http://localhost:PORT in a browser")
     if "COCOA" in backend.upper():
         return "--show cannot open a window from the pipeline's threads on macOS: use --serve PORT"

@@ -46,7 +46,7 @@ binds 127.0.0.1, this machine only, unless HOST is given (0.0.0.0: every interfa
 network can watch); port 0 picks a free port. The URL is printed before the first frame; the server
 stops when the run ends (--serve-linger SECONDS keeps the last frame up that long). Each viewer gets
 the newest frame whenever its connection takes one: a slow or stalled viewer misses frames, never the
-run or its files. --show opens a window instead where OpenCV has a GUI; the opencv-python-headless
+run or its files. --show opens a window instead where OpenCV has a GUI; the headless OpenCV (contrib)
 that lightstereo installs has none, and --show then says so and stops before anything is written.
 """
 from __future__ import annotations
