@@ -157,6 +157,11 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
     report = [line for line in out.splitlines() if line.startswith("the network alone on 1 held-out pair(s)")]
     assert len(report) == 2 and "bad-3" in report[0] and " before, bad-3 " in report[1] and "px after" in report[1]
     assert f"--weights {weights} --network-only" in out
+    from safetensors import safe_open
+
+    with safe_open(str(weights), "pt") as f:
+        meta = f.metadata()
+    assert (meta["adapted_from"], meta["adapt_pairs"], meta["adapt_steps"]) == ("synthetic", "4", "2")
     net = lightstereo.load_model(weights)
     shipped = lightstereo.create_model("lightstereo_s", weights="synthetic")
     assert any(not np.array_equal(a.numpy(), b.numpy()) for a, b in zip(net.state_dict().values(),

@@ -14,7 +14,6 @@ evenly by name, is held out: the network alone is scored on it against the label
 from __future__ import annotations
 
 import argparse
-import shutil
 import sys
 from pathlib import Path
 
@@ -138,10 +137,9 @@ def run(args: argparse.Namespace) -> int:
 
     from ..adapt import adapt_config, label_pairs, label_predictor, run_folder, score_network
     from ..cli import CLIError
-    from ..models import create_model, load_model
+    from ..models import create_model, load_model, save_checkpoint
     from ..train import TrainingError, train
     from ..train.signals import StopFlag
-    from ..utils import atomic_path
 
     out, held_out, recipe, overrides, work = _checked(args)
     calib = _calibration(args.calib)
@@ -192,8 +190,9 @@ def run(args: argparse.Namespace) -> int:
     if not result.finished:
         return 0
     adapted = load_model(run_dir / "model.safetensors")
-    with atomic_path(out) as tmp:
-        shutil.copyfile(run_dir / "model.safetensors", tmp)
+    # Where the file came from, in its safetensors metadata beside the network's config.
+    save_checkpoint(adapted, out, metadata={"adapted_from": str(start), "adapt_pairs": str(len(summary.names)),
+                                            "adapt_steps": str(result.step)})
     after = score_network(adapted, work, held_out)
     print(_line(before, after))
     print(f"wrote {out} ({result.step} steps from {start}; run {run_dir})")
