@@ -140,8 +140,11 @@ def fusion_features(disparity: np.ndarray, network: np.ndarray, confidence: np.n
 
 def sgbm_wins(features: np.ndarray) -> np.ndarray:
     """Where the model takes SGBM's answer: ``features`` ``[..., len(FUSE_FEATURES)]`` -> bool ``[...]``."""
-    z = (features.astype(np.float64) - FUSE_MEAN) / FUSE_SCALE
-    return z @ FUSE_WEIGHTS + FUSE_BIAS > 0.0
+    # (f - mean) / scale . weights + bias, with the standardisation folded into the weights (in float64)
+    # and the features' product taken in their float32.
+    weights = FUSE_WEIGHTS / FUSE_SCALE
+    bias = FUSE_BIAS - float(FUSE_MEAN @ weights)
+    return features @ weights.astype(features.dtype) + features.dtype.type(bias) > 0.0
 
 
 @dataclass(frozen=True)
@@ -158,6 +161,8 @@ class FusionInputs:
             saw them, at the size of ``disparity``).
         noise: the grey levels the pair was smoothed for (0: not smoothed).
         max_disp: the network's disparity range, px.
+        sgbm: :func:`sgbm_views` of ``left`` and ``right`` when already computed (the pipeline runs it
+            beside the network), else None: computed here.
     """
 
     disparity: np.ndarray
@@ -168,6 +173,7 @@ class FusionInputs:
     right: np.ndarray
     noise: float
     max_disp: int
+    sgbm: np.ndarray | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -216,7 +222,7 @@ _PLANE_RIDGE = 1e-4      # ridge on a plane's slopes, per answer (coordinates in
 def sgbm_taken(inputs: FusionInputs) -> tuple[np.ndarray, np.ndarray]:
     """SGBM's disparity of the views and where the model takes it: ``([H, W]`` float32 with NaN where SGBM
     gives no answer, ``[H, W]`` bool)."""
-    sgbm = sgbm_views(inputs.left, inputs.right, inputs.max_disp)
+    sgbm = inputs.sgbm if inputs.sgbm is not None else sgbm_views(inputs.left, inputs.right, inputs.max_disp)
     features, answered = fusion_features(inputs.disparity, inputs.network, inputs.confidence, inputs.consistent,
                                          sgbm, inputs.left, inputs.noise, inputs.max_disp)
     return sgbm, answered & sgbm_wins(features)
@@ -292,23 +298,26 @@ def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, coun
         return coef, ok
     use = taken & seg & ok[np.maximum(labels, 0)]  # only the answers of the segments that get a plane
     ys, xs = np.nonzero(use)
-    k = labels[ys, xs]
-    order = np.argsort(k, kind="stable")
-    k, d = k[order], sgbm[ys[order], xs[order]].astype(np.float64)
-    basis = np.stack([xs[order] / w, ys[order] / h, np.ones(k.size)])  # [3, answers], grouped by segment
-    starts = np.searchsorted(k, np.arange(count + 1))
+    fitted = np.nonzero(ok)[0]
+    k = np.searchsorted(fitted, labels[ys, xs])  # each answer's segment among the fitted ones
+    d = sgbm[ys, xs].astype(np.float64)
+    u, v = xs / w, ys / h  # the basis (u, v, 1) of every answer
+    # The weighted normal equations of every fitted segment at once: the products of the basis and d,
+    # summed by segment in one np.bincount per round, then one batched 3x3 solve.
+    terms = np.stack([u * u, u * v, u, v * v, v, np.ones_like(u), u * d, v * d, d], axis=1)  # [answers, 9]
+    slot = (k[:, None] * terms.shape[1] + np.arange(terms.shape[1])).ravel()
     ridge = np.diag([_PLANE_RIDGE, _PLANE_RIDGE, 0.0]) + 1e-12 * np.eye(3)
-    for seg_id in np.nonzero(ok)[0]:
-        a = basis[:, starts[seg_id]:starts[seg_id + 1]]
-        b = d[starts[seg_id]:starts[seg_id + 1]]
-        weight = np.ones_like(b)
-        for _ in range(_PLANE_IRLS):
-            wa = a * weight
-            c = np.linalg.solve(wa @ a.T + ridge * weight.sum(), wa @ b)
-            residual = np.abs(c @ a - b)
-            weight = np.where(residual < inlier, 1.0, inlier / np.maximum(residual, 1e-6)) ** 2
-        coef[seg_id] = c
-        ok[seg_id] = np.count_nonzero(residual < inlier) >= config.plane_min_inliers * b.size
+    weight = np.ones_like(d)
+    for _ in range(_PLANE_IRLS):
+        s = np.bincount(slot, weights=(terms * weight[:, None]).ravel(),
+                        minlength=fitted.size * terms.shape[1]).reshape(fitted.size, -1)
+        normal = s[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3) + ridge * s[:, 5, None, None]
+        c = np.linalg.solve(normal, s[:, 6:, None])[..., 0]  # [fitted, 3]
+        residual = np.abs(c[k, 0] * u + c[k, 1] * v + c[k, 2] - d)
+        weight = np.where(residual < inlier, 1.0, inlier / np.maximum(residual, 1e-6)) ** 2
+    coef[fitted] = c
+    inliers = np.bincount(k, weights=(residual < inlier).astype(np.float64), minlength=fitted.size)
+    ok[fitted] = inliers >= config.plane_min_inliers * n[fitted]
     return coef, ok
 
 
