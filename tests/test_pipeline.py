@@ -35,14 +35,16 @@ def _variant(shipped: StereoPredictor, **changes) -> StereoPredictor:
 
 # Held out: seeds of no validation set, no exploration draw and no other test. Each family is one where
 # a stage acts: sensor noise (denoise, fuse), a right view 1 px low (rows), dense clutter (scale, refine,
-# fuse). bad-2 % of the default pipeline at this commit (torch fp32; per pair): noisy rooms 18.02
-# (34.35, 1.70), misaligned rooms 1.57 (0.00, 3.13), clutter 26.92 (41.50, 12.35).
+# fuse). bad-2 % of the default pipeline at this commit (torch fp32; per pair): noisy rooms 18.04
+# (34.36, 1.72), misaligned rooms 1.55 (0.00, 3.11), clutter 27.79 (43.76, 11.81). Clutter's first pair
+# reads 41.50 at auto's unrounded 1.119x and 43.76 at the 1.125x it runs at since the factors are
+# eighths: a figure that moves 2 points with a 0.5 % change of scale, the set's noise.
 HELD_OUT = {
     "noisy rooms": dict(layout="room", height=192, width=256, max_disp=64, seed=6100001, sensor_noise=2.0),
     "misaligned rooms": dict(layout="room", height=192, width=256, max_disp=64, seed=6100002, right_dy=1.0),
     "clutter": dict(height=160, width=288, max_disp=96, num_objects=[30, 60], seed=6100003),
 }
-HELD_OUT_BAD2 = {"noisy rooms": 18.02, "misaligned rooms": 1.57, "clutter": 26.92}
+HELD_OUT_BAD2 = {"noisy rooms": 18.04, "misaligned rooms": 1.55, "clutter": 27.79}
 TOLERANCE = 0.5  # points: other CPU families' kernels round a few pixels differently
 
 

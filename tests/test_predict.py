@@ -423,10 +423,11 @@ def test_scale_1_is_the_unscaled_network_exactly(predictor):
     assert r.scale == 1.0
 
 
-@pytest.mark.parametrize("first, expected", [(6.0, 2.0), (20.0, 1.6), (30.0, 1.0)])
+@pytest.mark.parametrize("first, expected", [(6.0, 2.0), (20.0, 1.625), (30.0, 1.0)])
 def test_auto_scale_aims_the_high_disparities_at_the_target(predictor, monkeypatch, first, expected):
     # max_disp 48, target 2/3 x 48 = 32 px: a first pass at 6 px wants 5.3x (capped at 2), at 20 px
-    # 1.6x, at 30 px 1.07x, which is below the 1.1 minimum: the first pass is the answer.
+    # 1.6x (run at 1.625, the nearest eighth), at 30 px 1.07x, which is below the 1.1 minimum: the first
+    # pass is the answer.
     assert (ScaleConfig().target, ScaleConfig().max, ScaleConfig().min) == (2 / 3, 2.0, 1.1)
     assert StereoPredictor(predictor.model, backend="torch", pipeline="network", scale="auto", device="cpu").pipeline.scale == "auto"  # the default
     p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
@@ -443,13 +444,14 @@ def test_auto_scale_aims_the_high_disparities_at_the_target(predictor, monkeypat
         np.testing.assert_allclose(r.disparity, first)
 
 
-@pytest.mark.parametrize("size, first, expected", [((64, 96), 40.0, 0.8), ((64, 96), 36.5, 32 / 36.5),
-                                                   ((64, 96), 200.0, 0.5), ((40, 96), 200.0, 0.8),
+@pytest.mark.parametrize("size, first, expected", [((64, 96), 40.0, 0.75), ((64, 96), 36.5, 0.875),
+                                                   ((64, 96), 200.0, 0.5), ((40, 96), 200.0, 0.875),
                                                    ((64, 96), 36.0, 1.0), ((32, 96), 200.0, 1.0)])
 def test_auto_scale_shrinks_pairs_that_fill_the_range(predictor, monkeypatch, size, first, expected):
     # max_disp 48: above 0.75 x 48 = 36 px the pair shrinks so that the first pass's 36.5 or 40 px land
-    # at 32 px; by at most 2x (200 px), and never below the 32 px minimum side (40 rows: 0.8x; 32 rows:
-    # not at all). 36 px itself is not above the threshold.
+    # at 32 px (0.877x and 0.8x, run at the nearest eighths, 0.875 and 0.75); by at most 2x (200 px), and
+    # never below the 32 px minimum side (40 rows: 0.8x, rounded up to 0.875; 32 rows: not at all). 36 px
+    # itself is not above the threshold.
     assert (ScaleConfig().shrink_above, ScaleConfig().shrink_target, ScaleConfig().shrink_floor) == \
         (0.75, 2 / 3, 0.5)
     p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
@@ -468,6 +470,16 @@ def test_auto_scale_shrinks_pairs_that_fill_the_range(predictor, monkeypatch, si
         np.testing.assert_allclose(r.disparity, first * w / sw, rtol=1e-5)  # back in input pixels
 
 
+def test_auto_scale_picks_from_a_fixed_set_so_one_pair_size_builds_a_backend_a_bounded_number_of_times():
+    # A compiled backend is built per network input size: pairs of one size whose first passes all differ
+    # must still run at a dozen sizes at most (the factors are whole eighths in [0.5, 2]).
+    rng = np.random.default_rng(0)
+    factors = {scale_mod.auto_scale(np.full((48, 64), high, np.float32), MAX_DISP)
+               for high in rng.uniform(0.5, 1.2 * MAX_DISP, 2000)}
+    assert factors <= {k / 8 for k in range(4, 17)} and 1.0 in factors and {2.0, 0.75} <= factors
+    assert len({scale_mod.scaled_size(480, 640, f) for f in factors}) <= 13
+
+
 def test_auto_scale_does_not_upsample_pairs_that_are_already_wide(predictor):
     # KITTI-size frames lost when upsampled: from 1024 px wide on, a pair with small disparities stays
     # at scale 1 (one pass); narrower ones are still upsampled, and wide ones still shrink.
@@ -477,7 +489,7 @@ def test_auto_scale_does_not_upsample_pairs_that_are_already_wide(predictor):
     small = 0.2 * MAX_DISP  # wants 2/3 / 0.2 = 3.3x, capped at 2
     assert p.auto_scale(np.full((40, 1024), small, np.float32)) == 1.0
     assert p.auto_scale(np.full((40, 1023), small, np.float32)) == pytest.approx(2.0)
-    assert p.auto_scale(np.full((64, 1242), 0.9 * MAX_DISP, np.float32)) == pytest.approx((2 / 3) / 0.9)
+    assert p.auto_scale(np.full((64, 1242), 0.9 * MAX_DISP, np.float32)) == 0.75  # (2 / 3) / 0.9, to an eighth
 
 
 def _scene(h: int, w: int, noise: float, texture: float, seed: int = 0) -> np.ndarray:

@@ -6,6 +6,9 @@ better shrunk. ``scale="auto"`` (the default) runs a first pass at the input siz
 :func:`auto_scale` picks the factor from that pass's disparity: upsampling so that its 99th percentile
 lands at ``target x max_disp`` (at most ``max``, not at all below ``min``, never for frames already
 ``no_upsample_width`` wide), or shrinking a pair whose percentile is above ``shrink_above x max_disp``.
+The factor is rounded to a whole number of eighths (``ScaleConfig.step``), so that pairs of one size run
+the network at a few sizes only: a compiled backend (OpenVINO, ONNX Runtime) is built once per size,
+and a folder or a stream of one camera builds it at most a dozen times, not once per pair.
 The constants were chosen by rules declared before their figures, on the tuning sets, never on a real
 pair that is reported (research/lineage.md: "Inference scale", "Not upsampling frames that are
 already wide", "Shrinking pairs").
@@ -18,10 +21,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ScaleConfig", "SCALE_RANGE", "MIN_SIDE", "parse_scale", "scaled_size", "resize", "auto_scale"]
+__all__ = ["ScaleConfig", "SCALE_RANGE", "SCALE_STEP", "MIN_SIDE", "parse_scale", "scaled_size", "resize", "auto_scale"]
 
 SCALE_RANGE = (0.125, 4.0)  # the factors a user may give
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
+SCALE_STEP = 0.125  # auto's factors are whole numbers of this: 0.5, 0.625, ..., 1.875, 2 with the defaults
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -40,6 +44,8 @@ class ScaleConfig:
         shrink_target: ... so that it lands at this share ...
         shrink_floor: ... by at most ``1 / shrink_floor`` (the synthetic weights read the top of their
             range low).
+        step: the factor is rounded to a whole number of this, so that pairs of one size run the
+            network at a bounded number of sizes (None: any factor, a compiled backend rebuilt for each).
     """
 
     quantile: float = 99.0
@@ -50,6 +56,7 @@ class ScaleConfig:
     shrink_above: float = 0.75
     shrink_target: float = 2.0 / 3.0
     shrink_floor: float = 0.5
+    step: float | None = SCALE_STEP
 
 
 def parse_scale(scale: float | str) -> float | str:
@@ -93,11 +100,13 @@ def auto_scale(disparity: np.ndarray, max_disp: int, config: ScaleConfig = Scale
     """The factor ``scale="auto"`` picks for a pair whose unscaled disparity is ``disparity``.
 
     ``config.target * max_disp`` over the ``config.quantile`` percentile of the disparity, capped at
-    ``config.max`` and lowered by 10 % steps until ``fits(height, width)`` of the resized pair holds;
-    1.0 when that comes out below ``config.min``, when the pair is at least ``config.no_upsample_width``
-    wide, or when the map is empty or non-finite. When the percentile is above ``config.shrink_above *
-    max_disp``, a factor below 1 instead: ``config.shrink_target * max_disp`` over it, not below
-    ``config.shrink_floor`` nor below the network's minimum side.
+    ``config.max``; 1.0 when that is below ``config.min``, when the pair is at least
+    ``config.no_upsample_width`` wide, or when the map is empty or non-finite; else rounded to the
+    nearest multiple of ``config.step`` and lowered by that step until ``fits(height, width)`` of the
+    resized pair holds (1.0 when that takes it below ``config.min``). When the percentile is above
+    ``config.shrink_above * max_disp``, a factor below 1 instead: ``config.shrink_target * max_disp``
+    over it, rounded to the nearest step, not below ``config.shrink_floor`` nor below the network's
+    minimum side (rounded up to a step).
     """
     d = np.asarray(disparity, dtype=np.float64)
     h, w = d.shape[:2]
@@ -106,11 +115,21 @@ def auto_scale(disparity: np.ndarray, max_disp: int, config: ScaleConfig = Scale
         return 1.0
     high = float(np.percentile(d, config.quantile))
     if high > config.shrink_above * max_disp:
-        floor = max(config.shrink_floor, MIN_SIDE / min(h, w))
-        return float(max(floor, config.shrink_target * max_disp / high)) if floor < 1.0 else 1.0
+        floor = _step(max(config.shrink_floor, MIN_SIDE / min(h, w)), config.step, math.ceil)
+        if floor >= 1.0:
+            return 1.0
+        return float(min(1.0, max(floor, _step(config.shrink_target * max_disp / high, config.step))))
     if config.no_upsample_width is not None and w >= config.no_upsample_width:
         return 1.0
-    scale = config.max if high <= 0 else min(config.max, config.target * max_disp / high)
+    wanted = config.max if high <= 0 else min(config.max, config.target * max_disp / high)
+    if wanted < config.min:
+        return 1.0
+    scale = min(_step(wanted, config.step), _step(config.max, config.step, math.floor))
     while scale >= config.min and fits is not None and not fits(*scaled_size(h, w, scale)):
-        scale *= 0.9
+        scale = scale - config.step if config.step else scale * 0.9
     return float(scale) if scale >= config.min else 1.0
+
+
+def _step(factor: float, step: float | None, rounding=round) -> float:
+    """``factor`` as a whole number of ``step`` (nearest by default; ``math.ceil``: up); None: as it is."""
+    return factor if not step else rounding(factor / step) * step
