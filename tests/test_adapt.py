@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 import lightstereo
-from lightstereo.adapt import (LABEL_MIN_CONFIDENCE, WorkFolder, confident_labels, label_pairs, label_predictor,
-                               run_folder)
+from lightstereo.adapt import (LABEL_MIN_CONFIDENCE, WorkFolder, confident_labels, label_pair, label_pairs,
+                               label_predictor, run_folder)
 from lightstereo.cli import main as cli_main
 from lightstereo.data.io import read_pfm, write_image
 from lightstereo.data.synthetic import SyntheticStereo
@@ -27,7 +27,7 @@ def write_pairs(root: Path, count: int, height: int = 64, width: int = 128, seed
 
 
 class CountingLabeller:
-    """The real labeller, counting its calls."""
+    """The real labeller, counting the pairs it labels (two calls each: the pair and its mirror)."""
 
     def __init__(self, **kwargs) -> None:
         self.predictor = label_predictor(backend="torch", **kwargs)
@@ -37,7 +37,7 @@ class CountingLabeller:
         return getattr(self.predictor, name)
 
     def __call__(self, left, right):
-        self.calls += 1
+        self.calls += 0.5
         return self.predictor(left, right)
 
 
@@ -51,23 +51,29 @@ def frames(root: Path, names=None):
 
 # --------------------------------------------------------------------------------------------- the rule
 
-def test_a_label_keeps_the_consistent_confident_pixels_only():
-    disparity = np.array([[5.0, 6.0, 7.0, 8.0, 0.0]], dtype=np.float32)
-    confidence = np.array([[0.9, LABEL_MIN_CONFIDENCE, 0.69, 0.95, 0.95]], dtype=np.float32)
-    valid = np.array([[True, True, True, False, True]])
-    result = StereoResult(disparity=disparity, confidence=confidence, valid=valid,
-                          left=np.zeros((1, 5, 3), np.uint8))
-    assert confident_labels(result).tolist() == [[5.0, 6.0, 0.0, 0.0, 0.0]]
-    assert confident_labels(result).dtype == np.float32
+def test_a_label_keeps_the_pixels_where_the_pipeline_agrees_with_its_mirror_and_is_confident():
+    # Left disparities 2 everywhere; the mirror's answer (flipped back: the right view's) is 2 but at the
+    # right-view column 3 - 2 = 1, where it says 5: pixel 3 fails the check. Pixels 0 and 1 match outside
+    # the right view (x - d < 0) and fail it too. Pixel 4 is sure, pixel 2 too unsure.
+    disparity = np.full((1, 6), 2.0, np.float32)
+    confidence = np.array([[0.9, 0.9, 0.69, 0.95, LABEL_MIN_CONFIDENCE, 0.9]], np.float32)
+    right_view = np.array([[2.0, 5.0, 2.0, 2.0, 2.0, 2.0]], np.float32)
+    everywhere = np.ones((1, 6), bool)
+    result = StereoResult(disparity=disparity, confidence=confidence, valid=everywhere,
+                          left=np.zeros((1, 6, 3), np.uint8))
+    mirrored = StereoResult(disparity=right_view[:, ::-1].copy(), confidence=np.ones_like(disparity),
+                            valid=everywhere, left=np.zeros((1, 6, 3), np.uint8))
+    label = confident_labels(result, mirrored)
+    assert label.tolist() == [[0.0, 0.0, 0.0, 0.0, 2.0, 2.0]] and label.dtype == np.float32
 
 
 def test_labelled_pixels_are_more_often_right_than_the_pipeline_s_whole_answer():
     sample = SyntheticStereo(1, 64, 128, max_disp=24, seed=6300096)[0]
-    result = label_predictor(backend="torch")(sample["left"], sample["right"])
-    label = confident_labels(result)
+    predictor = label_predictor(backend="torch")
+    result = predictor(sample["left"], sample["right"])
+    label = label_pair(predictor, sample["left"], sample["right"])
     kept = label > 0
-    assert np.array_equal(kept, result.valid & (result.confidence >= LABEL_MIN_CONFIDENCE) & (result.disparity > 0))
-    assert np.array_equal(label[kept], result.disparity[kept])
+    assert np.array_equal(label[kept], result.disparity[kept]) and not kept[result.confidence < LABEL_MIN_CONFIDENCE].any()
     gt, has = sample["disp"], sample["valid"]
     wrong = np.abs(result.disparity - gt) > 3
     assert 0.2 < kept.mean() < 1.0
@@ -170,6 +176,13 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
     assert cli_main(["predict", str(rec / "left" / "000.png"), str(rec / "right" / "000.png"), "-o",
                      str(tmp_path / "pred"), "--weights", str(weights), "--network-only", "--backend", "torch"]) == 0
     assert read_pfm(tmp_path / "pred" / "000_disp.pfm").shape == (64, 128)
+    # The fusion's model was fitted to the shipped weights' errors: fuse auto keeps it for weights adapted
+    # from them, and not for the same network saved without saying where it came from.
+    assert lightstereo.StereoPredictor(weights=str(weights), backend="torch").pipeline.fuse == "planes"
+    from lightstereo.models import save_checkpoint
+
+    save_checkpoint(net, tmp_path / "plain.safetensors")
+    assert lightstereo.StereoPredictor(weights=str(tmp_path / "plain.safetensors"), backend="torch").pipeline.fuse == "off"
 
 
 @pytest.mark.parametrize("args, message", [
@@ -215,6 +228,12 @@ def test_the_run_folder_ignores_how_a_run_is_carried_out(tmp_path):
                                        "data": {"num_workers": 0}}))
     c = run_folder(work, build_config({"train": {"steps": 20}}))
     assert a == b != c
+    # Labels made anew (another labeller, or a pair re-recorded) are another run's data.
+    work.manifest["pairs"]["000"] = {"hash": "h0", "labeller": "L1", "labelled": 0.5}
+    d = run_folder(work, build_config(base))
+    work.manifest["pairs"]["000"]["labeller"] = "L2"
+    e = run_folder(work, build_config(base))
+    assert len({a, d, e}) == 3 and run_folder(work, build_config(base)) == e
 
 
 def test_side_by_side_frames_and_a_calibration_of_another_size(tmp_path, capsys):

@@ -11,10 +11,13 @@ texture) but slower; after adapting, the network alone runs live with much of th
     ├── labels.json               what labelled each pair (pair hash, labeller), so a rerun reuses labels
     └── run-XXXXXXXXXX/           the fine-tuning run of one config (train's folder: checkpoints, logs)
 
-The label rule (:func:`confident_labels`): a pixel keeps the default pipeline's disparity when that
-disparity agrees within :data:`LABEL_LR_THRESHOLD` px with the mirrored network pass at the matching
-pixel of the right view (the left-right check, ``StereoResult.valid``) and the network's confidence
-there is at least :data:`LABEL_MIN_CONFIDENCE`; every other pixel is 0, unknown, and supervises nothing.
+The label rule (:func:`confident_labels`): the default pipeline runs on the pair and on its mirror
+``(flip(right), flip(left))``, which gives the pipeline's own answer for the right view; a pixel keeps
+the pipeline's disparity when it agrees within :data:`LABEL_LR_THRESHOLD` px with that right-view
+answer at the matching pixel (a left-right check of the pipeline against itself) and the network's
+confidence there is at least :data:`LABEL_MIN_CONFIDENCE`; every other pixel is 0, unknown, and
+supervises nothing. Checked against the network's mirrored pass instead, the labels would drop just
+the pixels where the pipeline corrected the network, which are the ones it has to learn.
 
 ``pairs/`` is a :class:`lightstereo.data.StereoFolder`; its ``val_fraction`` split holds out a share of the
 pairs by name (the same in every run), on which the network alone is scored against the labels before
@@ -35,40 +38,55 @@ import numpy as np
 from .utils import atomic_path
 
 __all__ = ["LABEL_LR_THRESHOLD", "LABEL_MIN_CONFIDENCE", "RECIPE", "DEFAULT_HELD_OUT", "WorkFolder", "LabelSummary",
-           "confident_labels", "label_predictor", "label_pairs", "score_network", "adapt_config", "run_folder"]
+           "confident_labels", "label_pair", "label_predictor", "label_pairs", "score_network", "adapt_config", "run_folder"]
 
 LABEL_LR_THRESHOLD = 1.0  # px: the left-right check of the labels
-# The network's peak mass within one candidate. Chosen on 12 noisy 240x320 rooms of an exploration draw
-# (seed 6300090, never scored): the check alone kept 45 % of the pixels with 4.6 % of them off by more
-# than 3 px; with confidence >= 0.7, 40 % with 3.3 % (docs/camera.md).
+# The network's peak mass within one candidate. The rule was chosen on 12 noisy 320x240 rooms of an
+# exploration draw (seed 6400090, never scored), as the one that labels the most pixels where the
+# network alone is off by more than 3 px and the label is not, among the rules whose labels are off by
+# more than 3 px at no more than 5 % of their pixels: the pipeline checked against its mirror with this
+# confidence labels 64 % of the pixels, 4.7 % of them wrong, and 6.6 % of all pixels are ones it
+# teaches (checked against the network's mirrored pass: 37 %, 2.9 % and 2.1 %; research/lineage.md).
 LABEL_MIN_CONFIDENCE = 0.7
 DEFAULT_HELD_OUT = 0.1
 RECIPE = Path(__file__).resolve().parent / "assets" / "adapt.yaml"
 MANIFEST_FORMAT = "lightstereo-adapt-labels-1"
+LABEL_RULE = "pipeline vs its mirror"
 
 
-def confident_labels(result) -> np.ndarray:
+def confident_labels(result, mirrored) -> np.ndarray:
     """The label of one pair: the pipeline's disparity where it is sure (the module's rule), 0 elsewhere.
 
     Args:
-        result: a :class:`lightstereo.StereoResult` of a predictor with ``lr_check=True`` (see
-            :func:`label_predictor`).
+        result: the :class:`lightstereo.StereoResult` of the pair.
+        mirrored: that of its mirror ``(flip(right), flip(left))``, by the same predictor.
 
     Returns:
         float32 ``[H, W]`` disparity in pixels, 0 where unknown.
     """
+    from .pipeline.refine import lr_consistency
+
     d = result.disparity
-    keep = result.valid & (result.confidence >= LABEL_MIN_CONFIDENCE) & np.isfinite(d) & (d > 0)
+    right = np.ascontiguousarray(mirrored.disparity[:, ::-1])  # the right view's disparity, as the pipeline says
+    finite = np.isfinite(d) & (d > 0)
+    keep = (lr_consistency(np.where(finite, d, 0.0), np.nan_to_num(right), LABEL_LR_THRESHOLD) & finite
+            & (result.confidence >= LABEL_MIN_CONFIDENCE))
     return np.where(keep, d, 0.0).astype(np.float32)
+
+
+def label_pair(predictor, left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """The label of one pair (:func:`confident_labels`): ``predictor`` run on it and on its mirror."""
+    mirror = (np.ascontiguousarray(right[:, ::-1]), np.ascontiguousarray(left[:, ::-1]))
+    return confident_labels(predictor(left, right), predictor(*mirror))
 
 
 def label_predictor(model: str = "lightstereo_s", weights=None, device: str = "auto", backend: str = "auto",
                     precision: str | None = None, max_disp: int = 192):
-    """The default pipeline (what ``predict`` runs with these weights) with the labels' left-right check."""
+    """The default pipeline: what ``predict`` runs with these weights."""
     from .predict import StereoPredictor
 
     return StereoPredictor(model, weights=weights, device=device, backend=backend, precision=precision,
-                           max_disp=max_disp, lr_check=True, lr_threshold=LABEL_LR_THRESHOLD)
+                           max_disp=max_disp)
 
 
 def labeller_key(predictor) -> str:
@@ -79,7 +97,7 @@ def labeller_key(predictor) -> str:
 
     signature = {"version": __version__, "model": predictor.config.name, "weights": weights_hash(predictor.model),
                  "backend": predictor.backend, "pipeline": repr(predictor.pipeline),
-                 "rule": [LABEL_LR_THRESHOLD, LABEL_MIN_CONFIDENCE]}
+                 "rule": [LABEL_RULE, LABEL_LR_THRESHOLD, LABEL_MIN_CONFIDENCE]}
     return hashlib.sha1(json.dumps(signature, sort_keys=True).encode()).hexdigest()[:16]
 
 
@@ -213,7 +231,7 @@ def label_pairs(frames: Iterable[tuple[str, np.ndarray, np.ndarray]], work: Work
             summary.reused += 1
             summary.shares.append(float(work.manifest["pairs"][name]["labelled"]))
         else:
-            label = confident_labels(predictor(left, right))
+            label = label_pair(predictor, left, right)
             summary.shares.append(work.write_pair(name, left, right, label, digest, labeller))
             summary.labelled += 1
         if progress is not None:
@@ -300,12 +318,14 @@ _NOT_IN_RUN_KEY = {"train": ("stop_at_step", "max_minutes", "log_every", "ckpt_e
 
 
 def run_folder(work: WorkFolder, cfg: dict) -> Path:
-    """The run folder of ``cfg`` in ``work``: one per config, so that the same command resumes its run
-    and another (more steps, another rate) starts its own from the same labels."""
+    """The run folder of ``cfg`` and the labels in ``work``: one per config and labelling, so that the same
+    command resumes its run, another (more steps, another rate) starts its own from the same labels, and
+    pairs labelled anew (another labeller, pairs re-recorded, added or dropped) start a new run."""
     import yaml
 
     key = {section: ({k: v for k, v in values.items() if k not in _NOT_IN_RUN_KEY.get(section, ())}
                      if isinstance(values, dict) else values) for section, values in cfg.items()}
+    key["labels"] = sorted([name, entry["hash"], entry["labeller"]] for name, entry in work.manifest["pairs"].items())
     digest = hashlib.sha1(yaml.safe_dump(key, sort_keys=True).encode()).hexdigest()[:10]
     return work.root / f"run-{digest}"
 

@@ -415,7 +415,9 @@ class StereoPredictor:
     @pipeline.setter
     def pipeline(self, config: PipelineConfig) -> None:
         if config.fuse == "auto":  # the fusion's model was fitted to the errors of the shipped weights
-            config = config.replace(fuse="planes" if self._runs_weights("lightstereo_s", "synthetic") else "off")
+            fitted = (self._runs_weights("lightstereo_s", "synthetic")
+                      or self._adapted_from("lightstereo_s", "synthetic"))
+            config = config.replace(fuse="planes" if fitted else "off")
         self._pipeline = Pipeline(config, self._passes, self.max_disp,
                                   fits=self._fits if self.check_memory_enabled else None)
 
@@ -536,6 +538,27 @@ class StereoPredictor:
             return True
         path = Path(self.weights)
         return path.is_file() and path.resolve() == (PACKAGE_WEIGHTS / entry.filename).resolve()
+
+    def _adapted_from(self, model: str, tag: str) -> bool:
+        """Whether the network is ``model`` with weights that ``lightstereo adapt`` fine-tuned from the
+        package's weights ``tag`` (the file's ``adapted_from`` metadata names them)."""
+        from .models.registry import PACKAGE_WEIGHTS, weights_entry
+
+        entry = weights_entry(tag)
+        path = Path(str(self.weights)) if self.weights is not None else None
+        if (entry is None or path is None or path.suffix != ".safetensors" or not path.is_file()
+                or self.config.name != model or self.config.max_disp != entry.max_disp):
+            return False
+        from safetensors import safe_open
+
+        try:
+            with safe_open(str(path), framework="pt") as f:
+                source = (f.metadata() or {}).get("adapted_from")
+        except Exception:  # noqa: BLE001 - not ours to judge here: the weights loaded already
+            return False
+        if source is None:
+            return False
+        return source == tag or Path(source).resolve() == (PACKAGE_WEIGHTS / entry.filename).resolve()
 
     def noise_level(self, left, right) -> float:
         """The noise, in grey levels, that ``denoise="auto"`` would smooth this pair for (0.0: none):

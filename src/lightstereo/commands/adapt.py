@@ -147,7 +147,8 @@ def run(args: argparse.Namespace) -> int:
     adapt_config(recipe, overrides, work=work, held_out=held_out, size=(4096, 4096), steps=args.steps)
     frames, count, close_source = _frames(args)
     predictor = label_predictor(args.model, args.weights, args.device, args.backend, args.precision, args.max_disp)
-    print(f"labelling with the default pipeline ({predictor.pipeline.describe()}; backend {args.backend}) into "
+    print(f"labelling with the default pipeline ({predictor.pipeline.describe()}; backend {args.backend}), each pair "
+          f"and its mirror, into "
           f"{work.pairs}", flush=True)
     bar = tqdm(total=count, unit="pair", desc="labels", dynamic_ncols=True, disable=True if args.no_progress else None)
     stop = StopFlag()

@@ -76,7 +76,8 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser, base: str = "default
     g.add_argument("--fuse", choices=("auto", "planes", "off"), default=None,
                    help=f"planes: OpenCV's semi-global matching where a model of both answers trusts it more, "
                         f"and each region between the left image's edges set to the plane of its answers; auto: "
-                        f"planes with the shipped weights, whose errors the model was fitted to, off with others; "
+                        f"planes with the shipped weights, whose errors the model was fitted to, and those adapt "
+                        f"fine-tuned from them, off with others; "
                         f"off: the network's (default: {d.fuse})")
 
 

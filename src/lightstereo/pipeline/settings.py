@@ -47,7 +47,8 @@ class PipelineConfig:
             mirrored pass), take the plane of their surface's sure pixels; ``off``: the network's answer.
         fuse: ``planes``: SGBM's answers where a model trusts them more, and planes through them
             (:func:`lightstereo.pipeline.fuse.fuse_planes`); ``auto``: ``planes`` with the package's
-            ``synthetic`` weights, whose errors the model was fitted to, ``off`` with any other network.
+            ``synthetic`` weights, whose errors the model was fitted to, and with weights ``lightstereo
+            adapt`` fine-tuned from them (their file says so); ``off`` with any other network.
         lr_check: mark the pixels whose left and right disparities disagree by more than
             ``lr_threshold`` px invalid (:attr:`StereoResult.valid`).
         lr_threshold: pixels.
