@@ -9,22 +9,19 @@
     check    -> the left-right check marks pixels invalid (``lr_check``)
 
 Each stage gets what the one before produced: the moved right view, the denoised views, the scale, the
-mirrored pass. :class:`Pipeline` times each one (:attr:`PipelineOutput.timings`). The fusion's SGBM
-needs only the views, so it runs on a thread of its own while the network's passes run (both release
-Python's lock): ``fuse`` is timed from the end of the refinement, waiting for SGBM included.
+mirrored pass. :class:`Pipeline` times each one (:attr:`PipelineOutput.timings`).
 """
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .denoise import between_noise_gate, denoise_views, left_noise_gate, noisy_and_plain
-from .fuse import FusionInputs, fuse_planes, sgbm_views
+from .fuse import FusionInputs, fuse_planes
 from .passes import NetworkPasses, Passes
 from .refine import lr_consistency, refine_disparity
 from .rows import RowOffset, checked_correction, row_offset, shift_rows
@@ -85,7 +82,6 @@ class Pipeline:
         self.passes = passes
         self.max_disp = int(max_disp)
         self.fits = fits
-        self._beside = ThreadPoolExecutor(2, thread_name_prefix="lightstereo-sgbm") if config.fuse != "off" else None
 
     def __call__(self, left: np.ndarray, right: np.ndarray) -> PipelineOutput:
         """Run every stage on a checked pair of float RGB views in [0, 1] (``[H, W, 3]``, one size)."""
@@ -94,14 +90,8 @@ class Pipeline:
             right, offset, shift, tilt = self.rows(left, right)
         with timer("denoise"):
             left, right, noise = self.denoise(left, right)
-        sgbm: Future | None = None
-        if self._beside is not None:
-            sgbm, views = self._beside.submit(sgbm_views, left, right, self.max_disp), (left, right)
         with timer("network"):
             left, right, noise, scale, net = self.network(left, right, noise)
-        if sgbm is not None and (left is not views[0] or right is not views[1]):
-            sgbm.cancel()  # the gate between the views denoised them after the first pass: SGBM's views changed
-            sgbm = None
         disparity = net.disparity
         consistent = None
         if cfg.refine != "off" or cfg.fuse != "off":
@@ -115,7 +105,7 @@ class Pipeline:
             with timer("fuse"):
                 inputs = FusionInputs(disparity=disparity, network=net.disparity, confidence=net.confidence,
                                       consistent=consistent, left=left, right=right, noise=noise,
-                                      max_disp=self.max_disp, sgbm=None if sgbm is None else sgbm.result())
+                                      max_disp=self.max_disp)
                 disparity, fused = fuse_planes(inputs, cfg.fusion, cfg.refinement)
         valid = np.ones(disparity.shape, dtype=bool)
         if cfg.lr_check:
