@@ -161,8 +161,6 @@ class FusionInputs:
             saw them, at the size of ``disparity``).
         noise: the grey levels the pair was smoothed for (0: not smoothed).
         max_disp: the network's disparity range, px.
-        sgbm: :func:`sgbm_views` of ``left`` and ``right`` when already computed (the pipeline runs it
-            beside the network), else None: computed here.
     """
 
     disparity: np.ndarray
@@ -173,7 +171,6 @@ class FusionInputs:
     right: np.ndarray
     noise: float
     max_disp: int
-    sgbm: np.ndarray | None = None
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -222,7 +219,7 @@ _PLANE_RIDGE = 1e-4      # ridge on a plane's slopes, per answer (coordinates in
 def sgbm_taken(inputs: FusionInputs) -> tuple[np.ndarray, np.ndarray]:
     """SGBM's disparity of the views and where the model takes it: ``([H, W]`` float32 with NaN where SGBM
     gives no answer, ``[H, W]`` bool)."""
-    sgbm = inputs.sgbm if inputs.sgbm is not None else sgbm_views(inputs.left, inputs.right, inputs.max_disp)
+    sgbm = sgbm_views(inputs.left, inputs.right, inputs.max_disp)
     features, answered = fusion_features(inputs.disparity, inputs.network, inputs.confidence, inputs.consistent,
                                          sgbm, inputs.left, inputs.noise, inputs.max_disp)
     return sgbm, answered & sgbm_wins(features)
