@@ -89,7 +89,7 @@ def test_the_default_pipeline_holds_its_figure_on_the_held_out_set(shipped, fami
 ])
 def test_each_stage_pays_where_the_model_card_says_it_does(shipped, family, stage, without):
     # Measured at this commit, bad-2 % without the stage: noisy rooms denoise 27.48, fuse 24.70;
-    # misaligned rooms rows 2.88; clutter refine 29.35, fuse 33.15, scale 30.68.
+    # misaligned rooms rows 2.88; clutter refine 30.05, fuse 34.49, scale 30.66.
     assert _bad2(_variant(shipped, **{stage: without}), family) > HELD_OUT_BAD2[family] + 0.5
 
 
