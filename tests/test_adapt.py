@@ -73,7 +73,8 @@ def test_labelled_pixels_are_more_often_right_than_the_pipeline_s_whole_answer()
     result = predictor(sample["left"], sample["right"])
     label = label_pair(predictor, sample["left"], sample["right"])
     kept = label > 0
-    assert np.array_equal(label[kept], result.disparity[kept]) and not kept[result.confidence < LABEL_MIN_CONFIDENCE].any()
+    assert np.array_equal(label[kept], result.disparity[kept])
+    assert not kept[result.confidence < LABEL_MIN_CONFIDENCE].any()
     gt, has = sample["disp"], sample["valid"]
     wrong = np.abs(result.disparity - gt) > 3
     assert 0.2 < kept.mean() < 1.0
@@ -182,7 +183,8 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
     from lightstereo.models import save_checkpoint
 
     save_checkpoint(net, tmp_path / "plain.safetensors")
-    assert lightstereo.StereoPredictor(weights=str(tmp_path / "plain.safetensors"), backend="torch").pipeline.fuse == "off"
+    plain = lightstereo.StereoPredictor(weights=str(tmp_path / "plain.safetensors"), backend="torch")
+    assert plain.pipeline.fuse == "off"
 
 
 @pytest.mark.parametrize("args, message", [

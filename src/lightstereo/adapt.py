@@ -38,7 +38,8 @@ import numpy as np
 from .utils import atomic_path
 
 __all__ = ["LABEL_LR_THRESHOLD", "LABEL_MIN_CONFIDENCE", "RECIPE", "DEFAULT_HELD_OUT", "WorkFolder", "LabelSummary",
-           "confident_labels", "label_pair", "label_predictor", "label_pairs", "score_network", "adapt_config", "run_folder"]
+           "confident_labels", "label_pair", "label_predictor", "label_pairs", "score_network", "adapt_config",
+           "run_folder"]
 
 LABEL_LR_THRESHOLD = 1.0  # px: the left-right check of the labels
 # The network's peak mass within one candidate. The rule was chosen on 12 noisy 320x240 rooms of an
@@ -46,7 +47,8 @@ LABEL_LR_THRESHOLD = 1.0  # px: the left-right check of the labels
 # network alone is off by more than 3 px and the label is not, among the rules whose labels are off by
 # more than 3 px at no more than 5 % of their pixels: the pipeline checked against its mirror with this
 # confidence labels 64 % of the pixels, 4.7 % of them wrong, and 6.6 % of all pixels are ones it
-# teaches (checked against the network's mirrored pass: 37 %, 2.9 % and 2.1 %; research/lineage.md).
+# teaches (checked against the network's mirrored pass: 37 %, 2.9 % and 2.1 %;
+# research/scripts/label_rules.py).
 LABEL_MIN_CONFIDENCE = 0.7
 DEFAULT_HELD_OUT = 0.1
 RECIPE = Path(__file__).resolve().parent / "assets" / "adapt.yaml"
@@ -325,7 +327,8 @@ def run_folder(work: WorkFolder, cfg: dict) -> Path:
 
     key = {section: ({k: v for k, v in values.items() if k not in _NOT_IN_RUN_KEY.get(section, ())}
                      if isinstance(values, dict) else values) for section, values in cfg.items()}
-    key["labels"] = sorted([name, entry["hash"], entry["labeller"]] for name, entry in work.manifest["pairs"].items())
+    pairs = work.manifest["pairs"]
+    key["labels"] = sorted([name, entry["hash"], entry["labeller"]] for name, entry in pairs.items())
     digest = hashlib.sha1(yaml.safe_dump(key, sort_keys=True).encode()).hexdigest()[:10]
     return work.root / f"run-{digest}"
 

@@ -291,6 +291,20 @@ class StereoResult:
 
 # -------------------------------------------------------------------------------------- predictor
 
+def _adapted_from(path: Path) -> str | None:
+    """The weights a ``lightstereo adapt`` file was fine-tuned from (its ``adapted_from`` metadata), or
+    None for any other file."""
+    if path.suffix != ".safetensors" or not path.is_file():
+        return None
+    from safetensors import safe_open
+
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            return (f.metadata() or {}).get("adapted_from")
+    except Exception:  # noqa: BLE001 - not ours to judge here: the weights loaded already
+        return None
+
+
 class StereoPredictor:
     """Run LightStereo and the pipeline around it on rectified pairs of any size.
 
@@ -416,7 +430,7 @@ class StereoPredictor:
     def pipeline(self, config: PipelineConfig) -> None:
         if config.fuse == "auto":  # the fusion's model was fitted to the errors of the shipped weights
             fitted = (self._runs_weights("lightstereo_s", "synthetic")
-                      or self._adapted_from("lightstereo_s", "synthetic"))
+                      or self._runs_weights("lightstereo_s", "synthetic", adapted=True))
             config = config.replace(fuse="planes" if fitted else "off")
         self._pipeline = Pipeline(config, self._passes, self.max_disp,
                                   fits=self._fits if self.check_memory_enabled else None)
@@ -527,38 +541,22 @@ class StereoPredictor:
                             scale=out.scale, row_offset=out.row_offset, row_shift=out.row_shift,
                             row_tilt=out.row_tilt, denoised=out.denoised, fused=out.fused, timings=out.timings)
 
-    def _runs_weights(self, model: str, tag: str) -> bool:
-        """Whether the network is ``model`` with the package's weights ``tag`` (by tag or by its file)."""
+    def _runs_weights(self, model: str, tag: str, *, adapted: bool = False) -> bool:
+        """Whether the network is ``model`` with the package's weights ``tag`` (by tag or by its file);
+        ``adapted``: with weights ``lightstereo adapt`` fine-tuned from them (the file's ``adapted_from``
+        metadata names them)."""
         from .models.registry import PACKAGE_WEIGHTS, weights_entry
 
         entry = weights_entry(tag)
         if self.weights is None or entry is None or self.config.name != model or self.config.max_disp != entry.max_disp:
             return False
-        if str(self.weights) == tag:
-            return True
-        path = Path(self.weights)
-        return path.is_file() and path.resolve() == (PACKAGE_WEIGHTS / entry.filename).resolve()
-
-    def _adapted_from(self, model: str, tag: str) -> bool:
-        """Whether the network is ``model`` with weights that ``lightstereo adapt`` fine-tuned from the
-        package's weights ``tag`` (the file's ``adapted_from`` metadata names them)."""
-        from .models.registry import PACKAGE_WEIGHTS, weights_entry
-
-        entry = weights_entry(tag)
-        path = Path(str(self.weights)) if self.weights is not None else None
-        if (entry is None or path is None or path.suffix != ".safetensors" or not path.is_file()
-                or self.config.name != model or self.config.max_disp != entry.max_disp):
-            return False
-        from safetensors import safe_open
-
-        try:
-            with safe_open(str(path), framework="pt") as f:
-                source = (f.metadata() or {}).get("adapted_from")
-        except Exception:  # noqa: BLE001 - not ours to judge here: the weights loaded already
-            return False
+        source = _adapted_from(Path(str(self.weights))) if adapted else str(self.weights)
         if source is None:
             return False
-        return source == tag or Path(source).resolve() == (PACKAGE_WEIGHTS / entry.filename).resolve()
+        if source == tag:
+            return True
+        path = Path(source)
+        return path.is_file() and path.resolve() == (PACKAGE_WEIGHTS / entry.filename).resolve()
 
     def noise_level(self, left, right) -> float:
         """The noise, in grey levels, that ``denoise="auto"`` would smooth this pair for (0.0: none):
