@@ -2,6 +2,7 @@
 predictor's fusion stage."""
 from __future__ import annotations
 
+import math
 import warnings
 from dataclasses import replace
 
@@ -115,6 +116,30 @@ def test_the_shipped_model_takes_sgbm_where_the_network_is_unsure_and_wrong():
     block = (slice(30, 60), slice(60, 110))
     assert taken[block].mean() > 0.9 and np.mean(np.abs(sgbm[block] - 6.0) <= 1.0) > 0.9  # SGBM, right there
     assert not taken[~np.isfinite(sgbm)].any()  # a pixel SGBM does not answer is never taken
+
+
+def test_sgbm_searches_the_network_s_answers_plus_the_margin(monkeypatch):
+    left, right = _textured_pair()
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    disp, conf, consistent = _wrong_in_a_block(left.shape[:2], 6.0)
+    network = disp.copy()
+    network[0, 0] = np.nan  # a hole in a map does not hide its answers
+    inputs = replace(_inputs(disp, network, conf, consistent, l, r), max_disp=192)
+    top = float(np.nanmax(disp))  # 20 px: the block
+    assert fuse_mod.sgbm_range(inputs, None) == 192
+    assert fuse_mod.sgbm_range(inputs, 16.0) == math.ceil(top + 16.0) == 36
+    assert fuse_mod.sgbm_range(inputs, 500.0) == 192  # never past the network's range
+    assert fuse_mod.sgbm_range(replace(inputs, disparity=disp * 0 + 1, network=disp * 0), 4.0) == 16  # SGBM's least
+    searched = []
+    real = fuse_mod.sgbm_views
+    monkeypatch.setattr(fuse_mod, "sgbm_views", lambda a, b, m: searched.append(m) or real(a, b, m))
+    fuse_planes(inputs, FuseConfig(sgbm_margin=16.0))
+    fuse_planes(inputs, FuseConfig(sgbm_margin=None))
+    assert searched == [36, 192]
+    # Where the range holds the pair's disparities, SGBM answers as with the whole range at most pixels.
+    near, whole = real(l, r, 36), real(l, r, 192)
+    both = np.isfinite(near) & np.isfinite(whole)
+    assert both.mean() > 0.8 and np.mean(np.abs(near[both] - whole[both]) < 0.5) > 0.98
 
 
 def test_hybrid_seeds_denoised_or_locked_pairs_and_elsewhere_pastes_with_the_agreeing_pixels_smoothed():

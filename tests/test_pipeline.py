@@ -35,16 +35,18 @@ def _variant(shipped: StereoPredictor, **changes) -> StereoPredictor:
 
 # Held out: seeds of no validation set, no exploration draw and no other test. Each family is one where
 # a stage acts: sensor noise (denoise, fuse), a right view 1 px low (rows), dense clutter (scale, refine,
-# fuse). bad-2 % of the default pipeline at this commit (torch fp32; per pair): noisy rooms 18.04
-# (34.36, 1.72), misaligned rooms 1.55 (0.00, 3.11), clutter 27.79 (43.76, 11.81). Clutter's first pair
-# reads 41.50 at auto's unrounded 1.119x and 43.76 at the 1.125x it runs at since the factors are
-# eighths: a figure that moves 2 points with a 0.5 % change of scale, the set's noise.
+# fuse). bad-2 % of the default pipeline at this commit (torch fp32; mean of two pairs): noisy rooms
+# 19.38, misaligned rooms 1.31, clutter 28.94. Before SGBM's range followed the network's answers
+# (FuseConfig.sgbm_margin) and the mirrored pass stopped at scale 1 (ScaleConfig.mirror_max), both
+# adopted by a rule on fresh draws of the card's families (research/scripts/speed_rules.py): 18.04,
+# 1.56, 27.79 (the range alone 19.38, 1.56, 27.83; the mirror alone 18.04, 1.31, 28.91). Clutter's
+# first pair moves 2 points with a 0.5 % change of scale: two pairs are this set's noise.
 HELD_OUT = {
     "noisy rooms": dict(layout="room", height=192, width=256, max_disp=64, seed=6100001, sensor_noise=2.0),
     "misaligned rooms": dict(layout="room", height=192, width=256, max_disp=64, seed=6100002, right_dy=1.0),
     "clutter": dict(height=160, width=288, max_disp=96, num_objects=[30, 60], seed=6100003),
 }
-HELD_OUT_BAD2 = {"noisy rooms": 18.04, "misaligned rooms": 1.55, "clutter": 27.79}
+HELD_OUT_BAD2 = {"noisy rooms": 19.38, "misaligned rooms": 1.31, "clutter": 28.94}
 TOLERANCE = 0.5  # points: other CPU families' kernels round a few pixels differently
 
 
@@ -59,15 +61,15 @@ def _bad2(predictor: StereoPredictor, family: str) -> float:
 
 
 def test_the_default_pipeline_holds_the_model_card_s_cones_figures(shipped):
-    # The card: Cones as predict runs it, bad-2 8.70 % / EPE 0.87 px on all pixels with ground truth,
-    # 3.25 % / 0.43 px on the non-occluded ones; the network alone at scale 1: 19.71 %.
+    # The card: Cones as predict runs it, bad-2 8.78 % / EPE 0.86 px on all pixels with ground truth,
+    # 3.35 % / 0.44 px on the non-occluded ones; the network alone at scale 1: 19.71 %.
     left, right = read_image(CONES / "im0.png"), read_image(CONES / "im1.png")
     gt = read_pfm(CONES / "disp0GT.pfm")
     nonocc = read_image(CONES / "mask0nocc.png") == 255
     result = shipped(left, right)
     every, visible = stereo_metrics(result.disparity, gt), stereo_metrics(result.disparity, gt, nonocc)
-    assert every["bad2"] <= 8.70 + 0.3 and every["epe"] <= 0.87 + 0.05, every
-    assert visible["bad2"] <= 3.25 + 0.3 and visible["epe"] <= 0.43 + 0.05, visible
+    assert every["bad2"] <= 8.78 + 0.3 and every["epe"] <= 0.86 + 0.05, every
+    assert visible["bad2"] <= 3.35 + 0.3 and visible["epe"] <= 0.44 + 0.05, visible
     assert result.scale == pytest.approx(2.0) and result.fused > 0.0
     # The scale stage pays on this small pair (the card: 19.71 % at scale 1, 10.75 % at auto, network alone).
     at_1 = stereo_metrics(_variant(shipped, scale=1.0)(left, right).disparity, gt)
@@ -88,8 +90,8 @@ def test_the_default_pipeline_holds_its_figure_on_the_held_out_set(shipped, fami
     ("clutter", "scale", 1.0),            # card: clutter bad-3 50.95 % at scale 1, 47.49 % at auto
 ])
 def test_each_stage_pays_where_the_model_card_says_it_does(shipped, family, stage, without):
-    # Measured at this commit, bad-2 % without the stage: noisy rooms denoise 27.48, fuse 24.70;
-    # misaligned rooms rows 2.88; clutter refine 30.05, fuse 34.49, scale 30.66.
+    # Measured at this commit, bad-2 % without the stage: noisy rooms denoise 22.11, fuse 24.70;
+    # misaligned rooms rows 2.80; clutter refine 30.07, fuse 35.65, scale 30.66.
     assert _bad2(_variant(shipped, **{stage: without}), family) > HELD_OUT_BAD2[family] + 0.5
 
 
@@ -115,8 +117,11 @@ def test_with_rows_fixed_and_auto_scale_the_fusion_gets_the_moved_view_and_the_s
     moved = shift_rows(right, result.row_shift, tilt=result.row_tilt)
     np.testing.assert_array_equal(inputs.left, left)
     np.testing.assert_array_equal(inputs.right, moved)  # the right view as the network matched it
-    # The network's own passes, at the chosen scale, on the moved pair: what the fusion and refinement read.
-    passes = shipped._passes(left, moved, result.scale, right=True)
+    # The network's own passes on the moved pair, the plain one at the chosen scale and the mirrored one at
+    # most at 1 (ScaleConfig.mirror_max): what the fusion and refinement read.
+    assert shipped.pipeline.scaling.mirror_max == 1.0
+    passes = shipped._passes(left, moved, result.scale)
+    passes.disparity_right = shipped._passes(left, moved, 1.0, left=False, right=True).disparity_right
     np.testing.assert_array_equal(inputs.network, passes.disparity)
     np.testing.assert_array_equal(inputs.confidence, passes.confidence)
     np.testing.assert_array_equal(result.disparity_right, passes.disparity_right)

@@ -13,6 +13,7 @@ import torch.nn.functional as F
 import lightstereo
 from lightstereo import predict as predict_mod
 from lightstereo.models.lightstereo import IMAGENET_MEAN, IMAGENET_STD
+from lightstereo.pipeline import PipelineConfig
 from lightstereo.pipeline import denoise as denoise_mod
 from lightstereo.pipeline import scale as scale_mod
 from lightstereo.pipeline.denoise import NoiseConfig
@@ -729,10 +730,17 @@ def test_the_gate_between_the_views_reads_a_little_noise_through_jpeg(predictor,
 def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto", lr_check=True)
     calls = []
-    monkeypatch.setattr(p, "_infer_tensors", _constant_network(6.0, calls))
+
+    def three_px(left, right):  # 3 px at the pair's own size, at any scale
+        calls.append(tuple(left.shape[-2:]))
+        b, _, h, w = left.shape
+        return torch.full((b, 1, h, w), 3.0 * w / 96), torch.full((b, 1, h, w), 0.5)
+
+    monkeypatch.setattr(p, "_infer_tensors", three_px)
     r = p(*_pair(64, 96))
-    # The first pass (no right view), then the left and the mirrored pair at 2x.
-    assert calls == [(64, 96), (128, 192), (128, 192)]
+    # The first pass (no right view), then the left at 2x and the mirrored pair at 1 (ScaleConfig.mirror_max).
+    assert r.scale == 2.0 and calls == [(64, 96), (128, 192), (64, 96)]
+    np.testing.assert_allclose(r.disparity, 3.0, rtol=1e-5)
     np.testing.assert_allclose(r.disparity_right, 3.0, rtol=1e-5)
     assert r.valid[:, 3:].all() and not r.valid[:, :3].any()  # x - 3 < 0 has no match
     # A first pass that keeps scale 1 is the answer: only the mirrored pair runs after it.
@@ -741,6 +749,29 @@ def test_auto_scale_with_lr_check_checks_at_the_chosen_scale(predictor, monkeypa
     r = p(*_pair(64, 96))
     assert r.scale == 1.0 and calls == [(64, 96), (64, 96)]
     np.testing.assert_allclose(r.disparity_right, 30.0)
+
+
+@pytest.mark.parametrize("cap, mirrored", [(1.0, (64, 96)), (0.5, (32, 64)), (None, (128, 192))])
+def test_the_mirrored_pass_runs_at_most_at_mirror_max(predictor, monkeypatch, cap, mirrored):
+    scaling = ScaleConfig(mirror_max=cap)
+    config = PipelineConfig.preset("network").replace(scale="auto", lr_check=True, scaling=scaling)
+    p = StereoPredictor(predictor.model, backend="torch", pipeline=config, device="cpu")
+    calls = []
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(6.0, calls))
+    r = p(*_pair(64, 96))
+    # The first pass, the left view at 2x, then the mirrored pair at the cap (48x32 padded to 64x32).
+    assert r.scale == 2.0 and calls == [(64, 96), (128, 192), mirrored]
+    np.testing.assert_allclose(r.disparity, 3.0, rtol=1e-5)
+    np.testing.assert_allclose(r.disparity_right, 6.0 / (cap or 2.0), rtol=1e-5)  # input pixels at any cap
+    # At scale 1 the first pass is the answer, and the mirrored pass runs at the cap where it is below 1.
+    calls.clear()
+    monkeypatch.setattr(p, "_infer_tensors", _constant_network(30.0, calls))
+    r = p(*_pair(64, 96))
+    assert r.scale == 1.0 and calls == [(64, 96), (32, 64) if cap == 0.5 else (64, 96)]
+    np.testing.assert_allclose(r.disparity_right, 30.0 / min(cap or 1.0, 1.0), rtol=1e-5)
+    # A cap that would take the pair below the network's smallest side (32 px) is not applied.
+    calls.clear()
+    assert p(*_pair(48, 96)).scale == 1.0 and calls == [(64, 96), (64, 96)]
 
 
 def test_auto_scale_stays_within_memory_and_a_fixed_one_says_so(predictor, monkeypatch):

@@ -28,6 +28,7 @@ research/lineage.md, "Fusing semi-global matching where it is right" and its seq
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -61,8 +62,8 @@ _MAX_LOCK = 3.0  # grid_lock is counted up to this (e^3: twenty times as many an
 def sgbm_views(left: np.ndarray, right: np.ndarray, max_disp: int) -> np.ndarray:
     """SGBM's disparity of a pair of float RGB views in [0, 1] (``[H, W, 3]``), as the fusion uses it:
     OpenCV's 3-way SGBM on the colour views with the package's settings (:class:`lightstereo.sgbm.SGBM`),
-    searched to ``max_disp``, the left edge padded so that its columns get a search range too. NaN where
-    SGBM gives no answer."""
+    searched to ``max_disp`` (rounded up to a multiple of 16), the left edge padded so that its columns
+    get a search range too. NaN where SGBM gives no answer."""
     def u8(view: np.ndarray) -> np.ndarray:
         return np.rint(np.clip(view, 0.0, 1.0) * 255.0).astype(np.uint8)
 
@@ -194,6 +195,10 @@ class FuseConfig:
         plane_window: px: a pixel takes its segment's plane where, in the window around it, ...
         plane_local: ... at least this share of the taken answers lie on the plane ...
         plane_local_min: ... and at least this many.
+        sgbm_margin: px: SGBM searches up to the network's largest answer on the pair plus this (rounded
+            up to a multiple of 16, at most the network's range), not the network's whole range: its time
+            grows with the range searched (a fresh-draw rule: research/scripts/speed_rules.py). None: the
+            whole range.
     """
 
     seed_confidence: float = 0.9
@@ -210,16 +215,27 @@ class FuseConfig:
     plane_window: int = 91
     plane_local: float = 0.7
     plane_local_min: float = 20.0
+    sgbm_margin: float | None = 16.0
 
 
 _PLANE_IRLS = 8          # reweighted least-squares rounds of the plane fit
 _PLANE_RIDGE = 1e-4      # ridge on a plane's slopes, per answer (coordinates in frame widths / heights)
 
 
-def sgbm_taken(inputs: FusionInputs) -> tuple[np.ndarray, np.ndarray]:
+def sgbm_range(inputs: FusionInputs, margin: float | None) -> int:
+    """The disparities SGBM searches, px: the network's range, or (``margin`` px) its largest answer on
+    the pair plus ``margin``, at most the range."""
+    if margin is None:
+        return int(inputs.max_disp)
+    answers = [np.nanmax(m) for m in (inputs.network, inputs.disparity) if np.isfinite(m).any()]
+    top = max(answers) if answers else float(inputs.max_disp)
+    return int(min(inputs.max_disp, max(16.0, math.ceil(top + margin))))
+
+
+def sgbm_taken(inputs: FusionInputs, margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """SGBM's disparity of the views and where the model takes it: ``([H, W]`` float32 with NaN where SGBM
-    gives no answer, ``[H, W]`` bool)."""
-    sgbm = sgbm_views(inputs.left, inputs.right, inputs.max_disp)
+    gives no answer, ``[H, W]`` bool); ``margin``: :attr:`FuseConfig.sgbm_margin`."""
+    sgbm = sgbm_views(inputs.left, inputs.right, sgbm_range(inputs, margin))
     features, answered = fusion_features(inputs.disparity, inputs.network, inputs.confidence, inputs.consistent,
                                          sgbm, inputs.left, inputs.noise, inputs.max_disp)
     return sgbm, answered & sgbm_wins(features)
@@ -247,7 +263,7 @@ def _hybrid_maps(inputs: FusionInputs, config: FuseConfig,
     refinement's value stands, so a plain wall or road is not a patchwork of SGBM's and the network's
     slightly different planes, while the pixels SGBM corrects by more keep its answer.
     """
-    sgbm, taken = sgbm_taken(inputs)
+    sgbm, taken = sgbm_taken(inputs, config.sgbm_margin)
     seeded = _refined_from_seeds(sgbm, taken, inputs, config, refine)
     if inputs.noise > 0.0 or grid_lock(sgbm) >= config.hybrid_lock:
         return seeded, sgbm, taken, False

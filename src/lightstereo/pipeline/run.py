@@ -25,7 +25,7 @@ from .fuse import FusionInputs, fuse_planes
 from .passes import NetworkPasses, Passes
 from .refine import lr_consistency, refine_disparity
 from .rows import RowOffset, checked_correction, row_offset, shift_rows
-from .scale import auto_scale
+from .scale import MIN_SIDE, auto_scale, scaled_size
 from .settings import PipelineConfig
 
 __all__ = ["Pipeline", "PipelineOutput", "STAGES"]
@@ -166,9 +166,12 @@ class Pipeline:
                 if scale > 1.0 and (noise > 0.0 if denoising else noisy_and_plain(left, right, net.disparity,
                                                                                   cfg.noise)):
                     scale = 1.0
-        if first and scale == 1.0:
-            if cfg.mirrored:
-                net.disparity_right = self.passes(left, right, 1.0, left=False, right=True).disparity_right
-        else:
-            net = self.passes(left, right, scale, right=cfg.mirrored)
+        cap = cfg.scaling.mirror_max
+        mirror = scale if cap is None else min(scale, cap)  # the mirrored pass's scale ...
+        if min(scaled_size(*left.shape[:2], mirror)) < MIN_SIDE:
+            mirror = scale  # ... unless that is below the network's smallest side
+        if not (first and scale == 1.0):
+            net = self.passes(left, right, scale, right=cfg.mirrored and mirror == scale)
+        if cfg.mirrored and net.disparity_right is None:
+            net.disparity_right = self.passes(left, right, mirror, left=False, right=True).disparity_right
         return left, right, noise, float(scale), net

@@ -46,6 +46,9 @@ class ScaleConfig:
             range low).
         step: the factor is rounded to a whole number of this, so that pairs of one size run the
             network at a bounded number of sizes (None: any factor, a compiled backend rebuilt for each).
+        mirror_max: the mirrored pass (the right view's disparity, for the left-right check) runs at
+            the scale, but at most this factor (None: at the scale). At 1 an upsampled pair's mirrored
+            pass costs what it costs at the pair's own size (a fresh-draw rule: research/scripts/speed_rules.py).
     """
 
     quantile: float = 99.0
@@ -57,6 +60,7 @@ class ScaleConfig:
     shrink_target: float = 2.0 / 3.0
     shrink_floor: float = 0.5
     step: float | None = SCALE_STEP
+    mirror_max: float | None = 1.0
 
 
 def parse_scale(scale: float | str) -> float | str:

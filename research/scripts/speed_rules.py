@@ -1,0 +1,122 @@
+#!/usr/bin/env python
+"""The default pipeline beside cheaper variants of it, on fresh draws of the model card's synthetic
+families (seeds no card set or earlier rule uses): each set's score (per-image mean bad-2, bad-3 for
+clutter, pooled D1-all for the driving sets) and the median milliseconds per pair of each variant::
+
+    python research/scripts/speed_rules.py --variants before,before+range,before+mirror1 --json out.json
+
+A variant is the default :class:`~lightstereo.pipeline.PipelineConfig` with the settings named
+(``+`` joins them, applied in order): ``before``, the default as it was before this rule (the mirrored
+pass at the chosen scale, SGBM searched over the network's whole range); ``range``, SGBM searched to
+the network's largest answer plus 16 px (``FuseConfig.sgbm_margin``); ``mirror1``, ``mirror075``,
+``mirror05``, the mirrored pass at most at that scale (``ScaleConfig.mirror_max``).
+
+The rule (issue 64, declared before any figure): a setting joins the default when, on every set here,
+its score is at most 0.3 points above the ``before`` default's and the mean over the sets is not
+above it; settings are tried in the order of the time they save, each on top of those adopted. Run
+in rounds (figures in the issue's notes): ``range`` and ``mirror1`` passed and are the default; a
+mirrored pass at 0.75 or 0.5, a second refinement skipped on pasted pairs, and ``auto``'s first pass
+at half size did not.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+FRESH = {  # name: (SyntheticStereo options, count, metric)
+    "default": (dict(height=256, width=448, max_disp=128, seed=6420001), 8, "bad2"),
+    "driving": (dict(height=256, width=448, max_disp=128, layout="driving", seed=6420002), 8, "d1"),
+    "room": (dict(height=256, width=448, max_disp=128, layout="room", seed=6420003), 8, "bad2"),
+    "room_vga": (dict(height=480, width=640, max_disp=128, layout="room", seed=6420004), 8, "bad2"),
+    "driving_kitti": (dict(height=375, width=1242, max_disp=192, layout="driving", road_disp=[55, 80],
+                           seed=6420005), 6, "d1"),
+    "clutter": (dict(height=352, width=640, max_disp=192, num_objects=[40, 90], far_background=0.2,
+                     seed=6420006), 8, "bad3"),
+    "room_vga_n2": (dict(height=480, width=640, max_disp=128, layout="room", sensor_noise=2.0, seed=6420007), 8,
+                    "bad2"),
+    "driving_kitti_n2": (dict(height=375, width=1242, max_disp=192, layout="driving", road_disp=[55, 80],
+                              sensor_noise=2.0, seed=6420008), 6, "d1"),
+}
+
+
+def variant(name: str):
+    """The default pipeline with the cheap settings named (``+``-joined)."""
+    from dataclasses import replace
+
+    from lightstereo.pipeline import PipelineConfig
+
+    cfg = PipelineConfig()
+    for part in name.split("+"):
+        if part == "default":
+            continue
+        elif part == "before":
+            cfg = cfg.replace(fusion=replace(cfg.fusion, sgbm_margin=None),
+                              scaling=replace(cfg.scaling, mirror_max=None))
+        elif part == "range":
+            cfg = cfg.replace(fusion=replace(cfg.fusion, sgbm_margin=16.0))
+        elif part in ("mirror1", "mirror075", "mirror05"):
+            factor = {"mirror1": 1.0, "mirror075": 0.75, "mirror05": 0.5}[part]
+            cfg = cfg.replace(scaling=replace(cfg.scaling, mirror_max=factor))
+        else:
+            raise SystemExit(f"unknown setting {part!r}")
+    return cfg
+
+
+def score(metric: str, pred: list[np.ndarray], samples: list[dict]) -> float:
+    if metric == "d1":
+        bad = total = 0
+        for d, s in zip(pred, samples):
+            err, gt = np.abs(d - s["disp"])[s["valid"]], s["disp"][s["valid"]]
+            bad += int(np.sum((err > 3.0) & (err > 0.05 * gt)))
+            total += err.size
+        return 100.0 * bad / max(total, 1)
+    px = {"bad2": 2.0, "bad3": 3.0}[metric]
+    return float(np.mean([100.0 * np.mean(np.abs(d - s["disp"])[s["valid"]] > px) for d, s in zip(pred, samples)]))
+
+
+def main(argv: list[str] | None = None) -> int:
+    from lightstereo import StereoPredictor
+    from lightstereo.data.synthetic import SyntheticStereo
+
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--variants", default="before,default")
+    parser.add_argument("--sets", default=",".join(FRESH))
+    parser.add_argument("--backend", default="torch")
+    parser.add_argument("--json")
+    args = parser.parse_args(argv)
+    names = args.variants.split(",")
+    predictors = {v: StereoPredictor(backend=args.backend, pipeline=variant(v)) for v in names}
+    out: dict = {v: {"scores": {}, "ms": {}} for v in names}
+    for set_name in args.sets.split(","):
+        options, count, metric = FRESH[set_name]
+        opts = dict(options)
+        h, w = opts.pop("height"), opts.pop("width")
+        data = SyntheticStereo(count, h, w, **opts)
+        samples = [data[i] for i in range(count)]
+        preds: dict[str, list] = {v: [] for v in names}
+        times: dict[str, list] = {v: [] for v in names}
+        for s in samples:  # the variants interleaved per pair, so that the machine's load is shared
+            for v, p in predictors.items():
+                t0 = time.perf_counter()
+                preds[v].append(p(s["left"], s["right"]).disparity)
+                times[v].append(1000.0 * (time.perf_counter() - t0))
+        for v in names:
+            out[v]["scores"][set_name] = score(metric, preds[v], samples)
+            out[v]["ms"][set_name] = float(np.median(times[v]))
+        print(f"{set_name:17s} " + "  ".join(f"{v} {out[v]['scores'][set_name]:7.3f} ({out[v]['ms'][set_name]:5.0f} ms)"
+                                             for v in names), flush=True)
+    for v in names:
+        out[v]["mean"] = float(np.mean(list(out[v]["scores"].values())))
+    print("mean              " + "  ".join(f"{v} {out[v]['mean']:7.3f}" for v in names))
+    if args.json:
+        Path(args.json).write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
