@@ -4,6 +4,7 @@ families (seeds no card set or earlier rule uses): each set's score (per-image m
 clutter, pooled D1-all for the driving sets) and the median milliseconds per pair of each variant::
 
     python research/scripts/speed_rules.py --variants before,before+range,before+mirror1 --json out.json
+    python research/scripts/speed_rules.py --variants before,default --bench 7   # the time, as predict runs
 
 A variant is the default :class:`~lightstereo.pipeline.PipelineConfig` with the settings named
 (``+`` joins them, applied in order): ``before``, the default as it was before this rule (the mirrored
@@ -79,6 +80,31 @@ def score(metric: str, pred: list[np.ndarray], samples: list[dict]) -> float:
     return float(np.mean([100.0 * np.mean(np.abs(d - s["disp"])[s["valid"]] > px) for d, s in zip(pred, samples)]))
 
 
+def bench(names: list[str], rounds: int) -> dict:
+    """Median ms per pair of the network alone and of each variant on the Cones pair resized to 640x480
+    and 1242x375, as ``predict`` runs them (its backend: OpenVINO on a CPU), interleaved round by round."""
+    from lightstereo import StereoPredictor
+    from lightstereo.pipeline_bench import _cones
+
+    predictors = {"network": StereoPredictor(pipeline="network"),
+                  **{v: StereoPredictor(pipeline=variant(v)) for v in names}}
+    out = {}
+    for h, w in ((480, 640), (375, 1242)):
+        left, right = _cones(h, w)
+        for p in predictors.values():  # each size built and warm
+            p(left, right), p(left, right)
+        times: dict[str, list] = {k: [] for k in predictors}
+        for _ in range(rounds):
+            for k, p in predictors.items():
+                t0 = time.perf_counter()
+                p(left, right)
+                times[k].append(1000.0 * (time.perf_counter() - t0))
+        ms = {k: float(np.median(v)) for k, v in times.items()}
+        out[f"{w}x{h}"] = ms
+        print(f"{w}x{h}: " + ", ".join(f"{k} {v:.0f} ms ({v / ms['network']:.1f}x)" for k, v in ms.items()), flush=True)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     from lightstereo import StereoPredictor
     from lightstereo.data.synthetic import SyntheticStereo
@@ -87,9 +113,16 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", default="before,default")
     parser.add_argument("--sets", default=",".join(FRESH))
     parser.add_argument("--backend", default="torch")
+    parser.add_argument("--bench", type=int, default=0, metavar="ROUNDS",
+                        help="time the variants on Cones at 640x480 and 1242x375 in this many rounds instead")
     parser.add_argument("--json")
     args = parser.parse_args(argv)
     names = args.variants.split(",")
+    if args.bench:
+        report = bench(names, args.bench)
+        if args.json:
+            Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
+        return 0
     predictors = {v: StereoPredictor(backend=args.backend, pipeline=variant(v)) for v in names}
     out: dict = {v: {"scores": {}, "ms": {}} for v in names}
     for set_name in args.sets.split(","):
