@@ -267,3 +267,24 @@ def test_side_by_side_frames_and_a_calibration_of_another_size(tmp_path, capsys)
     err = capsys.readouterr().err
     assert rc == 2 and "calibration is for 160x120 images but pair f0 is 80x64" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "a.safetensors").exists()
+
+
+def test_the_synthetic_share_is_rendered_at_its_own_size_and_at_least_the_crop(tmp_path):
+    import yaml
+
+    from lightstereo.adapt import adapt_config
+
+    recipe = yaml.safe_load((Path(lightstereo.__file__).parent / "assets" / "adapt.yaml").read_text())
+    work = WorkFolder(tmp_path / "w")
+
+    def synthetic(size):
+        cfg = adapt_config(recipe, [], work=work, held_out=0.1, size=size)
+        return cfg["data"]["augment"]["crop"], next(s["options"] for s in cfg["data"]["train"]
+                                                     if s["name"] == "synthetic")
+
+    # 320x240 frames: a 224x320 crop of scenes rendered as the shipped weights' stage 22 rendered them.
+    crop, options = synthetic((240, 320))
+    assert crop == [224, 320] and (options["height"], options["width"], options["max_disp"]) == (288, 512, 128)
+    # 1280x720 frames: the recipe's 320x640 crop; the scenes grown to it, the range with the width.
+    crop, options = synthetic((720, 1280))
+    assert crop == [320, 640] and (options["height"], options["width"], options["max_disp"]) == (320, 640, 160)

@@ -278,9 +278,10 @@ def adapt_config(recipe: dict, overrides: Iterable[tuple[list[str], object]], *,
                  held_out: float, size: tuple[int, int], weights=None, model: str | None = None,
                  max_disp: int | None = None, steps: int | None = None, device: str | None = None) -> dict:
     """The training config of an adaptation: ``recipe`` with the camera entry pointed at ``work``, the
-    crop fitted to the frames (``size``: height, width), the synthetic entry rendered at the crop's size
-    with disparities up to 128 px per 512 px of width (the shipped weights' training scale), then the
-    arguments given, then ``overrides`` (``--set``)."""
+    crop fitted to the frames (``size``: height, width), each synthetic entry rendered at its own size
+    and range (those the shipped weights were trained at; 288x512 with 128 px where it gives none),
+    made at least as large as the crop (the range grown with the width), then the arguments given,
+    then ``overrides`` (``--set``)."""
     import copy
 
     from .train import build_config, set_dotted
@@ -298,8 +299,10 @@ def adapt_config(recipe: dict, overrides: Iterable[tuple[list[str], object]], *,
             spec["root"] = str(work.pairs)
             spec["options"] = {**(spec.get("options") or {}), "val_fraction": float(held_out)}
         elif spec.get("name") == "synthetic":
-            spec["options"] = {"height": crop[0], "width": crop[1],
-                               "max_disp": int(min(192, round(128 * crop[1] / 512))), **(spec.get("options") or {})}
+            options = {"height": 288, "width": 512, "max_disp": 128, **(spec.get("options") or {})}
+            height, width = max(int(options["height"]), crop[0]), max(int(options["width"]), crop[1])
+            grown = int(min(192, round(int(options["max_disp"]) * width / int(options["width"]))))
+            spec["options"] = {**options, "height": height, "width": width, "max_disp": grown}
     for key, value in (("weights", weights), ("name", model), ("max_disp", max_disp)):
         if value is not None:
             m_cfg[key] = value

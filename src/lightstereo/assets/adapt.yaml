@@ -1,8 +1,9 @@
 # lightstereo adapt: the network fine-tuned on the default pipeline's confident answers on one camera's
 # pairs (docs/camera.md, "Adapt the network to your camera"). The command fills in what depends on the
 # pairs: the camera entry's root (its work folder) and held-out share, the crop (at most the frames'
-# size, in multiples of 32), the synthetic entry's size, model.weights (--weights), train.steps
-# (--steps) and train.device (--device); --set KEY=VALUE changes anything else, as in `train`.
+# size, in multiples of 32), the synthetic entry's size (at least the crop), model.weights
+# (--weights), train.steps (--steps) and train.device (--device); --set KEY=VALUE changes anything
+# else, as in `train`.
 #
 #   lightstereo adapt 'rec/left/*.png' 'rec/right/*.png' -o adapted.safetensors
 #   lightstereo adapt recording.mp4 --sbs --calib stereo.yaml -o adapted.safetensors --every 10
@@ -23,9 +24,12 @@ data:
     - {name: folder, label: camera, root: null, split: train, options: {val_fraction: 0.1}, weight: 0.8}
     - name: synthetic
       label: synthetic
-      # The scene families mixed as in the shipped weights' stage 22 (lightstereo_s_synthetic_mixed.yaml);
-      # a seed no validation set of the package draws.
-      options: {num_samples: 100000, seed: 6300000, layout: {default: 0.4, driving: 0.35, room: 0.25}}
+      # The scene families mixed as in the shipped weights' stage 22 (lightstereo_s_synthetic_mixed.yaml),
+      # at the size and range that stage rendered (a seed no validation set of the package draws): rendered
+      # at the crop's size instead, with the range scaled down with it, the large disparities were never
+      # rehearsed and adapting cost the card's other sets up to 3 points (docs/camera.md, section 5).
+      options: {num_samples: 100000, height: 288, width: 512, max_disp: 128, seed: 6300000,
+                layout: {default: 0.4, driving: 0.35, room: 0.25}}
       weight: 0.2
   val: null       # the command scores the held-out pairs itself, before and after
   num_workers: 1
