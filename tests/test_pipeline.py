@@ -82,10 +82,10 @@ def test_the_default_pipeline_holds_its_figure_on_the_held_out_set(shipped, fami
 
 
 @pytest.mark.parametrize("family, stage, without", [
-    ("noisy rooms", "denoise", "off"),   # card: noisy 640x480 rooms, 40.62 % alone, 20.37 % as predict runs it
+    ("noisy rooms", "denoise", "off"),   # card: noisy 640x480 rooms, 40.62 % alone, 20.73 % as predict runs it
     ("noisy rooms", "fuse", "off"),
     ("misaligned rooms", "rows", "off"),  # card: rooms 1 px low, auto 30.41 %, with --rows fix 15.98 %
-    ("clutter", "refine", "off"),         # card: clutter bad-3 47.49 % at auto, 33.25 % as predict runs it
+    ("clutter", "refine", "off"),         # card: clutter bad-3 47.49 % at auto, 33.76 % as predict runs it
     ("clutter", "fuse", "off"),
     ("clutter", "scale", 1.0),            # card: clutter bad-3 50.95 % at scale 1, 47.49 % at auto
 ])
