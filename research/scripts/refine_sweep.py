@@ -116,6 +116,7 @@ CONSTANTS = {
     "PLANE_WINDOW": ("fusion", "plane_window"),
     "PLANE_LOCAL": ("fusion", "plane_local"),
     "PLANE_LOCAL_MIN": ("fusion", "plane_local_min"),
+    "SGBM_MARGIN": ("fusion", "sgbm_margin"),  # off: SGBM searches the network's whole range
 }
 # Constants whose None (REFINE_*) or 0 (PLANE_INLIER_DENOISED) turned their step off: now a switch field
 # beside the value. A setting's None (VALUE "off") or, for PLANE_INLIER_DENOISED, a value <= 0 turns it off;
@@ -123,6 +124,7 @@ CONSTANTS = {
 SWITCHES = {"REFINE_STRIP_ABOVE": "strip", "REFINE_BACKGROUND_MARGIN": "background",
             "PLANE_INLIER_DENOISED": "planes_on_denoised"}
 OFF_VALUES = ("off", "none")
+NONE_MEANS = ("SGBM_MARGIN",)  # constants whose field takes None itself (off)
 
 
 def cache_pipeline(scale):
@@ -149,8 +151,10 @@ def setting_pipeline(setting: dict[str, float | None], scale="auto", fuse: str =
             changes[stage][SWITCHES[name]] = on
             if on:
                 changes[stage][field] = float(value)
+        elif value is None and name in NONE_MEANS:
+            changes[stage][field] = None
         elif value is None:
-            raise ValueError(f"{name} cannot be off (only {', '.join(SWITCHES)} can)")
+            raise ValueError(f"{name} cannot be off (only {', '.join((*SWITCHES, *NONE_MEANS))} can)")
         elif field == "denoised_channel_edges":
             changes[stage][field] = value > 0  # the constant's 1: each colour channel's edges, 0: grey's
         elif field in ("order", "plane_window"):
@@ -167,13 +171,13 @@ def setting_pipeline(setting: dict[str, float | None], scale="auto", fuse: str =
 
 def _value(name: str, item: str, value: str) -> float | None:
     text = value.strip()
-    if name in SWITCHES and text.lower() in OFF_VALUES:
+    if (name in SWITCHES or name in NONE_MEANS) and text.lower() in OFF_VALUES:
         return None
     try:
         return float(text)
     except ValueError:
         raise ValueError(f"{item!r}: the value must be a number"
-                         + (" (or off)" if name in SWITCHES else "")) from None
+                         + (" (or off)" if name in SWITCHES or name in NONE_MEANS else "")) from None
 
 
 def cache_pair(predictor, left, right) -> dict:

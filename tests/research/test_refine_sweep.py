@@ -1,26 +1,23 @@
 """research/scripts/refine_sweep.py: cached network outputs refined again reproduce predict's maps; the old
 constants' names map onto the pipeline's config fields; bad settings are one line."""
-import importlib.util
 import os
 import pickle
 import subprocess
 import sys
 import warnings
 from dataclasses import fields, replace
-from pathlib import Path
 
 import numpy as np
 import pytest
 import torch
 
-SCRIPT = Path(__file__).resolve().parents[2] / "research" / "scripts" / "refine_sweep.py"
+from . import SCRIPTS, load_script
+
+SCRIPT = SCRIPTS / "refine_sweep.py"
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("refine_sweep", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("refine_sweep")
 
 
 @pytest.mark.parametrize("family", ["room_small", "room_vga_n2"])  # the second one is denoised first
@@ -125,6 +122,10 @@ def test_the_old_constants_map_onto_the_config_fields():
     assert on.refinement.strip and on.refinement.strip_above == 1.5
     assert on.refinement.background and on.refinement.background_margin == 3.0
     assert on.fusion.planes_on_denoised and on.fusion.plane_inlier_denoised == 1.5
+    # SGBM's range: a margin over the network's answers, or off (the whole range).
+    assert sweep._value("SGBM_MARGIN", "SGBM_MARGIN=off", "off") is None
+    assert sweep.setting_pipeline({"SGBM_MARGIN": None}).fusion.sgbm_margin is None
+    assert sweep.setting_pipeline({"SGBM_MARGIN": 32.0}).fusion.sgbm_margin == 32.0
 
 
 def test_bad_settings_and_folders_are_one_line(tmp_path):

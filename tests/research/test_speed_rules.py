@@ -1,21 +1,15 @@
 """research/scripts/speed_rules.py: its variants are the settings they name, on top of the default, and
 its scores are the card's metrics."""
-import importlib.util
-from pathlib import Path
-
 import numpy as np
 import pytest
 
 from lightstereo.pipeline import PipelineConfig
 
-SCRIPT = Path(__file__).resolve().parents[2] / "research" / "scripts" / "speed_rules.py"
+from . import load_script
 
 
 def _module():
-    spec = importlib.util.spec_from_file_location("speed_rules", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script("speed_rules")
 
 
 def test_the_variants_are_the_settings_they_name():
