@@ -232,9 +232,11 @@ def sgbm_range(inputs: FusionInputs, margin: float | None) -> int:
     return int(min(inputs.max_disp, max(16.0, math.ceil(top + margin))))
 
 
-def sgbm_taken(inputs: FusionInputs, margin: float | None = None) -> tuple[np.ndarray, np.ndarray]:
+def sgbm_taken(inputs: FusionInputs,
+               margin: float | None = FuseConfig.sgbm_margin) -> tuple[np.ndarray, np.ndarray]:
     """SGBM's disparity of the views and where the model takes it: ``([H, W]`` float32 with NaN where SGBM
-    gives no answer, ``[H, W]`` bool); ``margin``: :attr:`FuseConfig.sgbm_margin`."""
+    gives no answer, ``[H, W]`` bool); ``margin``: :attr:`FuseConfig.sgbm_margin` (its default, as the
+    fusion searches)."""
     sgbm = sgbm_views(inputs.left, inputs.right, sgbm_range(inputs, margin))
     features, answered = fusion_features(inputs.disparity, inputs.network, inputs.confidence, inputs.consistent,
                                          sgbm, inputs.left, inputs.noise, inputs.max_disp)
