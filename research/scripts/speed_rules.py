@@ -5,6 +5,7 @@ clutter, pooled D1-all for the driving sets) and the median milliseconds per pai
 
     python research/scripts/speed_rules.py --variants before,before+range,before+mirror1 --json out.json
     python research/scripts/speed_rules.py --variants before,default --bench 7   # the time, as predict runs
+    python research/scripts/speed_rules.py --variants upsample,noup --draw 2      # the second rule's draws
 
 A variant is the default :class:`~lightstereo.pipeline.PipelineConfig` with the settings named
 (``+`` joins them, applied in order): ``before``, the default as it was before this rule (the mirrored
@@ -18,6 +19,14 @@ above it; settings are tried in the order of the time they save, each on top of 
 in rounds (figures in the issue's notes): ``range`` and ``mirror1`` passed and are the default; a
 mirrored pass at 0.75 or 0.5, a second refinement skipped on pasted pairs, and ``auto``'s first pass
 at half size did not.
+
+The second rule (issue 64, declared before any figure of its draws, seeds 6430001-6430008: ``--draw
+2``): ``auto``'s upsampling (``ScaleConfig.max`` 2, a second pass at up to 4x the pixels) leaves the
+default for the ``accurate`` preset when it pays less than its time: on the second draws, with
+upsampling off (``noup``: ``max`` 1, so that ``auto`` only shrinks), the mean over the sets is at most
+0.3 points above the ``upsample`` default's and no set rises by more than 1.0 point. (On the first
+draws, spent, the exploration read scale 1 against the default: mean 11.729 against 11.879, the
+largest rise +0.79 points on the default family, the 640x480 rooms 3.7 times as fast.)
 """
 from __future__ import annotations
 
@@ -63,6 +72,14 @@ def variant(name: str):
         elif part in ("mirror1", "mirror075", "mirror05"):
             factor = {"mirror1": 1.0, "mirror075": 0.75, "mirror05": 0.5}[part]
             cfg = cfg.replace(scaling=replace(cfg.scaling, mirror_max=factor))
+        elif part in ("upsample", "noup"):
+            cfg = cfg.replace(scaling=replace(cfg.scaling, max=2.0 if part == "upsample" else 1.0))
+        elif part == "scale1":
+            cfg = cfg.replace(scale=1.0)
+        elif part == "norefine":
+            cfg = cfg.replace(refine="off")
+        elif part == "rowsoff":
+            cfg = cfg.replace(rows="off")
         else:
             raise SystemExit(f"unknown setting {part!r}")
     return cfg
@@ -112,6 +129,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--variants", default="before,default")
     parser.add_argument("--sets", default=",".join(FRESH))
+    parser.add_argument("--draw", type=int, default=1, help="1: seeds 642000k (the first rule's); 2: 643000k")
     parser.add_argument("--backend", default="torch")
     parser.add_argument("--bench", type=int, default=0, metavar="ROUNDS",
                         help="time the variants on Cones at 640x480 and 1242x375 in this many rounds instead")
@@ -128,6 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     for set_name in args.sets.split(","):
         options, count, metric = FRESH[set_name]
         opts = dict(options)
+        opts["seed"] += 10000 * (args.draw - 1)
         h, w = opts.pop("height"), opts.pop("width")
         data = SyntheticStereo(count, h, w, **opts)
         samples = [data[i] for i in range(count)]
