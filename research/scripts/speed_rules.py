@@ -26,7 +26,17 @@ default for the ``accurate`` preset when it pays less than its time: on the seco
 upsampling off (``noup``: ``max`` 1, so that ``auto`` only shrinks), the mean over the sets is at most
 0.3 points above the ``upsample`` default's and no set rises by more than 1.0 point. (On the first
 draws, spent, the exploration read scale 1 against the default: mean 11.729 against 11.879, the
-largest rise +0.79 points on the default family, the 640x480 rooms 3.7 times as fast.)
+largest rise +0.79 points on the default family, the 640x480 rooms 3.7 times as fast.) It failed: mean
+12.867 against 13.025, but the 448x256 rooms rose 6.179 -> 7.232 (+1.05); the 640x480 rooms fell
+7.755 -> 6.754 at 2.6 times the speed, and the driving family 6.275 -> 4.851.
+
+The third rule (declared before its draws, seeds 6440001-6440008: ``--draw 3``), from what the second
+showed: pairs at least 640 px wide (a VGA camera's frames and larger) are not upsampled (``w640``:
+``ScaleConfig.no_upsample_width`` 1024 -> 640), smaller ones still are; adopted when, against the
+``upsample`` default, the mean over the eight sets is at most 0.3 points above and no set rises by
+more than 1.0 point. Only the sets at least 640 px wide and under 1024 px can differ (room_vga,
+clutter, room_vga_n2); the others are the same pairs run the same way, so they are not run and count
+as unchanged.
 """
 from __future__ import annotations
 
@@ -74,6 +84,8 @@ def variant(name: str):
             cfg = cfg.replace(scaling=replace(cfg.scaling, mirror_max=factor))
         elif part in ("upsample", "noup"):
             cfg = cfg.replace(scaling=replace(cfg.scaling, max=2.0 if part == "upsample" else 1.0))
+        elif part == "w640":
+            cfg = cfg.replace(scaling=replace(cfg.scaling, no_upsample_width=640))
         elif part == "scale1":
             cfg = cfg.replace(scale=1.0)
         elif part == "norefine":
@@ -129,7 +141,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--variants", default="before,default")
     parser.add_argument("--sets", default=",".join(FRESH))
-    parser.add_argument("--draw", type=int, default=1, help="1: seeds 642000k (the first rule's); 2: 643000k")
+    parser.add_argument("--draw", type=int, default=1, help="1: seeds 642000k (the first rule's); 2: 643000k; 3: 644000k")
     parser.add_argument("--backend", default="torch")
     parser.add_argument("--bench", type=int, default=0, metavar="ROUNDS",
                         help="time the variants on Cones at 640x480 and 1242x375 in this many rounds instead")
