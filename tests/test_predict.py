@@ -4,6 +4,7 @@ from __future__ import annotations
 import math
 import struct
 import warnings
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -13,7 +14,7 @@ import torch.nn.functional as F
 import lightstereo
 from lightstereo import predict as predict_mod
 from lightstereo.models.lightstereo import IMAGENET_MEAN, IMAGENET_STD
-from lightstereo.pipeline import PipelineConfig
+from lightstereo.pipeline import PRESETS, PipelineConfig
 from lightstereo.pipeline import denoise as denoise_mod
 from lightstereo.pipeline import scale as scale_mod
 from lightstereo.pipeline.denoise import NoiseConfig
@@ -482,15 +483,28 @@ def test_auto_scale_picks_from_a_fixed_set_so_one_pair_size_builds_a_backend_a_b
 
 
 def test_auto_scale_does_not_upsample_pairs_that_are_already_wide(predictor):
-    # KITTI-size frames lost when upsampled: from 1024 px wide on, a pair with small disparities stays
-    # at scale 1 (one pass); narrower ones are still upsampled, and wide ones still shrink.
-    assert ScaleConfig().no_upsample_width == 1024
-    p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
-    p.check_memory_enabled = False
+    # From 640 px wide on (a VGA camera's frames) a pair with small disparities stays at scale 1 (one
+    # pass); narrower ones are still upsampled, and wide ones still shrink. The accurate preset upsamples
+    # up to 1023 px (KITTI-size frames lost when upsampled).
+    assert ScaleConfig().no_upsample_width == 640
     small = 0.2 * MAX_DISP  # wants 2/3 / 0.2 = 3.3x, capped at 2
-    assert p.auto_scale(np.full((40, 1024), small, np.float32)) == 1.0
-    assert p.auto_scale(np.full((40, 1023), small, np.float32)) == pytest.approx(2.0)
-    assert p.auto_scale(np.full((64, 1242), 0.9 * MAX_DISP, np.float32)) == 0.75  # (2 / 3) / 0.9, to an eighth
+    for preset, width in (("default", 640), ("accurate", 1024)):
+        config = PipelineConfig.preset(preset)
+        assert config.scaling.no_upsample_width == width
+        p = StereoPredictor(predictor.model, backend="torch", device="cpu",
+                            pipeline=PipelineConfig.preset("network").replace(scale="auto", scaling=config.scaling))
+        p.check_memory_enabled = False
+        assert p.auto_scale(np.full((40, width), small, np.float32)) == 1.0
+        assert p.auto_scale(np.full((40, width - 1), small, np.float32)) == pytest.approx(2.0)
+        assert p.auto_scale(np.full((64, 1242), 0.9 * MAX_DISP, np.float32)) == 0.75  # (2 / 3) / 0.9, to an eighth
+
+
+def test_the_accurate_preset_is_the_default_with_wider_upsampling_only():
+    default, accurate = PipelineConfig(), PipelineConfig.preset("accurate")
+    assert accurate == default.replace(scaling=replace(default.scaling, no_upsample_width=1024))
+    assert PipelineConfig.preset("default") == default and set(PRESETS) == {"default", "accurate", "network"}
+    with pytest.raises(ValueError, match="unknown pipeline preset 'fast'; choose from default, accurate, network"):
+        PipelineConfig.preset("fast")
 
 
 def _scene(h: int, w: int, noise: float, texture: float, seed: int = 0) -> np.ndarray:
@@ -776,14 +790,14 @@ def test_the_mirrored_pass_runs_at_most_at_mirror_max(predictor, monkeypatch, ca
 
 def test_auto_scale_stays_within_memory_and_a_fixed_one_says_so(predictor, monkeypatch):
     p = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale="auto")
-    h, w = 600, 800
+    h, w = 450, 600  # under 640 px wide: upsampled by default
     usable = lambda hh, ww: predict_mod.estimate_peak_memory(hh, ww, MAX_DISP)  # noqa: E731
     budget = usable(*scale_mod.scaled_size(h, w, 1.5)) / predict_mod._MEMORY_HEADROOM
     monkeypatch.setattr(predict_mod, "available_memory", lambda device: budget)
     s = p.auto_scale(np.full((h, w), 6.0, np.float32))
     assert 1.1 <= s <= 1.5 and usable(*scale_mod.scaled_size(h, w, s)) <= budget * predict_mod._MEMORY_HEADROOM
     fixed = StereoPredictor(predictor.model, backend="torch", pipeline="network", device="cpu", scale=2.0)
-    fixed.check_memory(*scale_mod.scaled_size(h, w, 0.5))  # 400x300 at 2x is 800x600: fits
+    fixed.check_memory(*scale_mod.scaled_size(h, w, 0.5))  # 300x225 at 2x is 600x450: fits
     with pytest.raises(MemoryError, match="^at scale 2, .*downscale both images"):
         fixed.check_memory(h, w)
     assert p.auto_scale(np.full((4, 4), np.nan)) == 1.0

@@ -51,12 +51,18 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser, base: str = "default
     ``base`` preset's (``eval``'s is the network alone): see :class:`lightstereo.pipeline.PipelineConfig`."""
     from ..pipeline import PipelineConfig
 
+    from ..pipeline import PRESETS
+
     d = PipelineConfig.preset(base)
     g = parser.add_argument_group("pipeline (docs/pipeline.md)")
+    g.add_argument("--preset", choices=PRESETS, default=None,
+                   help=f"the stages' settings the options below start from: default (what predict runs), "
+                        f"accurate (the default, with pairs 640-1023 px wide upsampled by auto too: 2-4x the "
+                        f"time on such a pair), network (the network alone) (default: {base})")
     if base == "default":
         g.add_argument("--network-only", action="store_true",
-                       help="the network alone, at the pair's own size: the same as --rows off --denoise off "
-                            "--scale 1 --refine off --fuse off")
+                       help="the network alone, at the pair's own size: the same as --preset network, or "
+                            "--rows off --denoise off --scale 1 --refine off --fuse off")
     g.add_argument("--rows", choices=("fix", "check", "off"), default=None,
                    help=f"fix: measure how far the right view's rows are off the left's (tracked corners) and move "
                         f"it back when that is clear of the estimate's noise and the views match better moved; "
@@ -67,8 +73,9 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser, base: str = "default
                         f"pair smoothed for it; off: the views as given (default: {d.denoise})")
     g.add_argument("--scale", default=None, metavar="FACTOR|auto",
                    help=f"resize each pair by FACTOR for the network (disparities come back at the input size); "
-                        f"auto decides from a first pass at the input size: small disparities upsampled (not "
-                        f"noisy plain frames), a full range shrunk; 1: the pair as given (default: {d.scale})")
+                        f"auto decides from a first pass at the input size: small disparities upsampled on pairs "
+                        f"under {d.scaling.no_upsample_width or 'any'} px wide (not noisy plain frames), a full "
+                        f"range shrunk; 1: the pair as given (default: {d.scale})")
     g.add_argument("--refine", choices=("lr", "off"), default=None,
                    help=f"lr: pixels the network is unsure of, or that fail a left-right check (a mirrored "
                         f"pass), take the plane of their surface's sure pixels; off: the network's answer "
@@ -82,12 +89,17 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser, base: str = "default
 
 
 def pipeline_from_args(args: argparse.Namespace, base: str = "default"):
-    """The :class:`~lightstereo.pipeline.PipelineConfig` the options ask for: the ``base`` preset (the
-    network alone with ``--network-only``) with each stage option given."""
+    """The :class:`~lightstereo.pipeline.PipelineConfig` the options ask for: ``--preset`` (the network
+    alone with ``--network-only``; the ``base`` preset when neither is given) with each stage option given."""
     from ..cli import CLIError
     from ..pipeline import PipelineConfig
 
-    config = PipelineConfig.preset("network" if getattr(args, "network_only", False) else base)
+    preset = getattr(args, "preset", None)
+    if getattr(args, "network_only", False):
+        if preset not in (None, "network"):
+            raise CLIError(f"--network-only is the network preset: give it or --preset {preset}, not both")
+        preset = "network"
+    config = PipelineConfig.preset(preset or base)
     changes = {k: getattr(args, k) for k in ("rows", "denoise", "scale", "refine", "fuse")
                if getattr(args, k, None) is not None}
     if getattr(args, "lr_check", False):

@@ -13,7 +13,9 @@
 
 One configuration, :class:`PipelineConfig`, says which run and with what settings; its defaults are
 what ``lightstereo predict`` runs, and ``StereoPredictor``, ``predict``, ``demo``, ``video`` and
-``eval --pipeline`` all take it. ``PipelineConfig.preset("network")`` is the network alone.
+``eval --pipeline`` all take it. ``PipelineConfig.preset("network")`` is the network alone;
+``PipelineConfig.preset("accurate")`` the default with pairs up to 1023 px wide upsampled, not only
+those under 640 (``--preset accurate``).
 """
 from .denoise import NoiseConfig
 from .fuse import FuseConfig, FusionInputs

@@ -5,13 +5,13 @@ range gets finer matching when upsampled first, and a pair that fills the networ
 better shrunk. ``scale="auto"`` (the default) runs a first pass at the input size, then
 :func:`auto_scale` picks the factor from that pass's disparity: upsampling so that its 99th percentile
 lands at ``target x max_disp`` (at most ``max``, not at all below ``min``, never for frames already
-``no_upsample_width`` wide), or shrinking a pair whose percentile is above ``shrink_above x max_disp``.
-The factor is rounded to a whole number of eighths (``ScaleConfig.step``), so that pairs of one size run
+``no_upsample_width`` wide: 640 px, a VGA camera's, by default, 1024 in the ``accurate`` preset), or
+shrinking a pair whose percentile is above ``shrink_above x max_disp``. The factor is rounded to a whole number of eighths (``ScaleConfig.step``), so that pairs of one size run
 the network at a few sizes only: a compiled backend (OpenVINO, ONNX Runtime) is built once per size,
 and a folder or a stream of one camera builds it at most a dozen times, not once per pair.
 The constants were chosen by rules declared before their figures, on the tuning sets, never on a real
 pair that is reported (research/lineage.md: "Inference scale", "Not upsampling frames that are
-already wide", "Shrinking pairs").
+already wide", "Shrinking pairs"; research/scripts/speed_rules.py for the 640 px width).
 """
 from __future__ import annotations
 
@@ -21,11 +21,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["ScaleConfig", "SCALE_RANGE", "SCALE_STEP", "MIN_SIDE", "parse_scale", "scaled_size", "resize", "auto_scale"]
+__all__ = ["ScaleConfig", "SCALE_RANGE", "SCALE_STEP", "MIN_SIDE", "ACCURATE_UPSAMPLE_WIDTH", "parse_scale",
+           "scaled_size", "resize", "auto_scale"]
 
 SCALE_RANGE = (0.125, 4.0)  # the factors a user may give
 MIN_SIDE = 32  # pixels; below one network stride the 1/32 features would be a single padded cell
 SCALE_STEP = 0.125  # auto's factors are whole numbers of this: 0.5, 0.625, ..., 1.875, 2 with the defaults
+ACCURATE_UPSAMPLE_WIDTH = 1024  # px: the ``accurate`` preset's ScaleConfig.no_upsample_width
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -37,9 +39,13 @@ class ScaleConfig:
         target: upsample so that the percentile lands at this share of ``max_disp`` ...
         max: ... by at most this factor ...
         min: ... and not at all when the factor comes out below this.
-        no_upsample_width: pairs at least this wide are not upsampled (None: no limit). KITTI-size
-            frames lost when upsampled (24 held-out KITTI-geometry renders: D1 9.12 % upsampled, 7.25 %
-            not).
+        no_upsample_width: pairs at least this wide are not upsampled (None: no limit). At 640, a VGA
+            camera's frames and larger run once, at their size: on fresh draws of the model card's
+            families (research/scripts/speed_rules.py, third rule) the 640x480 rooms upsampled scored
+            8.46 % against 9.39 % not, at three times the time (3.9 s a pair against 1.3 s, fp32 PyTorch),
+            and on the draw before 7.76 % against 6.75 %; smaller pairs gain from it and keep it. The
+            ``accurate`` preset sets ``ACCURATE_UPSAMPLE_WIDTH`` (1024): KITTI-size frames lost when
+            upsampled (24 held-out KITTI-geometry renders: D1 9.12 % upsampled, 7.25 % not).
         shrink_above: a pair whose percentile is above this share of ``max_disp`` is shrunk ...
         shrink_target: ... so that it lands at this share ...
         shrink_floor: ... by at most ``1 / shrink_floor`` (the synthetic weights read the top of their
@@ -55,7 +61,7 @@ class ScaleConfig:
     target: float = 2.0 / 3.0
     max: float = 2.0
     min: float = 1.1
-    no_upsample_width: int | None = 1024
+    no_upsample_width: int | None = 640
     shrink_above: float = 0.75
     shrink_target: float = 2.0 / 3.0
     shrink_floor: float = 0.5

@@ -1,6 +1,7 @@
 """The one configuration of the pipeline: which stages run, and each stage's settings.
 
     >>> PipelineConfig()                          # what `lightstereo predict` runs
+    >>> PipelineConfig.preset("accurate")         # the default, with pairs of 640-1023 px upsampled too
     >>> PipelineConfig.preset("network")          # the network alone: the benchmarks' protocol
     >>> PipelineConfig().replace(refine="off")    # the default without the refinement
 
@@ -15,7 +16,7 @@ from typing import Literal
 from .denoise import NoiseConfig, parse_denoise
 from .fuse import FuseConfig
 from .refine import RefineConfig
-from .scale import ScaleConfig, parse_scale
+from .scale import ACCURATE_UPSAMPLE_WIDTH, ScaleConfig, parse_scale
 
 __all__ = ["PipelineConfig", "PRESETS", "ROW_MODES", "REFINE_MODES", "FUSE_MODES", "RowMode", "RefineMode",
            "FuseMode"]
@@ -26,7 +27,7 @@ FuseMode = Literal["off", "planes", "auto"]
 ROW_MODES: tuple[str, ...] = ("off", "check", "fix")
 REFINE_MODES: tuple[str, ...] = ("off", "lr")
 FUSE_MODES: tuple[str, ...] = ("off", "planes", "auto")
-PRESETS = ("default", "network")
+PRESETS = ("default", "accurate", "network")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -87,10 +88,15 @@ class PipelineConfig:
 
     @classmethod
     def preset(cls, name: str) -> PipelineConfig:
-        """``default`` (what ``predict`` runs) or ``network`` (the network alone, at the pair's own size:
-        ``rows``, ``denoise``, ``refine`` and ``fuse`` off, ``scale`` 1)."""
+        """``default`` (what ``predict`` runs), ``accurate`` (the default with ``auto``'s upsampling up to
+        1023 px wide, not only below 640: 640x480 frames with small disparities run again at up to twice
+        the size, for 2-4 times the network's time; see :class:`~lightstereo.pipeline.scale.ScaleConfig`)
+        or ``network`` (the network alone, at the pair's own size: ``rows``, ``denoise``, ``refine`` and
+        ``fuse`` off, ``scale`` 1)."""
         if name == "default":
             return cls()
+        if name == "accurate":
+            return cls(scaling=ScaleConfig(no_upsample_width=ACCURATE_UPSAMPLE_WIDTH))
         if name == "network":
             return cls(rows="off", denoise="off", scale=1.0, refine="off", fuse="off")
         raise ValueError(f"unknown pipeline preset {name!r}; choose from {', '.join(PRESETS)}")
