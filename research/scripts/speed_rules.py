@@ -36,7 +36,9 @@ showed: pairs at least 640 px wide (a VGA camera's frames and larger) are not up
 ``upsample`` default, the mean over the eight sets is at most 0.3 points above and no set rises by
 more than 1.0 point. Only the sets at least 640 px wide and under 1024 px can differ (room_vga,
 clutter, room_vga_n2); the others are the same pairs run the same way, so they are not run and count
-as unchanged.
+as unchanged. It passed: room_vga 8.461 -> 9.391 (+0.93) at 3927 -> 1298 ms a pair, clutter and
+room_vga_n2 unchanged (neither upsamples), the mean over the eight sets +0.12; ``w640`` is the default
+(``ScaleConfig.no_upsample_width`` 640), and the ``accurate`` preset keeps 1024.
 """
 from __future__ import annotations
 

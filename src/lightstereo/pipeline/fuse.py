@@ -307,7 +307,7 @@ def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, coun
     seg = labels >= 0
     size = np.bincount(labels[seg], minlength=count).astype(np.float64)
     n = np.bincount(labels[taken & seg], minlength=count).astype(np.float64)
-    ok = (n >= config.plane_min_taken) & (n >= config.plane_min_share * np.maximum(size, 1.0))
+    ok = (n >= config.plane_min_taken) & (n >= config.plane_min_share * np.maximum(size, 1.0)) & (n > 0)
     coef = np.zeros((count, 3))
     if not ok.any():
         return coef, ok
@@ -315,17 +315,19 @@ def segment_planes(sgbm: np.ndarray, taken: np.ndarray, labels: np.ndarray, coun
     ys, xs = np.nonzero(use)
     fitted = np.nonzero(ok)[0]
     k = np.searchsorted(fitted, labels[ys, xs])  # each answer's segment among the fitted ones
+    order = np.argsort(k, kind="stable")  # the answers grouped by segment (each has at least one)
+    ys, xs, k = ys[order], xs[order], k[order]
+    first = np.searchsorted(k, np.arange(fitted.size))  # where each segment's answers begin
     d = sgbm[ys, xs].astype(np.float64)
     u, v = xs / w, ys / h  # the basis (u, v, 1) of every answer
     # The weighted normal equations of every fitted segment at once: the products of the basis and d,
-    # summed by segment in one np.bincount per round, then one batched 3x3 solve.
+    # summed over each segment's run of answers in one np.add.reduceat per round (5-6x a bincount's
+    # speed), then one batched 3x3 solve.
     terms = np.stack([u * u, u * v, u, v * v, v, np.ones_like(u), u * d, v * d, d], axis=1)  # [answers, 9]
-    slot = (k[:, None] * terms.shape[1] + np.arange(terms.shape[1])).ravel()
     ridge = np.diag([_PLANE_RIDGE, _PLANE_RIDGE, 0.0]) + 1e-12 * np.eye(3)
     weight = np.ones_like(d)
     for _ in range(_PLANE_IRLS):
-        s = np.bincount(slot, weights=(terms * weight[:, None]).ravel(),
-                        minlength=fitted.size * terms.shape[1]).reshape(fitted.size, -1)
+        s = np.add.reduceat(terms * weight[:, None], first, axis=0)  # [fitted, 9]
         normal = s[:, [0, 1, 2, 1, 3, 4, 2, 4, 5]].reshape(-1, 3, 3) + ridge * s[:, 5, None, None]
         c = np.linalg.solve(normal, s[:, 6:, None])[..., 0]  # [fitted, 3]
         residual = np.abs(c[k, 0] * u + c[k, 1] * v + c[k, 2] - d)
