@@ -183,16 +183,16 @@ STAGE_OPTIONS = ("rows", "refine", "denoise", "fuse")  # passed to eval as given
 
 
 def stages(args: argparse.Namespace) -> dict[str, str]:
-    """The stage options given to ``eval``: each as given, else as the base (the network alone, or with
-    ``--pipeline`` the default pipeline) has it."""
+    """The stage options given to ``eval``: each as given, else as the base (``--preset``, or the network
+    alone, or with ``--pipeline`` the default pipeline) has it."""
     from lightstereo.pipeline import PipelineConfig
 
-    base = PipelineConfig.preset("default" if args.pipeline else "network")
+    base = PipelineConfig.preset(args.preset or ("default" if args.pipeline else "network"))
     return {k: getattr(args, k) or str(getattr(base, k)) for k in STAGE_OPTIONS}
 
 
 def main(argv: list[str] | None = None) -> int:
-    from lightstereo.pipeline.settings import FUSE_MODES, REFINE_MODES, ROW_MODES
+    from lightstereo.pipeline.settings import FUSE_MODES, PRESETS, REFINE_MODES, ROW_MODES
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     who = parser.add_mutually_exclusive_group(required=True)
@@ -210,6 +210,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--pipeline", action="store_true",
                         help="score the default pipeline that lightstereo predict runs (lightstereo eval --pipeline) "
                              "instead of the network alone (the stages' rules)")
+    parser.add_argument("--preset", choices=PRESETS, default=None,
+                        help="the base the stage options start from (lightstereo eval --preset): e.g. accurate with "
+                             "--rows off --denoise off --refine off --fuse off for the network alone at its auto scale")
     parser.add_argument("--rows", choices=ROW_MODES, default=None,
                         help="the network's rows mode (lightstereo eval --rows; default: the base's, off for the "
                              "network alone, as the stages' rules ran)")
@@ -227,8 +230,8 @@ def main(argv: list[str] | None = None) -> int:
                              "rule's; 0: the sets as above)")
     parser.add_argument("--json", help="write the figures to this file")
     args = parser.parse_args(argv)
-    if args.method and (args.pipeline or any(getattr(args, k) is not None for k in STAGE_OPTIONS)):
-        parser.error("--pipeline, --rows, --refine, --denoise and --fuse apply to the network, not to --method")
+    if args.method and (args.pipeline or args.preset or any(getattr(args, k) is not None for k in STAGE_OPTIONS)):
+        parser.error("--pipeline, --preset, --rows, --refine, --denoise and --fuse apply to the network, not to --method")
     if args.synthetic_scale is None:
         args.synthetic_scale = "auto" if args.pipeline else "1"
     stage = stages(args)
@@ -259,7 +262,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             scale = args.motorcycle_scale if name == "motorcycle" else (
                 (args.fixed_scale or FIXED_SCALE[name]) if name in FIXED_SCALE else args.synthetic_scale)
-            who_args += [*(["--pipeline"] if args.pipeline else []), "--scale", scale,
+            who_args += [*(["--pipeline"] if args.pipeline else []), *(["--preset", args.preset] if args.preset else []),
+                         "--scale", scale,
                          *(a for k in STAGE_OPTIONS for a in (f"--{k}", stage[k]))]
         result = run_eval([*data, *protocol, *who_args])
         label = str(result.get("method", ""))
@@ -269,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
         region = result["regions"]["all"]["pooled" if metric == "d1" else "per_image_mean"]
         figures[name] = float(region[metric])
         extra = ""
-        if name.startswith("clutter"):
+        if "epe" in region:  # reported, never scored (the card's EPE cells)
             reported[f"{name}_epe"] = float(region["epe"])
             extra = f"   (epe {region['epe']:.3f} px)"
         print(f"{name:12s} {metric:5s} {figures[name]:7.3f} %{extra}", flush=True)
@@ -279,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
         record = {"who": args.weights or args.method, "figures": figures, "reported": reported, "score": score,
                   "synthetic_scale": args.synthetic_scale, "motorcycle_scale": args.motorcycle_scale,
                   "fixed_scale": args.fixed_scale or "auto",
-                  "pipeline": "default" if args.pipeline else "network", **stage, "seed_offset": args.seed_offset,
+                  "pipeline": args.preset or ("default" if args.pipeline else "network"), **stage, "seed_offset": args.seed_offset,
                   "methods": methods}
         Path(args.json).write_text(json.dumps(record, indent=1) + "\n")
     return 0

@@ -71,7 +71,7 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
     assert opt(clutter18, "--max-samples") == "18" and "num_objects=[40, 90]" in clutter18
     record = json.loads(out.read_text())
     assert record["figures"] == {"room_32": 2.0, "room_vga": 2.0, "clutter_18": 3.0}
-    assert record["reported"] == {"clutter_18_epe": 4.0}
+    assert record["reported"] == {"room_32_epe": 4.0, "room_vga_epe": 4.0, "clutter_18_epe": 4.0}  # every EPE
     # eval's label of what it ran, printed once per pipeline and written per set
     label = "lightstereo_s (w.safetensors); network"
     assert record["methods"] == dict.fromkeys(("room_32", "room_vga", "clutter_18"), label)
@@ -100,6 +100,15 @@ def test_each_set_runs_at_its_scale_and_the_larger_sets_are_what_they_say(load_s
                        "--fixed-scale", "1", "--json", str(out)]) == 0
     assert opt(calls["2800044"], "--scale") == "1" and opt(calls["2800042"], "--scale") == "auto"
     assert json.loads(out.read_text())["fixed_scale"] == "1"
+    calls.clear()  # the card's auto column: the accurate preset's scaling, every other stage off
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_vga", "--preset", "accurate", "--rows", "off",
+                       "--denoise", "off", "--refine", "off", "--fuse", "off", "--json", str(out)]) == 0
+    assert opt(calls["2800044"], "--preset") == "accurate" and opt(calls["2800044"], "--fuse") == "off"
+    assert json.loads(out.read_text())["pipeline"] == "accurate"
+    calls.clear()  # with the preset alone, its stages are given to eval as the preset has them
+    assert score.main(["--weights", "w.safetensors", "--sets", "room_vga", "--preset", "accurate"]) == 0
+    assert [opt(calls["2800044"], k) for k in ("--rows", "--refine", "--denoise", "--fuse")] == ["fix", "lr", "auto",
+                                                                                               "auto"]
     calls.clear()  # fresh draws (the third fusion rule's): every synthetic seed moved, nothing else
     assert score.main(["--weights", "w.safetensors", "--sets", "room_32,room_vga_n2", "--seed-offset", "300000",
                        "--fuse", "planes", "--json", str(out)]) == 0
