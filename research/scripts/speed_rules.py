@@ -11,7 +11,10 @@ A variant is the default :class:`~lightstereo.pipeline.PipelineConfig` with the 
 (``+`` joins them, applied in order): ``before``, the default as it was before this rule (the mirrored
 pass at the chosen scale, SGBM searched over the network's whole range); ``range``, SGBM searched to
 the network's largest answer plus 16 px (``FuseConfig.sgbm_margin``); ``mirror1``, ``mirror075``,
-``mirror05``, the mirrored pass at most at that scale (``ScaleConfig.mirror_max``).
+``mirror05``, the mirrored pass at most at that scale (``ScaleConfig.mirror_max``); ``upsample`` (or
+``accurate``), ``auto`` upsampling to 1023 px wide as the default did before the third rule (the
+``accurate`` preset); ``noup``, no upsampling; ``w640``, none from 640 px wide (the default since);
+``scale1``, ``norefine``, ``rowsoff`` for exploration. (``before`` keeps today's scaling otherwise.)
 
 The rule (issue 64, declared before any figure): a setting joins the default when, on every set here,
 its score is at most 0.3 points above the ``before`` default's and the mean over the sets is not
@@ -71,6 +74,7 @@ def variant(name: str):
     from dataclasses import replace
 
     from lightstereo.pipeline import PipelineConfig
+    from lightstereo.pipeline.scale import ACCURATE_UPSAMPLE_WIDTH
 
     cfg = PipelineConfig()
     for part in name.split("+"):
@@ -84,8 +88,10 @@ def variant(name: str):
         elif part in ("mirror1", "mirror075", "mirror05"):
             factor = {"mirror1": 1.0, "mirror075": 0.75, "mirror05": 0.5}[part]
             cfg = cfg.replace(scaling=replace(cfg.scaling, mirror_max=factor))
-        elif part in ("upsample", "noup"):
-            cfg = cfg.replace(scaling=replace(cfg.scaling, max=2.0 if part == "upsample" else 1.0))
+        elif part in ("upsample", "accurate"):  # the default before the third rule: the accurate preset
+            cfg = cfg.replace(scaling=replace(cfg.scaling, max=2.0, no_upsample_width=ACCURATE_UPSAMPLE_WIDTH))
+        elif part == "noup":
+            cfg = cfg.replace(scaling=replace(cfg.scaling, max=1.0))
         elif part == "w640":
             cfg = cfg.replace(scaling=replace(cfg.scaling, no_upsample_width=640))
         elif part == "scale1":
