@@ -202,6 +202,16 @@ def test_the_library_predict_demo_and_video_run_one_default_pipeline(tmp_path):
         configs[module] = predict.pipeline_from_args(args, "network" if module is evaluate else "default")
     assert configs[predict] == configs[demo] == configs[video] == PipelineConfig()
     assert configs[evaluate] == PipelineConfig.preset("network") and configs[evaluate].network_only
+    # --preset names the base the stage options change, on every command; --network-only is one of them.
+    for module, argv in ((predict, ["l.png", "r.png"]), (demo, []), (video, ["in.mp4", "--sbs"]),
+                         (evaluate, ["--dataset", "synthetic"])):
+        parser = argparse.ArgumentParser()
+        module.add_arguments(parser)
+        base = "network" if module is evaluate else "default"
+        accurate = predict.pipeline_from_args(parser.parse_args([*argv, "--preset", "accurate", "--fuse", "off"]), base)
+        assert accurate == PipelineConfig.preset("accurate").replace(fuse="off")
+        network = predict.pipeline_from_args(parser.parse_args([*argv, "--preset", "network"]), base)
+        assert network == PipelineConfig.preset("network")
     # StereoPredictor() is what predict builds from its defaults: weights, backend, precision and pipeline.
     parser = argparse.ArgumentParser()
     predict.add_arguments(parser)
@@ -261,6 +271,12 @@ def test_network_only_is_the_network_alone(tmp_path, capsys):
     ref = _reference(tmp_path / "l.png", tmp_path / "r.png", pipeline="network")
     for name in ("short", "long"):
         np.testing.assert_array_equal(read_pfm(tmp_path / name / "l_disp.pfm"), ref.disparity)
+    # --network-only is --preset network: with another preset it is one line, exit 2, nothing written.
+    assert main(["predict", str(tmp_path / "l.png"), str(tmp_path / "r.png"), "-o", str(tmp_path / "both"), *BASE,
+                 "--network-only", "--preset", "accurate"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["error: --network-only is the network preset: give it or --preset accurate, not both"]
+    assert not (tmp_path / "both").exists()
 
 
 def test_profile_prints_each_stage_s_milliseconds(tmp_path, capsys):
