@@ -185,6 +185,20 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
     save_checkpoint(net, tmp_path / "plain.safetensors")
     plain = lightstereo.StereoPredictor(weights=str(tmp_path / "plain.safetensors"), backend="torch")
     assert plain.pipeline.fuse == "off"
+    # The mean of the adapted file and the shipped one (export-weights) is adapted from them too; the
+    # mean of the unmarked copy and the shipped file is not.
+    from lightstereo.models.registry import PACKAGE_WEIGHTS
+
+    shipped_file = str(PACKAGE_WEIGHTS / "lightstereo_s_synthetic.safetensors")
+    for name, other, fuse in (("mean", weights, "planes"), ("mean_plain", tmp_path / "plain.safetensors", "off")):
+        assert cli_main(["export-weights", shipped_file, str(other), str(tmp_path / f"{name}.safetensors")]) == 0
+        mean = lightstereo.StereoPredictor(weights=str(tmp_path / f"{name}.safetensors"), backend="torch")
+        assert mean.pipeline.fuse == fuse
+    averaged = lightstereo.load_model(tmp_path / "mean.safetensors").state_dict()
+    for key, value in net.state_dict().items():
+        if value.is_floating_point():
+            np.testing.assert_allclose(averaged[key].numpy(), (value + shipped.state_dict()[key]).numpy() / 2,
+                                       rtol=1e-5, atol=1e-6)
 
 
 @pytest.mark.parametrize("args, message", [

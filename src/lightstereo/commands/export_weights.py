@@ -2,7 +2,8 @@
 
 Given several checkpoints it writes the mean of their weights (stochastic weight averaging, e.g. the
 step checkpoints of the second half of a run); ``--precise-bn`` then re-estimates the BatchNorm
-statistics for the averaged weights.
+statistics for the averaged weights. The mean of a ``lightstereo adapt`` file and the shipped weights
+it was adapted from is marked adapted from them too, so that ``fuse auto`` fuses with it.
 """
 from __future__ import annotations
 
@@ -27,6 +28,31 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bn-seed", type=int, default=0, help="order of those batches (default 0)")
 
 
+def _adapt_origin(path: str) -> tuple[str | None, bool]:
+    """What ``path``'s weights come from, for ``fuse auto``: the package weights' tag the file is (``(tag,
+    False)``) or that ``lightstereo adapt`` fine-tuned it from (``(source, True)``); ``(None, False)`` else."""
+    from ..models.registry import PACKAGE_WEIGHTS, list_weights
+    from ..predict import _adapted_from
+
+    resolved = Path(path).resolve()
+    for entry in list_weights():
+        if not entry.hub and resolved == (PACKAGE_WEIGHTS / entry.filename).resolve():
+            return entry.tag, False
+    source = _adapted_from(Path(path))
+    return source, source is not None
+
+
+def _adapted_metadata(paths: list[str]) -> dict[str, str]:
+    """``adapted_from`` for the mean of an adapted file and the weights it was adapted from (or of
+    several adapted from the same), so that ``fuse auto`` treats the mean as it treats the adapted file;
+    nothing for any other inputs."""
+    origins = [_adapt_origin(p) for p in paths]
+    sources = {source for source, _ in origins}
+    if any(adapted for _, adapted in origins) and len(sources) == 1 and None not in sources:
+        return {"adapted_from": sources.pop()}
+    return {}
+
+
 def _source(paths: list[str]) -> str:
     names = [Path(p).name for p in paths]
     return names[0] if len(names) == 1 else f"mean of {len(names)}: " + ", ".join(names)
@@ -46,7 +72,7 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError("a checkpoint is given twice; each is averaged once")
     if args.precise_bn < 0:
         raise ValueError(f"--precise-bn must be >= 0, got {args.precise_bn}")
-    metadata = {"source": _source(paths)}
+    metadata = {"source": _source(paths), **_adapted_metadata(paths)}
     if args.precise_bn:
         from ..models.weights import CheckpointError, model_from_checkpoint_dict
         from ..train import load_training_checkpoint, recompute_bn_statistics, training_batches
