@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
 
 import lightstereo
 from lightstereo.adapt import (LABEL_MIN_CONFIDENCE, WorkFolder, confident_labels, label_pair, label_pairs,
@@ -199,6 +200,19 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
         if value.is_floating_point():
             np.testing.assert_allclose(averaged[key].numpy(), (value + shipped.state_dict()[key]).numpy() / 2,
                                        rtol=1e-5, atol=1e-6)
+    # --blend writes that mix itself: the same run (nothing labelled or trained again), a quarter of it.
+    argv = adapt(tmp_path, "--work", str(tmp_path / "adapted.adapt"), "--blend", "0.25")
+    argv[argv.index("-o") + 1] = str(tmp_path / "blended.safetensors")
+    assert cli_main(argv) == 0
+    out = capsys.readouterr().out
+    assert "0 labelled, 4 from the cache" in out and "0.25 of the fine-tuned weights and 0.75 of the start's" in out
+    blended = lightstereo.load_model(tmp_path / "blended.safetensors").state_dict()
+    for key, value in net.state_dict().items():
+        if value.is_floating_point():
+            np.testing.assert_allclose(blended[key].numpy(), 0.25 * value.numpy() + 0.75 * shipped.state_dict()[key].numpy(),
+                                       rtol=1e-5, atol=1e-6)
+    with safe_open(str(tmp_path / "blended.safetensors"), "pt") as f:
+        assert (f.metadata()["adapted_from"], f.metadata()["adapt_blend"]) == ("synthetic", "0.25")
 
 
 @pytest.mark.parametrize("args, message", [
@@ -207,6 +221,8 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
     (["--every", "0"], "--every must be at least 1"),
     (["--steps", "0"], "--steps must be at least 1"),
     (["--sbs"], "give RIGHT or --sbs, not both"),
+    (["--blend", "0"], "--blend must be a share in (0, 1], got 0.0"),
+    (["--blend", "1.5"], "--blend must be a share in (0, 1], got 1.5"),
 ])
 def test_bad_arguments_are_one_line_errors(tmp_path, capsys, args, message):
     write_pairs(tmp_path / "rec", 2, 32, 64)
@@ -281,6 +297,31 @@ def test_side_by_side_frames_and_a_calibration_of_another_size(tmp_path, capsys)
     err = capsys.readouterr().err
     assert rc == 2 and "calibration is for 160x120 images but pair f0 is 80x64" in err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "a.safetensors").exists()
+
+
+def test_blending_mixes_every_float_tensor_and_keeps_the_counters():
+    from lightstereo.adapt import blend_weights
+
+    trained = lightstereo.create_model("lightstereo_s", weights="synthetic")
+    start = lightstereo.create_model("lightstereo_s", weights="synthetic")
+    with torch.no_grad():
+        for p in trained.parameters():
+            p.add_(1.0)
+    for module in trained.modules():
+        if getattr(module, "num_batches_tracked", None) is not None:
+            module.num_batches_tracked.fill_(7)
+    before = {k: v.clone() for k, v in trained.state_dict().items()}
+    assert any(not v.is_floating_point() and int(v) == 7 for v in before.values())
+    mixed = blend_weights(trained, start, 0.5).state_dict()
+    for key, value in start.state_dict().items():
+        if value.is_floating_point():
+            torch.testing.assert_close(mixed[key], (before[key] + value) / 2)
+        else:
+            assert torch.equal(mixed[key], before[key])
+    with pytest.raises(ValueError, match="share must lie in"):
+        blend_weights(trained, start, 0.0)
+    with pytest.raises(ValueError, match="not the same network"):
+        blend_weights(trained, lightstereo.create_model("lightstereo_m"), 0.5)
 
 
 def test_the_synthetic_share_is_rendered_at_its_own_size_and_at_least_the_crop(tmp_path):

@@ -39,7 +39,7 @@ from .utils import atomic_path
 
 __all__ = ["LABEL_LR_THRESHOLD", "LABEL_MIN_CONFIDENCE", "RECIPE", "DEFAULT_HELD_OUT", "WorkFolder", "LabelSummary",
            "confident_labels", "label_pair", "label_predictor", "label_pairs", "score_network", "adapt_config",
-           "run_folder"]
+           "run_folder", "blend_weights", "DEFAULT_BLEND"]
 
 LABEL_LR_THRESHOLD = 1.0  # px: the left-right check of the labels
 # The network's peak mass within one candidate. The rule was chosen on 12 noisy 320x240 rooms of an
@@ -51,6 +51,9 @@ LABEL_LR_THRESHOLD = 1.0  # px: the left-right check of the labels
 # research/scripts/label_rules.py).
 LABEL_MIN_CONFIDENCE = 0.7
 DEFAULT_HELD_OUT = 0.1
+# The share of the fine-tuned weights in the file adapt writes, the rest the weights it started from
+# (interpolating in weight space, as WiSE-FT does): 1 writes the fine-tuned weights as they are.
+DEFAULT_BLEND = 1.0
 RECIPE = Path(__file__).resolve().parent / "assets" / "adapt.yaml"
 MANIFEST_FORMAT = "lightstereo-adapt-labels-1"
 LABEL_RULE = "pipeline vs its mirror"
@@ -244,6 +247,22 @@ def label_pairs(frames: Iterable[tuple[str, np.ndarray, np.ndarray]], work: Work
     summary.removed = work.prune(summary.names)
     work.save_manifest()
     return summary
+
+
+def blend_weights(trained, start, share: float):
+    """``trained`` with each floating-point tensor of its state set to ``share`` of its own plus ``1 -
+    share`` of ``start``'s (the same network); counters (BatchNorm's batch counts) stay ``trained``'s.
+    On the noisy rooms the mean (0.5) kept about 70 % of a run's gain on the camera's family and none of
+    its losses elsewhere (research/lineage.md, "Adapting to a camera")."""
+    if not 0.0 < share <= 1.0:
+        raise ValueError(f"the fine-tuned weights' share must lie in (0, 1], got {share}")
+    theirs = start.state_dict()
+    ours = trained.state_dict()
+    if ours.keys() != theirs.keys() or any(ours[k].shape != theirs[k].shape for k in ours):
+        raise ValueError("the fine-tuned and the starting weights are not the same network")
+    trained.load_state_dict({k: (share * v + (1.0 - share) * theirs[k].to(v.dtype)) if v.is_floating_point() else v
+                             for k, v in ours.items()})
+    return trained
 
 
 def score_network(model, work: WorkFolder, held_out: float, device: str = "auto") -> dict:

@@ -36,6 +36,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--steps", type=int, default=None, help="fine-tuning steps (default: the recipe's, 500)")
     parser.add_argument("--held-out", type=float, default=None, metavar="SHARE",
                         help="share of the pairs held out to score on, spread evenly by name (default 0.1)")
+    parser.add_argument("--blend", type=float, default=None, metavar="SHARE",
+                        help="the weights written: this share of the fine-tuned ones, the rest those it started "
+                             "from (0.5: their mean, which keeps more of what the network knew; default 1, the "
+                             "fine-tuned weights as they are)")
     parser.add_argument("--work", default=None, metavar="DIR", help="work folder (default: OUT's name + .adapt)")
     parser.add_argument("--config", default=None, metavar="RECIPE", help="recipe YAML (default: recipes/adapt.yaml)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
@@ -62,6 +66,8 @@ def _checked(args: argparse.Namespace):
         raise CLIError(f"--every must be at least 1, got {args.every}")
     if args.steps is not None and args.steps < 1:
         raise CLIError(f"--steps must be at least 1, got {args.steps}")
+    if args.blend is not None and not 0.0 < args.blend <= 1.0:
+        raise CLIError(f"--blend must be a share in (0, 1], got {args.blend}")
     held_out = DEFAULT_HELD_OUT if args.held_out is None else args.held_out
     if not 0.0 < held_out < 1.0:
         raise CLIError(f"--held-out must be a share between 0 and 1, got {held_out}")
@@ -135,7 +141,8 @@ def _line(before: dict, after: dict | None = None) -> str:
 def run(args: argparse.Namespace) -> int:
     from tqdm import tqdm
 
-    from ..adapt import adapt_config, label_pairs, label_predictor, run_folder, score_network
+    from ..adapt import (DEFAULT_BLEND, adapt_config, blend_weights, label_pairs, label_predictor, run_folder,
+                         score_network)
     from ..cli import CLIError
     from ..models import create_model, load_model, save_checkpoint
     from ..train import TrainingError, train
@@ -191,12 +198,17 @@ def run(args: argparse.Namespace) -> int:
     if not result.finished:
         return 0
     adapted = load_model(run_dir / "model.safetensors")
+    share = DEFAULT_BLEND if args.blend is None else args.blend
+    if share < 1.0:
+        adapted = blend_weights(adapted, create_model(cfg["model"]["name"], weights=start,
+                                                      max_disp=int(cfg["model"]["max_disp"])), share)
     # Where the file came from, in its safetensors metadata beside the network's config.
     save_checkpoint(adapted, out, metadata={"adapted_from": str(start), "adapt_pairs": str(len(summary.names)),
-                                            "adapt_steps": str(result.step)})
+                                            "adapt_steps": str(result.step), "adapt_blend": f"{share:g}"})
     after = score_network(adapted, work, held_out)
     print(_line(before, after))
-    print(f"wrote {out} ({result.step} steps from {start}; run {run_dir})")
+    blended = "" if share == 1.0 else f", {share:g} of the fine-tuned weights and {1 - share:g} of the start's"
+    print(f"wrote {out} ({result.step} steps from {start}{blended}; run {run_dir})")
     calib_arg = f" --calib {args.calib}" if args.calib else ""
     source = "camera:0 --sbs" if args.sbs else f"'{args.left}' '{args.right}'"
     print(f"run it live, the network alone (a camera:N, video or frames as SOURCE):\n"
