@@ -169,11 +169,18 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
 
     with safe_open(str(weights), "pt") as f:
         meta = f.metadata()
-    assert (meta["adapted_from"], meta["adapt_pairs"], meta["adapt_steps"]) == ("synthetic", "4", "2")
+    assert (meta["adapted_from"], meta["adapt_pairs"], meta["adapt_steps"], meta["adapt_blend"]) == \
+        ("synthetic", "4", "2", "0.666667")
     net = lightstereo.load_model(weights)
     shipped = lightstereo.create_model("lightstereo_s", weights="synthetic")
     assert any(not np.array_equal(a.numpy(), b.numpy()) for a, b in zip(net.state_dict().values(),
                                                                           shipped.state_dict().values()))
+    # What it wrote is two thirds of the run's weights and a third of the shipped ones (--blend's default).
+    trained = lightstereo.load_model(runs[0] / "model.safetensors").state_dict()
+    for key, value in net.state_dict().items():
+        if value.is_floating_point():
+            np.testing.assert_allclose(value.numpy(), (2 * trained[key] + shipped.state_dict()[key]).numpy() / 3,
+                                       rtol=1e-5, atol=1e-6)
     rec = tmp_path / "rec"
     assert cli_main(["predict", str(rec / "left" / "000.png"), str(rec / "right" / "000.png"), "-o",
                      str(tmp_path / "pred"), "--weights", str(weights), "--network-only", "--backend", "torch"]) == 0
@@ -207,7 +214,7 @@ def test_adapt_labels_stops_continues_reports_and_writes_weights_that_predict_ta
     out = capsys.readouterr().out
     assert "0 labelled, 4 from the cache" in out and "0.25 of the fine-tuned weights and 0.75 of the start's" in out
     blended = lightstereo.load_model(tmp_path / "blended.safetensors").state_dict()
-    for key, value in net.state_dict().items():
+    for key, value in trained.items():
         if value.is_floating_point():
             np.testing.assert_allclose(blended[key].numpy(), 0.25 * value.numpy() + 0.75 * shipped.state_dict()[key].numpy(),
                                        rtol=1e-5, atol=1e-6)

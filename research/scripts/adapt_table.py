@@ -14,8 +14,9 @@ and prints one markdown table (bad-2, bad-3, EPE, all pixels with ground truth, 
     lightstereo adapt rooms_a/left rooms_a/right -o rooms_adapted.safetensors
     python research/scripts/adapt_table.py --score-root rooms_b --adapted rooms_adapted.safetensors
 
-The pipeline's ``fuse auto`` is ``off`` for any weights but the shipped ones, so the adapted weights'
-pipeline is scored with ``--fuse planes`` too.
+The pipeline's ``fuse auto`` is ``planes`` for the shipped weights and for files adapted from them (their
+metadata says so: adapt's and export-weights' means of the two), ``off`` for others, so the adapted
+weights' pipeline is scored with ``--fuse planes`` too.
 """
 from __future__ import annotations
 
@@ -48,7 +49,7 @@ def main(argv: list[str] | None = None) -> int:
     rows = [("shipped, network alone", args.shipped, ["--scale", "1"]),
             ("shipped, default pipeline", args.shipped, ["--pipeline"]),
             ("adapted, network alone", args.adapted, ["--scale", "1"]),
-            ("adapted, default pipeline (fuse auto: off)", args.adapted, ["--pipeline"]),
+            ("adapted, default pipeline (fuse auto)", args.adapted, ["--pipeline"]),
             ("adapted, default pipeline with --fuse planes", args.adapted, ["--pipeline", "--fuse", "planes"])]
     figures = {}
     print("| weights, what runs | bad-2 % | bad-3 % | EPE px |\n|---|---:|---:|---:|")

@@ -52,8 +52,13 @@ LABEL_LR_THRESHOLD = 1.0  # px: the left-right check of the labels
 LABEL_MIN_CONFIDENCE = 0.7
 DEFAULT_HELD_OUT = 0.1
 # The share of the fine-tuned weights in the file adapt writes, the rest the weights it started from
-# (interpolating in weight space, as WiSE-FT does): 1 writes the fine-tuned weights as they are.
-DEFAULT_BLEND = 1.0
+# (interpolating in weight space, as WiSE-FT does; 1 writes the fine-tuned weights as they are). Two
+# thirds, with the recipe's 3000 steps at 2e-4, by a rule declared before its figures (research/
+# lineage.md, "Adapting to a camera"): on a fresh draw of noisy 320x240 rooms the network alone closed
+# 52 % of its gap to the default pipeline, the model card's other sets lost 0.86 points at most, and
+# the pipeline with the weights scored 17.39 % against 17.58; the run as trained closed 64 % but lost
+# on the pipeline (17.90 %).
+DEFAULT_BLEND = 2.0 / 3.0
 RECIPE = Path(__file__).resolve().parent / "assets" / "adapt.yaml"
 MANIFEST_FORMAT = "lightstereo-adapt-labels-1"
 LABEL_RULE = "pipeline vs its mirror"

@@ -8,7 +8,9 @@
 #   lightstereo adapt 'rec/left/*.png' 'rec/right/*.png' -o adapted.safetensors
 #   lightstereo adapt recording.mp4 --sbs --calib stereo.yaml -o adapted.safetensors --every 10
 #
-# Small data and labels with holes: trained weights to start from, a low peak learning rate, batch 2
+# Small data and labels with holes: trained weights to start from, a peak learning rate of 2e-4 over
+# 3000 steps (the command then writes two thirds of the fine-tuned weights and one third of those it
+# started from, --blend: research/lineage.md, "Adapting to a camera"), batch 2
 # with the norm layers' statistics frozen (re-estimated from batches of 2 they would cost more than the
 # learning gains: docs/training.md, "Fine-tuning"), the paper's augmentations (colour jitter, random
 # erase, random scale with nearest-neighbour labels, random crop), and a fifth of every batch drawn
@@ -42,9 +44,9 @@ data:
 train:
   batch_size: 2
   freeze_bn: true
-  steps: 500
+  steps: 3000
   epochs: null
-  lr: 5.0e-5
+  lr: 2.0e-4
   weight_decay: 1.0e-5
   pct_start: 0.05
   grad_clip: 0.1

@@ -33,13 +33,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="stereo.yaml from lightstereo calibrate: the frames are raw, rectified first")
     parser.add_argument("--every", type=int, default=1, metavar="N",
                         help="take every N-th pair or frame (neighbouring video frames are nearly the same picture)")
-    parser.add_argument("--steps", type=int, default=None, help="fine-tuning steps (default: the recipe's, 500)")
+    parser.add_argument("--steps", type=int, default=None, help="fine-tuning steps (default: the recipe's, 3000)")
     parser.add_argument("--held-out", type=float, default=None, metavar="SHARE",
                         help="share of the pairs held out to score on, spread evenly by name (default 0.1)")
     parser.add_argument("--blend", type=float, default=None, metavar="SHARE",
                         help="the weights written: this share of the fine-tuned ones, the rest those it started "
-                             "from (0.5: their mean, which keeps more of what the network knew; default 1, the "
-                             "fine-tuned weights as they are)")
+                             "from, which keeps what the network knew elsewhere (1: the fine-tuned weights as they "
+                             "are; default 2/3)")
     parser.add_argument("--work", default=None, metavar="DIR", help="work folder (default: OUT's name + .adapt)")
     parser.add_argument("--config", default=None, metavar="RECIPE", help="recipe YAML (default: recipes/adapt.yaml)")
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
