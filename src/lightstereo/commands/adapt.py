@@ -207,7 +207,7 @@ def run(args: argparse.Namespace) -> int:
                                             "adapt_steps": str(result.step), "adapt_blend": f"{share:g}"})
     after = score_network(adapted, work, held_out)
     print(_line(before, after))
-    blended = "" if share == 1.0 else f", {share:g} of the fine-tuned weights and {1 - share:g} of the start's"
+    blended = "" if share == 1.0 else f", {share:.3g} of the fine-tuned weights and {1 - share:.3g} of the start's"
     print(f"wrote {out} ({result.step} steps from {start}{blended}; run {run_dir})")
     calib_arg = f" --calib {args.calib}" if args.calib else ""
     source = "camera:0 --sbs" if args.sbs else f"'{args.left}' '{args.right}'"
