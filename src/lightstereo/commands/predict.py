@@ -57,8 +57,9 @@ def add_pipeline_arguments(parser: argparse.ArgumentParser, base: str = "default
     g = parser.add_argument_group("pipeline (docs/pipeline.md)")
     g.add_argument("--preset", choices=PRESETS, default=None,
                    help=f"the stages' settings the options below start from: default (what predict runs), "
-                        f"accurate (the default, with pairs 640-1023 px wide upsampled by auto too: 2-4x the "
-                        f"time on such a pair), network (the network alone) (default: {base})")
+                        f"accurate (the default, with pairs 640-1023 px wide upsampled by auto too: a second "
+                        f"pass at 2-4x the network's time on such a pair), network (the network alone) "
+                        f"(default: {base})")
     if base == "default":
         g.add_argument("--network-only", action="store_true",
                        help="the network alone, at the pair's own size: the same as --preset network, or "
