@@ -89,7 +89,7 @@ def variant(name: str):
             factor = {"mirror1": 1.0, "mirror075": 0.75, "mirror05": 0.5}[part]
             cfg = cfg.replace(scaling=replace(cfg.scaling, mirror_max=factor))
         elif part in ("upsample", "accurate"):  # the default before the third rule: the accurate preset
-            cfg = cfg.replace(scaling=replace(cfg.scaling, max=2.0, no_upsample_width=ACCURATE_UPSAMPLE_WIDTH))
+            cfg = cfg.replace(scaling=replace(cfg.scaling, no_upsample_width=ACCURATE_UPSAMPLE_WIDTH))
         elif part == "noup":
             cfg = cfg.replace(scaling=replace(cfg.scaling, max=1.0))
         elif part == "w640":

@@ -186,8 +186,8 @@ def run(args: argparse.Namespace) -> int:
                        max_disp=args.max_disp if args.max_disp != 192 else None, steps=args.steps,
                        device=None if args.device == "auto" else args.device)
     start = cfg["model"]["weights"]
-    before = score_network(create_model(cfg["model"]["name"], weights=start, max_disp=int(cfg["model"]["max_disp"])),
-                           work, held_out)
+    start_model = create_model(cfg["model"]["name"], weights=start, max_disp=int(cfg["model"]["max_disp"]))
+    before = score_network(start_model, work, held_out)  # and blended with below
     print(_line(before), flush=True)
     run_dir = run_folder(work, cfg)
     try:
@@ -198,16 +198,15 @@ def run(args: argparse.Namespace) -> int:
     if not result.finished:
         return 0
     adapted = load_model(run_dir / "model.safetensors")
-    share = DEFAULT_BLEND if args.blend is None else args.blend
-    if share < 1.0:
-        adapted = blend_weights(adapted, create_model(cfg["model"]["name"], weights=start,
-                                                      max_disp=int(cfg["model"]["max_disp"])), share)
+    blend = DEFAULT_BLEND if args.blend is None else args.blend
+    if blend < 1.0:
+        adapted = blend_weights(adapted, start_model, blend)
     # Where the file came from, in its safetensors metadata beside the network's config.
     save_checkpoint(adapted, out, metadata={"adapted_from": str(start), "adapt_pairs": str(len(summary.names)),
-                                            "adapt_steps": str(result.step), "adapt_blend": f"{share:g}"})
+                                            "adapt_steps": str(result.step), "adapt_blend": f"{blend:g}"})
     after = score_network(adapted, work, held_out)
     print(_line(before, after))
-    blended = "" if share == 1.0 else f", {share:.3g} of the fine-tuned weights and {1 - share:.3g} of the start's"
+    blended = "" if blend == 1.0 else f", {blend:.3g} of the fine-tuned weights and {1 - blend:.3g} of the start's"
     print(f"wrote {out} ({result.step} steps from {start}{blended}; run {run_dir})")
     calib_arg = f" --calib {args.calib}" if args.calib else ""
     source = "camera:0 --sbs" if args.sbs else f"'{args.left}' '{args.right}'"

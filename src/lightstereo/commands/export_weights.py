@@ -28,18 +28,26 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--bn-seed", type=int, default=0, help="order of those batches (default 0)")
 
 
-def _adapt_origin(path: str) -> tuple[str | None, bool]:
-    """What ``path``'s weights come from, for ``fuse auto``: the package weights' tag the file is (``(tag,
-    False)``) or that ``lightstereo adapt`` fine-tuned it from (``(source, True)``); ``(None, False)`` else."""
+def _package_tag(path_or_tag: str) -> str:
+    """The tag of the package weights file ``path_or_tag`` is, or ``path_or_tag`` as given."""
     from ..models.registry import PACKAGE_WEIGHTS, list_weights
+
+    resolved = Path(path_or_tag).resolve()
+    return next((e.tag for e in list_weights() if not e.hub and resolved == (PACKAGE_WEIGHTS / e.filename).resolve()),
+                path_or_tag)
+
+
+def _adapt_origin(path: str) -> tuple[str | None, bool]:
+    """What ``path``'s weights come from, for ``fuse auto``: ``(source, True)`` for a file ``lightstereo
+    adapt`` fine-tuned from ``source``, ``(tag, False)`` for a package weights file, ``(None, False)``
+    for any other; sources that are package files are given as their tags, so that both spellings agree."""
     from ..predict import _adapted_from
 
-    resolved = Path(path).resolve()
-    for entry in list_weights():
-        if not entry.hub and resolved == (PACKAGE_WEIGHTS / entry.filename).resolve():
-            return entry.tag, False
     source = _adapted_from(Path(path))
-    return source, source is not None
+    if source is not None:
+        return _package_tag(source), True
+    tag = _package_tag(path)
+    return (tag, False) if tag != path else (None, False)
 
 
 def _adapted_metadata(paths: list[str]) -> dict[str, str]:

@@ -49,16 +49,14 @@ def add_model_arguments(parser: argparse.ArgumentParser) -> None:
 def add_pipeline_arguments(parser: argparse.ArgumentParser, base: str = "default") -> None:
     """The stages around the network (shared with ``demo``, ``video`` and ``eval``), each defaulting to the
     ``base`` preset's (``eval``'s is the network alone): see :class:`lightstereo.pipeline.PipelineConfig`."""
-    from ..pipeline import PipelineConfig
-
-    from ..pipeline import PRESETS
+    from ..pipeline import PRESETS, PipelineConfig
 
     d = PipelineConfig.preset(base)
     g = parser.add_argument_group("pipeline (docs/pipeline.md)")
     g.add_argument("--preset", choices=PRESETS, default=None,
                    help=f"the stages' settings the options below start from: default (what predict runs), "
                         f"accurate (the default, with pairs 640-1023 px wide upsampled by auto too: a second "
-                        f"pass at 2-4x the network's time on such a pair), network (the network alone) "
+                        f"pass at up to 4x the pixels on such a pair), network (the network alone) "
                         f"(default: {base})")
     if base == "default":
         g.add_argument("--network-only", action="store_true",

@@ -6,8 +6,9 @@ better shrunk. ``scale="auto"`` (the default) runs a first pass at the input siz
 :func:`auto_scale` picks the factor from that pass's disparity: upsampling so that its 99th percentile
 lands at ``target x max_disp`` (at most ``max``, not at all below ``min``, never for frames already
 ``no_upsample_width`` wide: 640 px, a VGA camera's, by default, 1024 in the ``accurate`` preset), or
-shrinking a pair whose percentile is above ``shrink_above x max_disp``. The factor is rounded to a whole number of eighths (``ScaleConfig.step``), so that pairs of one size run
-the network at a few sizes only: a compiled backend (OpenVINO, ONNX Runtime) is built once per size,
+shrinking a pair whose percentile is above ``shrink_above x max_disp``. The factor is rounded to a
+whole number of eighths (``ScaleConfig.step``), so that pairs of one size run the network at a few
+sizes only: a compiled backend (OpenVINO, ONNX Runtime) is built once per size,
 and a folder or a stream of one camera builds it at most a dozen times, not once per pair.
 The constants were chosen by rules declared before their figures, on the tuning sets, never on a real
 pair that is reported (research/lineage.md: "Inference scale", "Not upsampling frames that are

@@ -90,7 +90,7 @@ class PipelineConfig:
     def preset(cls, name: str) -> PipelineConfig:
         """``default`` (what ``predict`` runs), ``accurate`` (the default with ``auto``'s upsampling up to
         1023 px wide, not only below 640: 640x480 frames with small disparities run again at up to twice
-        the size, for 2-4 times the network's time; see :class:`~lightstereo.pipeline.scale.ScaleConfig`)
+        the size, a pass at up to 4x the pixels; see :class:`~lightstereo.pipeline.scale.ScaleConfig`)
         or ``network`` (the network alone, at the pair's own size: ``rows``, ``denoise``, ``refine`` and
         ``fuse`` off, ``scale`` 1)."""
         if name == "default":
