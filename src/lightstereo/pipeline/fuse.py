@@ -91,7 +91,8 @@ def grid_lock(sgbm: np.ndarray, period: int = GRID_PERIOD) -> float:
 
 
 def fusion_features(disparity: np.ndarray, network: np.ndarray, confidence: np.ndarray, consistent: np.ndarray,
-                    sgbm: np.ndarray, left: np.ndarray, noise: float, max_disp: float) -> tuple[np.ndarray, np.ndarray]:
+                    sgbm: np.ndarray, left: np.ndarray, noise: float, max_disp: float,
+                    lock: float | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The model's features at every pixel.
 
     Args:
@@ -103,6 +104,7 @@ def fusion_features(disparity: np.ndarray, network: np.ndarray, confidence: np.n
         left: ``[H, W, 3]`` the left view matched (float RGB in [0, 1], denoised if the pair was).
         noise: the grey levels the pair was smoothed for (0: not smoothed).
         max_disp: the network's disparity range, px (answers are counted as fractions of it).
+        lock: ``grid_lock(sgbm)``, when the caller has it already.
 
     Returns:
         ``[H, W, len(FUSE_FEATURES)]`` float32 features, and ``[H, W]`` bool: where SGBM answered.
@@ -118,7 +120,7 @@ def fusion_features(disparity: np.ndarray, network: np.ndarray, confidence: np.n
     roughness = np.minimum(np.abs(sg - cv2.medianBlur(sg, 5)), _CLIP_PX)
     difference = np.clip(sg - disparity, -_CLIP_DIFF, _CLIP_DIFF) / 8.0
     columns = np.arange(disparity.shape[1], dtype=np.float32)[None, :]
-    lock = grid_lock(sgbm)
+    lock = grid_lock(sgbm) if lock is None else lock
     on_grid = answered & (np.abs(sg - GRID_PERIOD * np.rint(sg / GRID_PERIOD)) < _ON_GRID)
     features = np.stack([
         confidence.astype(np.float32),
@@ -237,10 +239,17 @@ def sgbm_taken(inputs: FusionInputs,
     """SGBM's disparity of the views and where the model takes it: ``([H, W]`` float32 with NaN where SGBM
     gives no answer, ``[H, W]`` bool); ``margin``: :attr:`FuseConfig.sgbm_margin` (its default, as the
     fusion searches)."""
+    sgbm, taken, _ = _sgbm_choice(inputs, margin)
+    return sgbm, taken
+
+
+def _sgbm_choice(inputs: FusionInputs, margin: float | None) -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`sgbm_taken`'s two maps and the map's :func:`grid_lock`."""
     sgbm = sgbm_views(inputs.left, inputs.right, sgbm_range(inputs, margin))
+    lock = grid_lock(sgbm)
     features, answered = fusion_features(inputs.disparity, inputs.network, inputs.confidence, inputs.consistent,
-                                         sgbm, inputs.left, inputs.noise, inputs.max_disp)
-    return sgbm, answered & sgbm_wins(features)
+                                         sgbm, inputs.left, inputs.noise, inputs.max_disp, lock=lock)
+    return sgbm, answered & sgbm_wins(features), lock
 
 
 def _refined_from_seeds(sgbm: np.ndarray, taken: np.ndarray, inputs: FusionInputs, config: FuseConfig,
@@ -265,9 +274,9 @@ def _hybrid_maps(inputs: FusionInputs, config: FuseConfig,
     refinement's value stands, so a plain wall or road is not a patchwork of SGBM's and the network's
     slightly different planes, while the pixels SGBM corrects by more keep its answer.
     """
-    sgbm, taken = sgbm_taken(inputs, config.sgbm_margin)
+    sgbm, taken, lock = _sgbm_choice(inputs, config.sgbm_margin)
     seeded = _refined_from_seeds(sgbm, taken, inputs, config, refine)
-    if inputs.noise > 0.0 or grid_lock(sgbm) >= config.hybrid_lock:
+    if inputs.noise > 0.0 or lock >= config.hybrid_lock:
         return seeded, sgbm, taken, False
     apart = taken & (np.abs(seeded - sgbm) > config.hybrid_agree)  # NaN (no answer) is never apart, nor taken
     return np.where(apart, sgbm, np.where(taken, seeded, inputs.disparity)).astype(np.float32), sgbm, taken, True

@@ -228,7 +228,10 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     wt = np.where(strip, 0.0, np.asarray(weight, dtype=np.float64))
     # The decay from each column to the next, all columns at once: column c's links c to c + 1.
     g = g[:, :start + 1].astype(np.float64)
-    decay = (a ** (1.0 + sigma_s / sigma_r * np.abs(g[:, 1:] - g[:, :-1]).sum(-1))).T.copy()
+    step = np.abs(g[:, 1:, 0] - g[:, :-1, 0])  # the channels summed one by one: a sum over a last axis
+    for k in range(1, g.shape[2]):            # of 3 is numpy's slowest reduction (8x the time)
+        step += np.abs(g[:, 1:, k] - g[:, :-1, k])
+    decay = (a ** (1.0 + sigma_s / sigma_r * step)).T.copy()
     s0 = s1 = s2 = s3 = s4 = np.zeros(h)  # sums of w, w u, w d, w u^2, w u d; u: pixels to the right
     for col in range(start, -1, -1):
         if col < start:
