@@ -45,6 +45,20 @@ class NetworkPasses:
         self.infer = infer
         self._mean = torch.tensor(IMAGENET_MEAN, dtype=torch.float32).view(1, 3, 1, 1)
         self._std = torch.tensor(IMAGENET_STD, dtype=torch.float32).view(1, 3, 1, 1)
+        self._last: tuple | None = None  # (left, right, size, inputs): the views last resized and normalised
+
+    def inputs(self, left_rgb: np.ndarray, right_rgb: np.ndarray, size: tuple[int, int]) -> tuple[torch.Tensor, torch.Tensor]:
+        """The network's inputs of the views resized to ``size`` (``(height, width)``); the last pair's are
+        kept, so that the plain and the mirrored pass of one pair at one size prepare them once (the
+        same arrays: the views are never changed in place once given)."""
+        last = self._last
+        if last is not None and last[0] is left_rgb and last[1] is right_rgb and last[2] == size:
+            return last[3]
+        sh, sw = size
+        made = (self.normalise(np.clip(resize(left_rgb, sh, sw), 0.0, 1.0)),
+                self.normalise(np.clip(resize(right_rgb, sh, sw), 0.0, 1.0)))
+        self._last = (left_rgb, right_rgb, size, made)
+        return made
 
     def normalise(self, rgb: np.ndarray) -> torch.Tensor:
         """Float RGB ``[H, W, 3]`` in [0, 1] -> the network's ``[1, 3, H, W]`` input."""
@@ -71,8 +85,7 @@ class NetworkPasses:
         sh, sw = scaled_size(h, w, scale)
         if min(sh, sw) < MIN_SIDE:
             raise ValueError(f"at scale {scale:g} the {w}x{h} pair becomes {sw}x{sh}, below the {MIN_SIDE} px minimum")
-        left_t = self.normalise(np.clip(resize(left_rgb, sh, sw), 0.0, 1.0))
-        right_t = self.normalise(np.clip(resize(right_rgb, sh, sw), 0.0, 1.0))
+        left_t, right_t = self.inputs(left_rgb, right_rgb, (sh, sw))
         out = Passes()
         if left:
             out.disparity, out.confidence = self.run_padded(left_t, right_t)
