@@ -42,6 +42,15 @@ clutter, room_vga_n2); the others are the same pairs run the same way, so they a
 as unchanged. It passed: room_vga 8.461 -> 9.391 (+0.93) at 3927 -> 1298 ms a pair, clutter and
 room_vga_n2 unchanged (neither upsamples), the mean over the eight sets +0.12; ``w640`` is the default
 (``ScaleConfig.no_upsample_width`` 640), and the ``accurate`` preset keeps 1024.
+
+The fourth rule (declared before its draws, seeds 6450001-6450008: ``--draw 4``): the refinements'
+filter run at half size (``half``: :attr:`RefineConfig.shrink` 2: the moments and the guide area-averaged,
+filtered, brought back bilinearly; about 30 ms a pair off at 640x480, the filter a quarter of the
+pixels) joins the default when, against the default, no set's score is more than 0.3 points above and
+the mean over the eight sets at most 0.1 above. Exploration on the first draws (spent), default ->
+``half``: default family 19.379 -> 19.511 (+0.13, the largest rise), driving 5.200 -> 5.103, the mean
+11.915 -> 11.928; two iterations of the filter instead of three (``dt2``) read the same figures
+(11.911) but save a third of the filter's time only, not three quarters.
 """
 from __future__ import annotations
 
@@ -100,6 +109,9 @@ def variant(name: str):
             cfg = cfg.replace(refine="off")
         elif part == "rowsoff":
             cfg = cfg.replace(rows="off")
+        elif part in ("dt2", "half"):  # the refinements' filter: 2 iterations, or at half size
+            change = dict(iterations=2) if part == "dt2" else dict(shrink=2)
+            cfg = cfg.replace(refinement=replace(cfg.refinement, **change))
         else:
             raise SystemExit(f"unknown setting {part!r}")
     return cfg

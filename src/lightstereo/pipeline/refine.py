@@ -80,6 +80,10 @@ class RefineConfig:
         background: with a left-right mask, the occluded pixels take their background
             (:func:`occluded_background`) ...
         background_margin: ... hidden by this many pixels.
+        iterations: the domain transform's iterations (``F``).
+        shrink: the fill's moments are filtered at ``1 / shrink`` of the map's size (area-averaged, the
+            guide too, ``sigma_s`` scaled with it) and brought back bilinearly: a filter of a quarter of
+            the pixels at 2.
     """
 
     sigma_s: float = 30.0
@@ -97,12 +101,17 @@ class RefineConfig:
     strip_confidence: float = 0.94
     background: bool = True
     background_margin: float = 2.0
+    iterations: int = 3
+    shrink: int = 1
 
     def __post_init__(self) -> None:
         if not (self.sigma_s > 0 and self.sigma_r > 0 and self.power > 0 and 0.0 <= self.keep_low < 1.0
                 and self.order in (0, 1) and self.ridge > 0):
             raise ValueError(f"invalid refinement settings: sigma_s={self.sigma_s}, sigma_r={self.sigma_r}, "
                              f"power={self.power}, keep_low={self.keep_low}, order={self.order}, ridge={self.ridge}")
+        if not (int(self.iterations) == self.iterations >= 1 and int(self.shrink) == self.shrink >= 1):
+            raise ValueError(f"iterations and shrink must be whole numbers >= 1, got {self.iterations} and "
+                             f"{self.shrink}")
         if not self.background_margin >= 0.0:
             raise ValueError(f"background_margin must be a number of pixels >= 0, got {self.background_margin}")
         if math.isnan(self.strip_above):
@@ -155,8 +164,21 @@ def domain_transform(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigm
     return out
 
 
+def _filtered(values: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float, iterations: int,
+              shrink: int) -> np.ndarray:
+    """:func:`domain_transform` of ``values`` ``[K, H, W]``, at ``1 / shrink`` of the size when ``shrink`` > 1."""
+    if shrink == 1:
+        return domain_transform(values, guide, sigma_s, sigma_r, iterations)
+    k, h, w = values.shape
+    size = (max(1, round(w / shrink)), max(1, round(h / shrink)))
+    small = np.stack([cv2.resize(v, size, interpolation=cv2.INTER_AREA) for v in values])
+    out = domain_transform(small, cv2.resize(guide, size, interpolation=cv2.INTER_AREA),
+                           max(1.0, sigma_s / shrink), sigma_r, iterations)
+    return np.stack([cv2.resize(v, (w, h), interpolation=cv2.INTER_LINEAR) for v in out])
+
+
 def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float, sigma_r: float, order: int,
-          ridge: float) -> np.ndarray:
+          ridge: float, iterations: int = _ITERATIONS, shrink: int = 1) -> np.ndarray:
     """The weighted local fit of ``d0`` at every pixel: its kernel is the domain transform's (``F``),
     its weights ``weight``. ``order`` 0: the weighted mean ``F(w d) / F(w)``. ``order`` 1: that mean
     moved along the surface's slope from the support's centroid to the pixel, with the slope of the
@@ -167,14 +189,14 @@ def _fill(d0: np.ndarray, weight: np.ndarray, guide: np.ndarray, sigma_s: float,
     ref = np.float32(np.sum(weight * d0) / max(float(np.sum(weight)), 1e-12))
     dc = d0 - ref
     if order == 0:
-        num, den = domain_transform(np.stack([weight * dc, weight]), guide, sigma_s, sigma_r)
+        num, den = _filtered(np.stack([weight * dc, weight]), guide, sigma_s, sigma_r, iterations, shrink)
         return np.where(den > 1e-12, num / np.maximum(den, 1e-12), dc) + ref
     h, w = d0.shape
     x = ((np.arange(w, dtype=np.float32) - w / 2) / np.float32(sigma_s))[None, :]
     y = ((np.arange(h, dtype=np.float32) - h / 2) / np.float32(sigma_s))[:, None]
     wd = weight * dc
-    m = domain_transform(np.stack([weight, weight * x, weight * y, weight * x * x, weight * x * y, weight * y * y,
-                                   wd, wd * x, wd * y, wd * dc]), guide, sigma_s, sigma_r)
+    m = _filtered(np.stack([weight, weight * x, weight * y, weight * x * x, weight * x * y, weight * y * y,
+                            wd, wd * x, wd * y, wd * dc]), guide, sigma_s, sigma_r, iterations, shrink)
     m0 = m[0]
     empty = m0 <= 1e-12
     m = m[1:] / np.maximum(m0, 1e-12)
@@ -232,13 +254,20 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     for k in range(1, g.shape[2]):            # of 3 is numpy's slowest reduction (8x the time)
         step += np.abs(g[:, 1:, k] - g[:, :-1, k])
     decay = (a ** (1.0 + sigma_s / sigma_r * step)).T.copy()
-    s0 = s1 = s2 = s3 = s4 = np.zeros(h)  # sums of w, w u, w d, w u^2, w u d; u: pixels to the right
+    # The columns as rows (contiguous), and the five running sums as the rows of one array, updated in
+    # place: a few array operations a column (the same arithmetic, in the same order, as written out).
+    weights, weighted = np.ascontiguousarray(wt[:, :start + 1].T), np.ascontiguousarray((wt * d)[:, :start + 1].T)
+    sums = np.zeros((5, h))
+    s0, s1, s2, s3, s4 = sums  # sums of w, w u, w d, w u^2, w u d; u: pixels to the right
     for col in range(start, -1, -1):
-        if col < start:
-            f = decay[col]
-            s0, s1, s2, s3, s4 = (f * s0, f * (s1 + s0), f * s2, f * (s3 + 2 * s1 + s0), f * (s4 + s2))
-        wc, dc = wt[:, col], d[:, col]
-        s0, s2 = s0 + wc, s2 + wc * dc
+        if col < start:  # one pixel further right: u + 1, and the decay to this column
+            s3 += 2 * s1
+            s3 += s0
+            s1 += s0
+            s4 += s2
+            sums *= decay[col]
+        s0 += weights[col]
+        s2 += weighted[col]
         if not has_strip[col]:
             continue
         rows = strip[:, col] & (s0 > 1e-6)
@@ -331,7 +360,8 @@ def refine_disparity(disparity: np.ndarray, confidence: np.ndarray, image: np.nd
         d0 = np.where(take, fill, d0)
         c = np.where(take, np.float32(config.strip_confidence), c)
     weight = np.where(finite, np.clip(np.nan_to_num(c), 1e-3, 1.0), np.float32(0.0)) ** np.float32(power)
-    smooth = _fill(d0, weight, guide, config.sigma_s, config.sigma_r, config.order, config.ridge)
+    smooth = _fill(d0, weight, guide, config.sigma_s, config.sigma_r, config.order, config.ridge,
+                   int(config.iterations), int(config.shrink))
     a = np.clip((c.astype(np.float64) - config.keep_low) / (1.0 - config.keep_low), 0.0, 1.0)  # exactly 1 at confidence 1
     out = (a * d0 + (1.0 - a) * smooth).astype(np.float32)
     if config.background and mask is not None:
