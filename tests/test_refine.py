@@ -136,6 +136,27 @@ def test_a_slanted_surface_keeps_its_slope_and_a_step_gets_none():
     assert out[unsure].min() >= 8.0 - 0.5 and out[unsure].max() <= 20.0 + 0.5
 
 
+def test_the_fill_at_half_size_keeps_the_slope_and_the_edge():
+    # shrink=2 filters a quarter of the pixels: on the floor's slope and beside an edge it must still
+    # give what the full-size fill gives, to a fraction of a pixel away from the edge's own columns.
+    h, w = 96, 128
+    rows = np.arange(h, dtype=np.float32)[:, None].repeat(w, 1)
+    cols = np.arange(w)[None, :].repeat(h, 0)
+    image = np.where(cols < 64, 60, 200).astype(np.uint8)
+    truth = np.where(cols < 64, 10.0 + 0.4 * rows, 4.0).astype(np.float32)
+    rng = np.random.default_rng(12)
+    unsure = (rows >= 28) & (rows < 68)
+    disp = np.where(unsure, truth + rng.uniform(-8, 8, (h, w)), truth).astype(np.float32)
+    conf = np.where(unsure, 0.1, 1.0).astype(np.float32)  # the sure pixels kept as they are
+    full = refine_disparity(disp, conf, image, config=PLAIN)
+    half = refine_disparity(disp, conf, image, config=replace(PLAIN, shrink=2))
+    away = unsure & (np.abs(cols - 63.5) > 3)
+    assert np.abs(full - truth)[away].max() < 0.5
+    assert np.abs(half - truth)[away].max() < 0.5
+    assert not np.array_equal(half, full)  # it did run at the smaller size
+    np.testing.assert_array_equal(half[~unsure], disp[~unsure])
+
+
 def test_a_16_bit_guide_is_read_over_its_range():
     rng = np.random.default_rng(5)
     image = rng.integers(0, 256, (24, 40), dtype=np.uint8)
@@ -170,6 +191,9 @@ def test_bad_arguments_are_refused():
         RefineConfig(ridge=0.0)
     with pytest.raises(ValueError, match="strip_above"):
         RefineConfig(strip_above=float("nan"))
+    for bad in (dict(iterations=0), dict(shrink=0), dict(shrink=1.5), dict(iterations=2.5)):
+        with pytest.raises(ValueError, match="iterations and shrink"):
+            RefineConfig(**bad)
     for margin in (float("nan"), -1.0):
         with pytest.raises(ValueError, match="background_margin"):
             RefineConfig(background_margin=margin)
