@@ -50,7 +50,9 @@ pixels) joins the default when, against the default, no set's score is more than
 the mean over the eight sets at most 0.1 above. Exploration on the first draws (spent), default ->
 ``half``: default family 19.379 -> 19.511 (+0.13, the largest rise), driving 5.200 -> 5.103, the mean
 11.915 -> 11.928; two iterations of the filter instead of three (``dt2``) read the same figures
-(11.911) but save a third of the filter's time only, not three quarters.
+(11.911) but save a third of the filter's time only, not three quarters. It failed on the first set
+of its draws: default family 32.879 -> 33.188 (+0.31 > 0.3); the other sets were not run. The
+default keeps the full-size filter; ``RefineConfig.shrink`` stays a setting.
 """
 from __future__ import annotations
 
