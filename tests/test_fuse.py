@@ -142,6 +142,45 @@ def test_sgbm_searches_the_network_s_answers_plus_the_margin(monkeypatch):
     assert both.mean() > 0.8 and np.mean(np.abs(near[both] - whole[both]) < 0.5) > 0.98
 
 
+def test_an_sgbm_map_started_early_is_used_only_when_it_searched_what_the_fusion_needs(monkeypatch):
+    # The pipeline starts SGBM beside the refinement, over the network's answers; the refined map may
+    # need more (over a multiple of 16): the fusion then matches again, so the answer is the same.
+    left, right = _textured_pair()
+    l, r = to_rgb_float(left), to_rgb_float(right)
+    disp, conf, consistent = _wrong_in_a_block(left.shape[:2], 6.0)
+    inputs = replace(_inputs(disp, disp, conf, consistent, l, r), max_disp=192)
+    wanted = fuse_mod.sgbm_range(inputs, 16.0)  # 36: OpenCV searches 48
+    plain = fuse_planes(inputs)
+    taken = []
+    same = fuse_planes(inputs, early=(40, lambda: taken.append(1) or sgbm_views(l, r, 40)))  # 48 too
+    np.testing.assert_array_equal(same[0], plain[0])
+    assert taken == [1]
+    searched = []
+    real = fuse_mod.sgbm_views
+    monkeypatch.setattr(fuse_mod, "sgbm_views", lambda a, b, m: searched.append(m) or real(a, b, m))
+
+    def never() -> np.ndarray:
+        raise AssertionError("a map over another range was used")
+
+    again = fuse_planes(inputs, early=(20, never))  # 32 < 48: matched again, over what it needs
+    np.testing.assert_array_equal(again[0], plain[0])
+    assert searched == [wanted]
+
+
+def test_the_pipeline_fuses_with_sgbm_started_beside_the_refinement(monkeypatch):
+    from lightstereo.pipeline import run as run_mod
+
+    started = []
+    real = run_mod.sgbm_views
+    monkeypatch.setattr(run_mod, "sgbm_views", lambda a, b, m: started.append(m) or real(a, b, m))
+    left, right = _textured_pair(shape=(64, 96))
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        p = StereoPredictor("lightstereo_s", backend="torch", device="cpu", max_disp=48, fuse="planes")
+    p(left, right)
+    assert len(started) == 1 and 16 <= started[0] <= 48
+
+
 def test_hybrid_seeds_denoised_or_locked_pairs_and_elsewhere_pastes_with_the_agreeing_pixels_smoothed():
     left, right = _textured_pair()
     l, r = to_rgb_float(left), to_rgb_float(right)

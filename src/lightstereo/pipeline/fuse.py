@@ -29,6 +29,7 @@ research/lineage.md, "Fusing semi-global matching where it is right" and its seq
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -227,11 +228,30 @@ _PLANE_RIDGE = 1e-4      # ridge on a plane's slopes, per answer (coordinates in
 def sgbm_range(inputs: FusionInputs, margin: float | None) -> int:
     """The disparities SGBM searches, px: the network's range, or (``margin`` px) its largest answer on
     the pair plus ``margin``, at most the range."""
+    return searched_range((inputs.network, inputs.disparity), inputs.max_disp, margin)
+
+
+def searched_range(maps: tuple[np.ndarray, ...], max_disp: int, margin: float | None) -> int:
+    """:func:`sgbm_range` of the answers in ``maps``."""
     if margin is None:
-        return int(inputs.max_disp)
-    answers = [np.nanmax(m) for m in (inputs.network, inputs.disparity) if np.isfinite(m).any()]
-    top = max(answers) if answers else float(inputs.max_disp)
-    return int(min(inputs.max_disp, max(16.0, math.ceil(top + margin))))
+        return int(max_disp)
+    answers = [np.nanmax(m) for m in maps if np.isfinite(m).any()]
+    top = max(answers) if answers else float(max_disp)
+    return int(min(max_disp, max(16.0, math.ceil(top + margin))))
+
+
+# SGBM's map of the views for a range searched, when a caller started it early (:class:`Pipeline` runs it
+# on a thread beside the refinement): ``(range, result)``, ``result()`` waiting for it.
+EarlySGBM = tuple[int, Callable[[], np.ndarray]]
+
+
+def _searched(inputs: FusionInputs, margin: float | None, early: EarlySGBM | None) -> np.ndarray:
+    """SGBM's map over :func:`sgbm_range`: the one started early when it searched the same disparities
+    (OpenCV's, a multiple of 16: the same map), else matched now."""
+    wanted = sgbm_range(inputs, margin)
+    if early is not None and SGBMConfig(max_disp=early[0]).num_disparities == SGBMConfig(max_disp=wanted).num_disparities:
+        return early[1]()
+    return sgbm_views(inputs.left, inputs.right, wanted)
 
 
 def sgbm_taken(inputs: FusionInputs,
@@ -243,9 +263,10 @@ def sgbm_taken(inputs: FusionInputs,
     return sgbm, taken
 
 
-def _sgbm_choice(inputs: FusionInputs, margin: float | None) -> tuple[np.ndarray, np.ndarray, float]:
+def _sgbm_choice(inputs: FusionInputs, margin: float | None,
+                 early: EarlySGBM | None = None) -> tuple[np.ndarray, np.ndarray, float]:
     """:func:`sgbm_taken`'s two maps and the map's :func:`grid_lock`."""
-    sgbm = sgbm_views(inputs.left, inputs.right, sgbm_range(inputs, margin))
+    sgbm = _searched(inputs, margin, early)
     lock = grid_lock(sgbm)
     features, answered = fusion_features(inputs.disparity, inputs.network, inputs.confidence, inputs.consistent,
                                          sgbm, inputs.left, inputs.noise, inputs.max_disp, lock=lock)
@@ -262,8 +283,8 @@ def _refined_from_seeds(sgbm: np.ndarray, taken: np.ndarray, inputs: FusionInput
                             limit=float(inputs.max_disp), config=replace(refine, background=False))
 
 
-def _hybrid_maps(inputs: FusionInputs, config: FuseConfig,
-                 refine: RefineConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+def _hybrid_maps(inputs: FusionInputs, config: FuseConfig, refine: RefineConfig,
+                 early: EarlySGBM | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
     """Seeds or pasting, chosen per pair, with the pasted pixels smoothed where the two agree: the fused
     map, SGBM's disparity, where it is taken, and whether the pair was pasted.
 
@@ -274,7 +295,7 @@ def _hybrid_maps(inputs: FusionInputs, config: FuseConfig,
     refinement's value stands, so a plain wall or road is not a patchwork of SGBM's and the network's
     slightly different planes, while the pixels SGBM corrects by more keep its answer.
     """
-    sgbm, taken, lock = _sgbm_choice(inputs, config.sgbm_margin)
+    sgbm, taken, lock = _sgbm_choice(inputs, config.sgbm_margin, early)
     seeded = _refined_from_seeds(sgbm, taken, inputs, config, refine)
     if inputs.noise > 0.0 or lock >= config.hybrid_lock:
         return seeded, sgbm, taken, False
@@ -376,8 +397,8 @@ def refit_planes(fused: np.ndarray, sgbm: np.ndarray, taken: np.ndarray, left: n
     return np.where(apply, plane, fused).astype(np.float32)
 
 
-def fuse_planes(inputs: FusionInputs, config: FuseConfig = FuseConfig(),
-                refine: RefineConfig = RefineConfig()) -> tuple[np.ndarray, float]:
+def fuse_planes(inputs: FusionInputs, config: FuseConfig = FuseConfig(), refine: RefineConfig = RefineConfig(),
+                early: EarlySGBM | None = None) -> tuple[np.ndarray, float]:
     """The fusion ``predict`` runs: SGBM's answers where the model trusts them more, then each region
     between the left view's edges refitted as the plane of SGBM's answers in it.
 
@@ -395,10 +416,13 @@ def fuse_planes(inputs: FusionInputs, config: FuseConfig = FuseConfig(),
     rules on the exploration draws: research/lineage.md, "Fusing semi-global matching where it is
     right" and its sequels.
 
+    ``early``: SGBM's map started before (``(range searched, result)``), used when it searched what
+    :func:`sgbm_range` asks for, so that the answer is the same either way.
+
     Returns:
         The fused float32 ``[H, W]`` disparity, and the share of its pixels where SGBM's answer was taken.
     """
-    fused, sgbm, taken, pasted = _hybrid_maps(inputs, config, refine)
+    fused, sgbm, taken, pasted = _hybrid_maps(inputs, config, refine, early)
     if pasted:
         fused = refit_planes(fused, sgbm, taken, inputs.left, config.plane_inlier, config=config)
     elif inputs.noise > 0.0 and config.planes_on_denoised:

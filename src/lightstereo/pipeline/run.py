@@ -5,7 +5,8 @@
     network  -> a first pass at the pair's size; the gate between the views; the scale it decides;
                 the pass at that scale and the mirrored pass
     refine   -> unsure and left-right-inconsistent pixels take their surface's plane
-    fuse     -> SGBM's answers where the model trusts them more, and planes through them
+    fuse     -> SGBM's answers where the model trusts them more, and planes through them (SGBM itself
+                started on a thread beside the refinement)
     check    -> the left-right check marks pixels invalid (``lr_check``)
 
 Each stage gets what the one before produced: the moved right view, the denoised views, the scale, the
@@ -15,13 +16,14 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from .denoise import between_noise_gate, denoise_views, left_noise_gate, noisy_and_plain
-from .fuse import FusionInputs, fuse_planes
+from .fuse import FusionInputs, fuse_planes, searched_range, sgbm_views
 from .passes import NetworkPasses, Passes
 from .refine import lr_consistency, refine_disparity
 from .rows import RowOffset, checked_correction, row_offset, shift_rows
@@ -31,6 +33,10 @@ from .settings import PipelineConfig
 __all__ = ["Pipeline", "PipelineOutput", "STAGES"]
 
 STAGES = ("rows", "denoise", "network", "refine", "fuse", "check")
+
+# SGBM runs here beside the refinement, which leaves a core idle much of its time (its array arithmetic
+# is single-threaded); a few workers, for pipelines called from several threads at once (video).
+_BESIDE = ThreadPoolExecutor(max_workers=4, thread_name_prefix="lightstereo-sgbm")
 
 
 @dataclass
@@ -93,6 +99,12 @@ class Pipeline:
         with timer("network"):
             left, right, noise, scale, net = self.network(left, right, noise)
         disparity = net.disparity
+        early = None
+        if cfg.fuse != "off":
+            # SGBM searches to the largest answer plus a margin; the refinement rarely raises it across a
+            # multiple of 16 (the fusion then matches again, over what it needs: the same answer).
+            searched = searched_range((net.disparity,), self.max_disp, cfg.fusion.sgbm_margin)
+            early = (searched, _BESIDE.submit(sgbm_views, left, right, searched).result)
         consistent = None
         if cfg.refine != "off" or cfg.fuse != "off":
             consistent = lr_consistency(net.disparity, net.disparity_right, cfg.refinement.lr_threshold)
@@ -106,7 +118,7 @@ class Pipeline:
                 inputs = FusionInputs(disparity=disparity, network=net.disparity, confidence=net.confidence,
                                       consistent=consistent, left=left, right=right, noise=noise,
                                       max_disp=self.max_disp)
-                disparity, fused = fuse_planes(inputs, cfg.fusion, cfg.refinement)
+                disparity, fused = fuse_planes(inputs, cfg.fusion, cfg.refinement, early)
         valid = np.ones(disparity.shape, dtype=bool)
         if cfg.lr_check:
             with timer("check"):
