@@ -44,6 +44,9 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--score-root", required=True, help="the draw scored against its ground truth")
     parser.add_argument("--adapted", required=True, help="the weights lightstereo adapt wrote")
     parser.add_argument("--shipped", default="synthetic", help="the weights adapted from (default %(default)s)")
+    parser.add_argument("--metric", choices=("bad2", "d1"), default="bad2",
+                        help="the gap's metric: bad2 (per-image mean) or d1 (D1-all pooled over the frames, as "
+                             "KITTI and the model card's driving sets count it)")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args(argv)
     rows = [("shipped, network alone", args.shipped, ["--scale", "1"]),
@@ -52,16 +55,17 @@ def main(argv: list[str] | None = None) -> int:
             ("adapted, default pipeline (fuse auto)", args.adapted, ["--pipeline"]),
             ("adapted, default pipeline with --fuse planes", args.adapted, ["--pipeline", "--fuse", "planes"])]
     figures = {}
-    print("| weights, what runs | bad-2 % | bad-3 % | EPE px |\n|---|---:|---:|---:|")
+    print("| weights, what runs | bad-2 % | bad-3 % | EPE px | D1-all % (pooled) |\n|---|---:|---:|---:|---:|")
     for label, weights, extra in rows:
-        m = run_eval(args.score_root, weights, extra)["per_image_mean"]
-        figures[label] = {"bad2": m["bad2"], "bad3": m["bad3"], "epe": m["epe"]}
-        print(f"| {label} | {m['bad2']:.2f} | {m['bad3']:.2f} | {m['epe']:.3f} |", flush=True)
-    alone, pipe, adapted = (figures[k]["bad2"] for k in ("shipped, network alone", "shipped, default pipeline",
-                                                          "adapted, network alone"))
+        report = run_eval(args.score_root, weights, extra)
+        m, pooled = report["per_image_mean"], report["pooled"]
+        figures[label] = {"bad2": m["bad2"], "bad3": m["bad3"], "epe": m["epe"], "d1": pooled["d1"]}
+        print(f"| {label} | {m['bad2']:.2f} | {m['bad3']:.2f} | {m['epe']:.3f} | {pooled['d1']:.2f} |", flush=True)
+    alone, pipe, adapted = (figures[k][args.metric] for k in ("shipped, network alone", "shipped, default pipeline",
+                                                               "adapted, network alone"))
     if alone > pipe:
-        print(f"\nthe adapted network alone closes {100 * (alone - adapted) / (alone - pipe):.0f} % of the bad-2 gap "
-              f"between the shipped network alone and the default pipeline")
+        print(f"\nthe adapted network alone closes {100 * (alone - adapted) / (alone - pipe):.0f} % of the "
+              f"{args.metric} gap between the shipped network alone and the default pipeline")
     if args.json:
         Path(args.json).write_text(json.dumps(figures, indent=1))
     return 0

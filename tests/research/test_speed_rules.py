@@ -21,6 +21,8 @@ def test_the_variants_are_the_settings_they_name():
     # The rule's adopted settings are the default's.
     assert m.variant("before+range+mirror1") == PipelineConfig()
     assert m.variant("before+mirror05").scaling.mirror_max == 0.5
+    assert m.variant("half").refinement.shrink == 2 and m.variant("dt2").refinement.iterations == 2
+    assert m.variant("half").replace(refinement=PipelineConfig().refinement) == PipelineConfig()
     with pytest.raises(SystemExit, match="unknown setting"):
         m.variant("before+faster")
 
