@@ -308,9 +308,9 @@ def _pasted(predictor: StereoPredictor, scene: dict) -> tuple[np.ndarray, np.nda
     seen = {}
     real = fuse_mod.fuse_planes
 
-    def spy(inputs, config, refine):
+    def spy(inputs, config, refine, early=None):
         seen["inputs"] = inputs
-        return real(inputs, config, refine)
+        return real(inputs, config, refine, early)
 
     from lightstereo.pipeline import run as run_mod
 

@@ -29,6 +29,8 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from .sgbm import matcher_pool
+
 MIN_TRACKS = 30          # fewer tracked corners than this: no estimate
 MAX_DY = 8.0             # a track further off vertically is a wrong one, not a rectification error
 MAX_SPREAD = 1.0         # px: tracks that disagree more than this (median absolute deviation) are no estimate
@@ -40,6 +42,7 @@ TILT_SIGMAS = 6.0        # `--rows fix` takes out tilts this many standard error
 #                          errors are correlated along surfaces, so the line's standard error is optimistic
 CORNER_QUALITY = 0.001   # of the strongest corner's response: plain rooms have few strong corners
 CHECK_WIDTH = 1280       # px: wider pairs are checked at a whole fraction of their size
+CHECK_THREADS = 2        # matchings at once (each holds a cost volume of the pair)
 SLIDE_GAIN = 0.9         # a shift a pixel off the tracks' replaces theirs when it matches this much better
 CHECK_BLUR = 1.0         # px: the Gaussian both views are smoothed by before their residual is taken
 SEARCH_SHIFTS = (-2.0, -1.5, -1.0, -0.5, 0.5, 1.0, 1.5, 2.0)  # px: tried when the tracks give no estimate ...
@@ -259,18 +262,19 @@ def match_ratios(left: np.ndarray, right: np.ndarray, corrections: list[tuple[fl
     their matches everywhere else. The matcher searches twice ``max_disparity`` and at least a fifth
     of the width (corners track best on far texture: the nearest surfaces are often plain), up to
     256 px. Pairs wider than ``CHECK_WIDTH`` are checked shrunk by a whole factor, the shifts and the
-    tilts with them. NaN where the matcher finds too few disparities to compare."""
+    tilts with them. NaN where the matcher finds too few disparities to compare. The matchings run
+    ``CHECK_THREADS`` at a time."""
     gl, gr = _grey8(left), _grey8(right)
     k = -(-gl.shape[1] // CHECK_WIDTH)
     if k > 1:
         size = (gl.shape[1] // k, gl.shape[0] // k)
         gl, gr = (cv2.resize(g, size, interpolation=cv2.INTER_AREA) for g in (gl, gr))
-    d0 = _sgbm(gl, gr, max_disparity / k)
+    moved = [shift_rows(gr, shift / k, tilt=tilt / k) for shift, tilt in corrections]
+    d0, *matched = matcher_pool("rows", CHECK_THREADS).map(lambda g: _sgbm(gl, g, max_disparity / k), [gr, *moved])
     fl, fr = (cv2.GaussianBlur(g.astype(np.float32), (0, 0), CHECK_BLUR) for g in (gl, gr))
     w0 = _warped(fr, d0)
     ratios = []
-    for shift, tilt in corrections:
-        d1 = _sgbm(gl, shift_rows(gr, shift / k, tilt=tilt / k), max_disparity / k)
+    for (shift, tilt), d1 in zip(corrections, matched):
         both = (d0 >= 0) & (d1 >= 0)
         if both.sum() < max(100, both.size // 100):
             ratios.append(math.nan)

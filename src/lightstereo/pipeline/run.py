@@ -14,10 +14,8 @@ mirrored pass. :class:`Pipeline` times each one (:attr:`PipelineOutput.timings`)
 """
 from __future__ import annotations
 
-import os
 import time
 from collections.abc import Callable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
@@ -29,6 +27,7 @@ from .passes import NetworkPasses, Passes
 from .refine import lr_consistency, refine_disparity
 from .rows import RowOffset, checked_correction, row_offset, shift_rows
 from .scale import MIN_SIDE, auto_scale, scaled_size
+from .sgbm import matcher_pool
 from .settings import PipelineConfig
 
 __all__ = ["Pipeline", "PipelineOutput", "STAGES"]
@@ -36,17 +35,8 @@ __all__ = ["Pipeline", "PipelineOutput", "STAGES"]
 STAGES = ("rows", "denoise", "network", "refine", "fuse", "check")
 
 # SGBM runs beside the refinement, which leaves a core idle much of its time (its array arithmetic is
-# single-threaded): a few workers, for pipelines called from several threads at once (video), made per
-# process (a forked child has none of its parent's threads, and its copy of their pool would wait forever).
-_BESIDE: dict[int, ThreadPoolExecutor] = {}
-
-
-def _beside() -> ThreadPoolExecutor:
-    pid = os.getpid()
-    if pid not in _BESIDE:
-        _BESIDE.clear()
-        _BESIDE[pid] = ThreadPoolExecutor(max_workers=4, thread_name_prefix="lightstereo-sgbm")
-    return _BESIDE[pid]
+# single-threaded): a few workers, for pipelines called from several threads at once (video).
+_SGBM_WORKERS = 4
 
 
 @dataclass
@@ -114,7 +104,7 @@ class Pipeline:
             # SGBM searches to the largest answer plus a margin; the refinement rarely raises it across a
             # multiple of 16 (the fusion then matches again, over what it needs: the same answer).
             searched = searched_range((net.disparity,), self.max_disp, cfg.fusion.sgbm_margin)
-            early = (searched, _beside().submit(sgbm_views, left, right, searched).result)
+            early = (searched, matcher_pool("sgbm", _SGBM_WORKERS).submit(sgbm_views, left, right, searched).result)
         consistent = None
         if cfg.refine != "off" or cfg.fuse != "off":
             consistent = lr_consistency(net.disparity, net.disparity_right, cfg.refinement.lr_threshold)
