@@ -112,7 +112,7 @@ def test_with_rows_fixed_and_auto_scale_the_fusion_gets_the_moved_view_and_the_s
     fuse, refine = _Spy(monkeypatch, "fuse_planes"), _Spy(monkeypatch, "refine_disparity")
     result = _variant(shipped, lr_check=True)(s["left"], s["right"])
     assert result.row_shift == pytest.approx(-1.0, abs=0.15) and result.scale > 1.0 and result.denoised == 0.0
-    (inputs, _, _), _ = fuse.calls[0]
+    (inputs, *_), _ = fuse.calls[0]
     left, right = to_rgb_float(s["left"]), to_rgb_float(s["right"])
     moved = shift_rows(right, result.row_shift, tilt=result.row_tilt)
     np.testing.assert_array_equal(inputs.left, left)
@@ -151,7 +151,7 @@ def test_a_denoised_pair_reaches_the_network_the_refinement_and_the_fusion_smoot
     result = shipped(s["left"], s["right"])
     assert result.denoised > 1.0 and result.scale == 1.0  # the gate fired; noisy plain pairs stay at scale 1
     left, right = denoise_views(to_rgb_float(s["left"]), to_rgb_float(s["right"]), result.denoised)
-    (inputs, _, _), _ = fuse.calls[0]
+    (inputs, *_), _ = fuse.calls[0]
     np.testing.assert_array_equal(inputs.left, left)
     np.testing.assert_array_equal(inputs.right, right)
     assert inputs.noise == result.denoised

@@ -104,6 +104,8 @@ CONSTANTS = {
     "REFINE_STRIP_SUPPORT": ("refinement", "strip_support"),
     "REFINE_STRIP_CONFIDENCE": ("refinement", "strip_confidence"),
     "REFINE_BACKGROUND_MARGIN": ("refinement", "background_margin"),
+    "REFINE_ITERATIONS": ("refinement", "iterations"),
+    "REFINE_SHRINK": ("refinement", "shrink"),
     "SEED_CONFIDENCE": ("fusion", "seed_confidence"),
     "HYBRID_LOCK": ("fusion", "hybrid_lock"),
     "HYBRID_AGREE": ("fusion", "hybrid_agree"),
@@ -157,7 +159,7 @@ def setting_pipeline(setting: dict[str, float | None], scale="auto", fuse: str =
             raise ValueError(f"{name} cannot be off (only {', '.join((*SWITCHES, *NONE_MEANS))} can)")
         elif field == "denoised_channel_edges":
             changes[stage][field] = value > 0  # the constant's 1: each colour channel's edges, 0: grey's
-        elif field in ("order", "plane_window"):
+        elif field in ("order", "plane_window", "iterations", "shrink"):
             if not float(value).is_integer():
                 raise ValueError(f"{name} must be a whole number, got {value:g}")
             changes[stage][field] = int(value)

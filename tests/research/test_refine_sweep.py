@@ -140,9 +140,10 @@ def test_bad_settings_and_folders_are_one_line(tmp_path):
     sweep = _module()
     for text, message in (("NOPE=1", "NAME=VALUE"), ("KEEP_LOW", "NAME=VALUE"), ("KEEP_LOW=high", "a number"),
                           ("KEEP_LOW=off", "a number"), ("ORDER=0.5", "whole number"), ("ORDER=inf", "whole number"),
-                          ("SIGMA_S=-1", "invalid refinement settings")):
+                          ("SHRINK=1.5", "whole number"), ("SIGMA_S=-1", "invalid refinement settings")):
         with pytest.raises(ValueError, match=message):
             sweep.parse_setting(text)
+    assert sweep.setting_pipeline(sweep.parse_setting("SHRINK=2;ITERATIONS=2")).refinement.shrink == 2
     assert sweep.parse_setting(" KEEP_LOW=0.9 ; LR_FLOOR=0.2 ") == {"REFINE_KEEP_LOW": 0.9, "REFINE_LR_FLOOR": 0.2}
     assert sweep.parse_setting("STRIP_ABOVE=off;BACKGROUND_MARGIN=None") == {"REFINE_STRIP_ABOVE": None,
                                                                               "REFINE_BACKGROUND_MARGIN": None}
