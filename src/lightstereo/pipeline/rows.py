@@ -221,8 +221,8 @@ def searched_shift(left: np.ndarray, right: np.ndarray) -> float:
     pair as it came (a stricter bar than a tracked offset's 1: nothing else vouches for it; on noisy
     plain rooms the ratios of every shift stay within a few percent of 1), then refined to the vertex
     of the parabola through it and its neighbours half a pixel away (the pair as it came at 0). Nine
-    semi-global matchings: about 0.8 s at 640x480 and 2 s at 1242x375 on two CPU cores, run only
-    for pairs with no estimate."""
+    semi-global matchings, two at a time: about 0.45 s at 640x480 on two CPU cores, run only for
+    pairs with no estimate."""
     ratios = match_ratios(left, right, [(s, 0.0) for s in SEARCH_SHIFTS], _grey8(left).shape[1] / 10)
     curve = dict(zip(SEARCH_SHIFTS, (math.inf if math.isnan(r) else r for r in ratios)))
     best = min(curve, key=curve.get)
