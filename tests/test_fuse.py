@@ -173,12 +173,15 @@ def test_the_pipeline_fuses_with_sgbm_started_beside_the_refinement(monkeypatch)
     started = []
     real = run_mod.sgbm_views
     monkeypatch.setattr(run_mod, "sgbm_views", lambda a, b, m: started.append(m) or real(a, b, m))
+    again = []
+    monkeypatch.setattr(fuse_mod, "sgbm_views", lambda a, b, m: again.append(m) or real(a, b, m))
     left, right = _textured_pair(shape=(64, 96))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         p = StereoPredictor("lightstereo_s", backend="torch", device="cpu", max_disp=48, fuse="planes")
     p(left, right)
     assert len(started) == 1 and 16 <= started[0] <= 48
+    assert again == []  # the fusion took the map started early
 
 
 def test_hybrid_seeds_denoised_or_locked_pairs_and_elsewhere_pastes_with_the_agreeing_pixels_smoothed():

@@ -60,6 +60,10 @@ class NetworkPasses:
         self._last = (left_rgb, right_rgb, size, made)
         return made
 
+    def forget(self) -> None:
+        """Let go of the last pair's inputs (a pair's passes are done)."""
+        self._last = None
+
     def normalise(self, rgb: np.ndarray) -> torch.Tensor:
         """Float RGB ``[H, W, 3]`` in [0, 1] -> the network's ``[1, 3, H, W]`` input."""
         t = torch.from_numpy(rgb).permute(2, 0, 1).unsqueeze(0)

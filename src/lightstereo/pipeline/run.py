@@ -186,4 +186,5 @@ class Pipeline:
             net = self.passes(left, right, scale, right=cfg.mirrored and mirror == scale)
         if cfg.mirrored and net.disparity_right is None:
             net.disparity_right = self.passes(left, right, mirror, left=False, right=True).disparity_right
+        self.passes.forget()  # the views' inputs, up to 4x the pair's pixels, are not kept past the pair
         return left, right, noise, float(scale), net

@@ -9,6 +9,7 @@ counted as holes (errors) by :mod:`lightstereo.metrics`, never silently as zero 
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -17,6 +18,7 @@ import numpy as np
 # OpenCV's matcher leaves the GIL and most of a second core free: matchings run on threads. A pool per
 # name and process (a forked child has none of its parent's threads: its copy of a pool would wait forever).
 _POOLS: dict[tuple[int, str], ThreadPoolExecutor] = {}
+_POOLS_LOCK = threading.Lock()  # pipelines on several threads (video) ask at once
 
 
 @dataclass(frozen=True)
@@ -135,8 +137,9 @@ def sgbm_disparity(left: np.ndarray, right: np.ndarray, max_disp: int = 192, **o
 def matcher_pool(name: str, workers: int) -> ThreadPoolExecutor:
     """This process's pool of ``workers`` threads called ``name``, made on first use."""
     key = (os.getpid(), name)
-    if key not in _POOLS:
-        for stale in [k for k in _POOLS if k[0] != key[0]]:
-            del _POOLS[stale]
-        _POOLS[key] = ThreadPoolExecutor(max_workers=workers, thread_name_prefix=f"lightstereo-{name}")
-    return _POOLS[key]
+    with _POOLS_LOCK:
+        if key not in _POOLS:
+            for stale in [k for k in _POOLS if k[0] != key[0]]:
+                del _POOLS[stale]
+            _POOLS[key] = ThreadPoolExecutor(max_workers=workers, thread_name_prefix=f"lightstereo-{name}")
+        return _POOLS[key]
