@@ -53,6 +53,13 @@ the mean over the eight sets at most 0.1 above. Exploration on the first draws (
 (11.911) but save a third of the filter's time only, not three quarters. It failed on the first set
 of its draws: default family 32.879 -> 33.188 (+0.31 > 0.3); the other sets were not run. The
 default keeps the full-size filter; ``RefineConfig.shrink`` stays a setting.
+
+The fifth rule (declared before its draws, seeds 6470001-6470008: ``--draw 6``; draw 5's seeds are
+adapt's second family's): the refinements' filter with two iterations instead of three (``dt2``:
+:attr:`RefineConfig.iterations` 2; a third of the filter's time, about 12 ms a fill at 640x480, two
+fills a pair) joins the default when, against the default, no set's score is more than 0.3 points
+above and the mean over the eight sets at most 0.1 above. Exploration on the first draws (spent):
+the mean 11.915 -> 11.911.
 """
 from __future__ import annotations
 
@@ -163,7 +170,7 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--variants", default="before,default")
     parser.add_argument("--sets", default=",".join(FRESH))
-    parser.add_argument("--draw", type=int, default=1, help="1: seeds 642000k (the first rule's); 2: 643000k; 3: 644000k")
+    parser.add_argument("--draw", type=int, default=1, help="1: seeds 642000k (the first rule's); 2: 643000k; 3: 644000k; 4: 645000k; 6: 647000k")
     parser.add_argument("--backend", default="torch")
     parser.add_argument("--bench", type=int, default=0, metavar="ROUNDS",
                         help="time the variants on Cones at 640x480 and 1242x375 in this many rounds instead")
