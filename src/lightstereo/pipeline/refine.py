@@ -256,27 +256,35 @@ def edge_strip_fill(disparity: np.ndarray, weight: np.ndarray, guide: np.ndarray
     decay = (a ** (1.0 + sigma_s / sigma_r * step)).T.copy()
     # The columns as rows (contiguous), and the five running sums as the rows of one array, updated in
     # place: a few array operations a column (the same arithmetic, in the same order, as written out).
-    weights, weighted = np.ascontiguousarray(wt[:, :start + 1].T), np.ascontiguousarray((wt * d)[:, :start + 1].T)
+    # Its rows are s0, s2, s1, s4, s3 (sums of w, w d, w u, w u d, w u^2; u: pixels to the right), so that
+    # s1 += s0 and s4 += s2 are one operation, and so are the two sums that take the column's pixels.
+    added = np.empty((start + 1, 2, h))
+    added[:, 0], added[:, 1] = wt[:, :start + 1].T, (wt * d)[:, :start + 1].T
     sums = np.zeros((5, h))
-    s0, s1, s2, s3, s4 = sums  # sums of w, w u, w d, w u^2, w u d; u: pixels to the right
+    s0, s1, s3 = sums[0], sums[2], sums[4]
+    twice = np.empty(h)
+    kept = np.empty((cols.size, 5, h))  # the sums at each strip column, the lines fitted after the sweep
+    at = cols.size
     for col in range(start, -1, -1):
         if col < start:  # one pixel further right: u + 1, and the decay to this column
-            s3 += 2 * s1
+            np.multiply(s1, 2, out=twice)
+            s3 += twice
             s3 += s0
-            s1 += s0
-            s4 += s2
+            sums[2:4] += sums[0:2]
             sums *= decay[col]
-        s0 += weights[col]
-        s2 += weighted[col]
-        if not has_strip[col]:
-            continue
-        rows = strip[:, col] & (s0 > 1e-6)
-        if rows.any():
-            n = s0[rows]
-            mean, mu = s2[rows] / n, s1[rows] / n
-            var, cov = s3[rows] / n - mu * mu, s4[rows] / n - mu * mean
-            slope = np.where(var > 4.0, cov / np.maximum(var, 1e-12), 0.0)
-            fill[rows, col] = mean - slope * mu
+        sums[0:2] += added[col]
+        if has_strip[col]:
+            at -= 1
+            kept[at] = sums
+    # Each strip column's line, every row at once (the rows outside the strip or without support dropped).
+    n, sd, su, sud, suu = (kept[:, j] for j in range(5))  # [strip columns, H]
+    rows = strip[:, cols].T & (n > 1e-6)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        mean, mu = sd / n, su / n
+        var, cov = suu / n - mu * mu, sud / n - mu * mean
+        slope = np.where(var > 4.0, cov / np.maximum(var, 1e-12), 0.0)
+        line = mean - slope * mu
+    fill[:, cols] = np.where(rows, line, fill[:, cols].T).T
     fill = np.where(strip, np.maximum(fill, x), d)
     if limit is not None:
         fill = np.where(strip, np.minimum(fill, limit), fill)
