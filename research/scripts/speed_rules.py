@@ -59,7 +59,11 @@ adapt's second family's): the refinements' filter with two iterations instead of
 :attr:`RefineConfig.iterations` 2; a third of the filter's time, about 12 ms a fill at 640x480, two
 fills a pair) joins the default when, against the default, no set's score is more than 0.3 points
 above and the mean over the eight sets at most 0.1 above. Exploration on the first draws (spent):
-the mean 11.915 -> 11.911.
+the mean 11.915 -> 11.911. It passed: default 22.704 -> 22.712, driving 2.787 -> 2.786, room 4.233 ->
+4.229, room_vga 2.391 -> 2.393, driving_kitti 8.018 -> 8.035 (+0.017, the largest rise), clutter
+30.601 -> 30.601, room_vga_n2 17.453 -> 17.446, driving_kitti_n2 6.227 -> 6.237; the mean 11.802 ->
+11.805. :attr:`RefineConfig.iterations` is 2 in the default (and so in the ``accurate`` preset);
+``dt2`` now names the default, ``dt3`` the filter as it was.
 """
 from __future__ import annotations
 
@@ -118,8 +122,8 @@ def variant(name: str):
             cfg = cfg.replace(refine="off")
         elif part == "rowsoff":
             cfg = cfg.replace(rows="off")
-        elif part in ("dt2", "half"):  # the refinements' filter: 2 iterations, or at half size
-            change = dict(iterations=2) if part == "dt2" else dict(shrink=2)
+        elif part in ("dt2", "dt3", "half"):  # the refinements' filter: 2 or 3 iterations, or at half size
+            change = dict(iterations=int(part[2])) if part.startswith("dt") else dict(shrink=2)
             cfg = cfg.replace(refinement=replace(cfg.refinement, **change))
         else:
             raise SystemExit(f"unknown setting {part!r}")

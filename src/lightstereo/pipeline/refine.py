@@ -80,7 +80,8 @@ class RefineConfig:
         background: with a left-right mask, the occluded pixels take their background
             (:func:`occluded_background`) ...
         background_margin: ... hidden by this many pixels.
-        iterations: the domain transform's iterations (``F``).
+        iterations: the domain transform's iterations (``F``): 2 since the fifth speed rule
+            (research/scripts/speed_rules.py; 3 before, the same scores to 0.02 points, a third more time).
         shrink: the fill's moments are filtered at ``1 / shrink`` of the map's size (area-averaged, the
             guide too, ``sigma_s`` scaled with it) and brought back bilinearly: a filter of a quarter of
             the pixels at 2.
@@ -101,7 +102,7 @@ class RefineConfig:
     strip_confidence: float = 0.94
     background: bool = True
     background_margin: float = 2.0
-    iterations: int = 3
+    iterations: int = 2
     shrink: int = 1
 
     def __post_init__(self) -> None:
