@@ -3,7 +3,9 @@
 Both run through :class:`~lightstereo.predict.StereoPredictor` on one backend, on the built-in Cones
 pair resized to each size asked for, in interleaved rounds (network, pipeline, network, ...), after
 warm-up calls that build every input shape the pipeline needs (``auto`` may upsample). Each stage's
-milliseconds come from :attr:`~lightstereo.predict.StereoResult.timings`; all figures are medians.
+milliseconds come from :attr:`~lightstereo.predict.StereoResult.timings`; beside the wall-clock times,
+each call's processor time over all its threads (what bounds a stream's frames per second once every
+core is busy, as in ``video --mode throughput``). All figures are medians.
 """
 from __future__ import annotations
 
@@ -55,7 +57,8 @@ def time_pipeline(model, weights: str | None, sizes: list[tuple[int, int]], *, b
 
     Returns:
         ``{"backend": ..., "sizes": [{"size": "WxH", "network_ms", "pipeline_ms", "ratio", "scale",
-        "stages": {stage: ms}}, ...]}``.
+        "stages": {stage: ms}, "network_cpu_ms", "pipeline_cpu_ms"}, ...]}`` (``*_cpu_ms``: the process's CPU
+        time per pair, every thread's).
     """
     from .predict import StereoPredictor
 
@@ -75,13 +78,15 @@ def time_pipeline(model, weights: str | None, sizes: list[tuple[int, int]], *, b
             for p in predictors.values():
                 p(left, right)
         times: dict[str, list[float]] = {"network": [], "default": []}
+        cpu: dict[str, list[float]] = {"network": [], "default": []}
         stages: dict[str, list[float]] = {}
         scale = 1.0
         for _ in range(repeat):
             for name, p in predictors.items():
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 result = p(left, right)
                 times[name].append(1000.0 * (time.perf_counter() - t0))
+                cpu[name].append(1000.0 * (time.process_time() - c0))
                 if name == "default":
                     scale = result.scale
                     for stage, ms in result.timings.items():
@@ -89,6 +94,8 @@ def time_pipeline(model, weights: str | None, sizes: list[tuple[int, int]], *, b
         network, pipeline = float(np.median(times["network"])), float(np.median(times["default"]))
         out["sizes"].append({"size": f"{width}x{height}", "network_ms": network, "pipeline_ms": pipeline,
                              "ratio": pipeline / network, "scale": scale,
+                             "network_cpu_ms": float(np.median(cpu["network"])),
+                             "pipeline_cpu_ms": float(np.median(cpu["default"])),
                              "stages": {k: float(np.median(v)) for k, v in stages.items()}})
     return out
 
@@ -98,9 +105,12 @@ def format_pipeline(report: dict) -> str:
     stages = list(dict.fromkeys(k for row in report["sizes"] for k in row["stages"]))
     lines = [f"default pipeline ({report['pipeline']}) beside the network alone, {report['backend']} "
              f"{report['precision']}, Cones resized, median ms per pair:",
-             "| size | network alone | pipeline | ratio | scale | " + " | ".join(stages) + " |",
-             "|---|---:|---:|---:|---:|" + "---:|" * len(stages)]
+             "| size | network alone | pipeline | ratio | scale | " + " | ".join(stages) + " | cpu: network | cpu: pipeline |",
+             "|---|---:|---:|---:|---:|" + "---:|" * (len(stages) + 2)]
     for row in report["sizes"]:
         lines.append(f"| {row['size']} | {row['network_ms']:.0f} | {row['pipeline_ms']:.0f} | {row['ratio']:.1f}x | "
-                     f"{row['scale']:.2f} | " + " | ".join(f"{row['stages'].get(s, 0.0):.0f}" for s in stages) + " |")
+                     f"{row['scale']:.2f} | " + " | ".join(f"{row['stages'].get(s, 0.0):.0f}" for s in stages)
+                     + f" | {row['network_cpu_ms']:.0f} | {row['pipeline_cpu_ms']:.0f} |")
+    lines.append("cpu: processor time per pair over all threads, ms: a stream with every core busy runs at most "
+                 "cores x 1000 / cpu frames per second.")
     return "\n".join(lines)
