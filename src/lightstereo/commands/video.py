@@ -21,7 +21,9 @@ write are removed (other files there are left alone).
 per frame in flight): more frames per second on several cores, each frame a little later. It is the
 default for video files and image sequences on the openvino backend (auto picks it on the CPU); live
 cameras default to latency, where each frame should be shown as soon as possible; other backends run
-one frame at a time (latency only). Both modes give the same disparities.
+one frame at a time (latency only). Both modes give the same disparities in fp32 (within 1e-3 px); in
+bf16, auto's choice on CPUs with bf16 units, within about 0.1 px (the streams split the arithmetic
+differently).
 
 --rows fix (the default) measures how far the right view's rows are off the left's, as predict does, on
 the first frame that gives an estimate (at most the first 10), and moves every later right frame back
