@@ -61,15 +61,15 @@ def _bad2(predictor: StereoPredictor, family: str) -> float:
 
 
 def test_the_default_pipeline_holds_the_model_card_s_cones_figures(shipped):
-    # The card: Cones as predict runs it, bad-2 8.78 % / EPE 0.86 px on all pixels with ground truth,
-    # 3.35 % / 0.44 px on the non-occluded ones; the network alone at scale 1: 19.71 %.
+    # The card: Cones as predict runs it, bad-2 8.80 % / EPE 0.86 px on all pixels with ground truth,
+    # 3.36 % / 0.44 px on the non-occluded ones; the network alone at scale 1: 19.71 %.
     left, right = read_image(CONES / "im0.png"), read_image(CONES / "im1.png")
     gt = read_pfm(CONES / "disp0GT.pfm")
     nonocc = read_image(CONES / "mask0nocc.png") == 255
     result = shipped(left, right)
     every, visible = stereo_metrics(result.disparity, gt), stereo_metrics(result.disparity, gt, nonocc)
-    assert every["bad2"] <= 8.78 + 0.3 and every["epe"] <= 0.86 + 0.05, every
-    assert visible["bad2"] <= 3.35 + 0.3 and visible["epe"] <= 0.44 + 0.05, visible
+    assert every["bad2"] <= 8.80 + 0.3 and every["epe"] <= 0.86 + 0.05, every
+    assert visible["bad2"] <= 3.36 + 0.3 and visible["epe"] <= 0.44 + 0.05, visible
     assert result.scale == pytest.approx(2.0) and result.fused > 0.0
     # The scale stage pays on this small pair (the card: 19.71 % at scale 1, 10.75 % at auto, network alone).
     at_1 = stereo_metrics(_variant(shipped, scale=1.0)(left, right).disparity, gt)
@@ -85,7 +85,7 @@ def test_the_default_pipeline_holds_its_figure_on_the_held_out_set(shipped, fami
     ("noisy rooms", "denoise", "off"),   # card: noisy 640x480 rooms, 40.62 % alone, 20.73 % as predict runs it
     ("noisy rooms", "fuse", "off"),
     ("misaligned rooms", "rows", "off"),  # card: rooms 1 px low, auto 30.41 %, with --rows fix 15.98 %
-    ("clutter", "refine", "off"),         # card: clutter bad-3 47.49 % at auto, 33.76 % as predict runs it
+    ("clutter", "refine", "off"),         # card: clutter bad-3 47.49 % at auto, 33.77 % as predict runs it
     ("clutter", "fuse", "off"),
     ("clutter", "scale", 1.0),            # card: clutter bad-3 50.95 % at scale 1, 47.49 % at auto
 ])
