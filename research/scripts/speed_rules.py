@@ -64,6 +64,12 @@ the mean 11.915 -> 11.911. It passed: default 22.704 -> 22.712, driving 2.787 ->
 30.601 -> 30.601, room_vga_n2 17.453 -> 17.446, driving_kitti_n2 6.227 -> 6.237; the mean 11.802 ->
 11.805. :attr:`RefineConfig.iterations` is 2 in the default (and so in the ``accurate`` preset);
 ``dt2`` now names the default, ``dt3`` the filter as it was.
+
+Explored after it, on the first draws (spent), not declared: the left-right check replaced by a
+left-only occlusion test (a pixel is inconsistent when its match leaves the right view or a pixel to
+its right matches at least 0.5, 1 or 2 px further left), so that no mirrored pass runs (a fifth of
+the pipeline's processor time): default family 19.378 -> 19.73-19.74, driving 5.202 -> 5.56, room
+5.985 -> 6.30-6.32 at every margin, each above the 0.3 a rule allows; the other sets were not run.
 """
 from __future__ import annotations
 
