@@ -120,7 +120,7 @@ class RefineConfig:
 
 
 _GUIDE_BLUR = 1.0       # Gaussian sigma on the guide, so that sensor noise does not read as edges
-_ITERATIONS = 3
+_ITERATIONS = 3         # domain_transform's default, the denoising's; the refinement's is RefineConfig.iterations
 _GROUP = 4              # channels per DTFilter call: OpenCV's most, and the fastest (2 a call take 1.6x the time)
 
 
