@@ -185,7 +185,8 @@ def test_bench_pipeline_times_the_default_pipeline_beside_the_network_and_each_s
     assert "beside the network alone, torch fp32" in table[0]
     header = [c.strip() for c in table[1].strip("|").split("|")]
     assert header[:5] == ["size", "network alone", "pipeline", "ratio", "scale"]
-    assert {"rows", "denoise", "network", "refine"} <= set(header[5:]) and header[-2:] == ["cpu: network", "cpu: pipeline"]
+    assert {"rows", "denoise", "network", "refine"} <= set(header[5:])
+    assert header[-2:] == ["cpu: network", "cpu: pipeline"]
     rows = [[c.strip() for c in line.strip("|").split("|")] for line in table[3:5]]
     assert [r[0] for r in rows] == ["96x64", "80x48"] and all(len(r) == len(header) for r in rows)
     for r in rows:
@@ -193,7 +194,7 @@ def test_bench_pipeline_times_the_default_pipeline_beside_the_network_and_each_s
         # Figures, not a race: on a shared machine one call of either can take longer (CI once read the
         # network at 292 ms and the pipeline at 207 with no warm-up), so only their consistency is checked.
         assert pipeline > 0 and network > 0 and ratio == pytest.approx(pipeline / network, rel=0.1, abs=0.1)
-        assert float(r[-2]) > 0 and float(r[-1]) > 0  # processor time: the pipeline runs numpy on this thread
+        assert float(r[-1]) > float(r[-2]) >= 0  # processor time: the pipeline does the network's work and more
     assert table[5].startswith("cpu: processor time per pair over all threads")
     assert main(["bench", "--pipeline", "640by480"]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -105,7 +105,8 @@ def format_pipeline(report: dict) -> str:
     stages = list(dict.fromkeys(k for row in report["sizes"] for k in row["stages"]))
     lines = [f"default pipeline ({report['pipeline']}) beside the network alone, {report['backend']} "
              f"{report['precision']}, Cones resized, median ms per pair:",
-             "| size | network alone | pipeline | ratio | scale | " + " | ".join(stages) + " | cpu: network | cpu: pipeline |",
+             "| size | network alone | pipeline | ratio | scale | " + " | ".join(stages)
+             + " | cpu: network | cpu: pipeline |",
              "|---|---:|---:|---:|---:|" + "---:|" * (len(stages) + 2)]
     for row in report["sizes"]:
         lines.append(f"| {row['size']} | {row['network_ms']:.0f} | {row['pipeline_ms']:.0f} | {row['ratio']:.1f}x | "

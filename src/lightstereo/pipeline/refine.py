@@ -81,7 +81,7 @@ class RefineConfig:
             (:func:`occluded_background`) ...
         background_margin: ... hidden by this many pixels.
         iterations: the domain transform's iterations (``F``): 2 since the fifth speed rule
-            (research/scripts/speed_rules.py; 3 before, the same scores to 0.02 points, a third more time).
+            (research/scripts/speed_rules.py; 3 before: the same scores to 0.02 points, 1.7x the filter's time).
         shrink: the fill's moments are filtered at ``1 / shrink`` of the map's size (area-averaged, the
             guide too, ``sigma_s`` scaled with it) and brought back bilinearly: a filter of a quarter of
             the pixels at 2.
