@@ -15,6 +15,8 @@ the network's largest answer plus 16 px (``FuseConfig.sgbm_margin``); ``mirror1`
 ``accurate``), ``auto`` upsampling to 1023 px wide as the default did before the third rule (the
 ``accurate`` preset); ``noup``, no upsampling; ``w640``, none from 640 px wide (the default since);
 ``scale1``, ``norefine``, ``rowsoff`` for exploration. (``before`` keeps today's scaling otherwise.)
+``network`` is the network alone (the ``network`` preset); ``candidate`` runs the variant with the
+weights given by ``--candidate`` instead of the shipped file.
 
 The rule (issue 64, declared before any figure): a setting joins the default when, on every set here,
 its score is at most 0.3 points above the ``before`` default's and the mean over the sets is not
@@ -70,6 +72,23 @@ left-only occlusion test (a pixel is inconsistent when its match leaves the righ
 its right matches at least 0.5, 1 or 2 px further left), so that no mirrored pass runs (a fifth of
 the pipeline's processor time): default family 19.378 -> 19.73-19.74, driving 5.202 -> 5.56, room
 5.985 -> 6.30-6.32 at every margin, each above the 0.3 a rule allows; the other sets were not run.
+
+The sixth rule (declared before its draws, seeds 6480001-6480008: ``--draw 7``) is about the weights,
+not a setting: every cheaper pipeline measured costs more than the card allows because the network
+alone is far behind the pipeline, and issue 63's second family showed a way to move it.
+The candidate is stage 47: the shipped file fine-tuned by ``lightstereo adapt`` as it ships
+(``recipes/adapt.yaml``: 3000 steps at a peak of 2e-4 on 120 pipeline-labelled driving frames of
+seed 6460001, 1242x375, a rig 2.3-3.1x KITTI's, with a fifth of each batch from stage 22's synthetic
+mix; two thirds of the fine-tuned weights and a third of the shipped ones), stored in fp16
+(``export-weights --half``). It replaces the shipped file when, on these draws, (a) the default
+pipeline with it (``default+candidate`` against ``default``) scores no set more than 0.3 points
+above the shipped file's and the mean over the eight sets not above it, and (b) the network alone
+with it (``network+candidate`` against ``network``) scores the mean at least 1.0 point below the
+shipped file's and no set more than 1.0 point above. Its figures on the card's sets (network alone)
+were seen before this rule (all seven improve: research/lineage.md); those on these draws were not.
+
+    python research/scripts/speed_rules.py --draw 7 --candidate s47.safetensors \
+        --variants default,default+candidate,network,network+candidate --json rule6.json
 """
 from __future__ import annotations
 
@@ -106,8 +125,10 @@ def variant(name: str):
 
     cfg = PipelineConfig()
     for part in name.split("+"):
-        if part == "default":
+        if part in ("default", "candidate"):  # candidate: the same pipeline with --candidate's weights
             continue
+        elif part == "network":
+            cfg = PipelineConfig.preset("network")
         elif part == "before":
             cfg = cfg.replace(fusion=replace(cfg.fusion, sgbm_margin=None),
                               scaling=replace(cfg.scaling, mirror_max=None))
@@ -180,7 +201,9 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--variants", default="before,default")
     parser.add_argument("--sets", default=",".join(FRESH))
-    parser.add_argument("--draw", type=int, default=1, help="1: seeds 642000k (the first rule's); 2: 643000k; 3: 644000k; 4: 645000k; 6: 647000k")
+    parser.add_argument("--draw", type=int, default=1,
+                        help="1: seeds 642000k (the first rule's); 2: 643000k; 3: 644000k; 4: 645000k; 6: 647000k; 7: 648000k")
+    parser.add_argument("--candidate", help="weights for the variants with `candidate` in their name (the shipped file otherwise)")
     parser.add_argument("--backend", default="torch")
     parser.add_argument("--bench", type=int, default=0, metavar="ROUNDS",
                         help="time the variants on Cones at 640x480 and 1242x375 in this many rounds instead")
@@ -192,7 +215,10 @@ def main(argv: list[str] | None = None) -> int:
         if args.json:
             Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
         return 0
-    predictors = {v: StereoPredictor(backend=args.backend, pipeline=variant(v)) for v in names}
+    weights = {v: args.candidate if "candidate" in v.split("+") else None for v in names}
+    if any(weights.values()) and not args.candidate:
+        raise SystemExit("a `candidate` variant needs --candidate WEIGHTS")
+    predictors = {v: StereoPredictor(backend=args.backend, weights=weights[v], pipeline=variant(v)) for v in names}
     out: dict = {v: {"scores": {}, "ms": {}} for v in names}
     for set_name in args.sets.split(","):
         options, count, metric = FRESH[set_name]
