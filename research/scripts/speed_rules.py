@@ -87,8 +87,26 @@ with it (``network+candidate`` against ``network``) scores the mean at least 1.0
 shipped file's and no set more than 1.0 point above. Its figures on the card's sets (network alone)
 were seen before this rule (all seven improve: research/lineage.md); those on these draws were not.
 
-    python research/scripts/speed_rules.py --draw 7 --candidate s47.safetensors \
+    python research/scripts/speed_rules.py --draw 7 --candidate s47.safetensors \\
         --variants default,default+candidate,network,network+candidate --json rule6.json
+
+It failed on (b): the network alone on the noisy 640x480 rooms rose 37.178 -> 41.628 (+4.45). The
+rest passed: the pipeline's sets, shipped -> stage 47, default 26.448 -> 26.004, driving 5.198 ->
+4.518, room 12.576 -> 12.690, room_vga 5.506 -> 5.708, driving_kitti 8.539 -> 8.506, clutter 29.951
+-> 28.735, room_vga_n2 13.020 -> 13.259 (+0.24, the largest rise), driving_kitti_n2 8.758 -> 7.780,
+the mean 13.749 -> 13.400; the network alone 38.092 -> 34.418, 7.714 -> 6.467, 22.769 -> 19.560,
+11.834 -> 9.292, 10.888 -> 10.261, 39.477 -> 35.503, 37.178 -> 41.628, 11.341 -> 11.735, the mean
+22.412 -> 21.108 (-1.30). The shipped file is unchanged.
+
+The seventh rule (declared before its draws, seeds 6490001-6490008: ``--draw 8``), from what the
+sixth showed (labels of one clean family taught the network alone to lose noisy frames): stage 48,
+the shipped file adapted in the same way (``lightstereo adapt`` as it ships, recipes/adapt.yaml) on
+144 frames of six of the card's families at their sizes, fresh seeds, a third of them noisy: 36
+rooms at 640x480 (seed 6500001), 24 of them with 2 grey levels of noise (6500002), 30 driving frames
+at KITTI's size and geometry (6500003), 18 of them noisy (6500004), 12 with the wider rig (6500005)
+and 24 dense-clutter pairs at 640x352 (6500006), written by ``synthetic_folder.py`` with the card's
+options for each family and labelled by the default pipeline; stored in fp16. It replaces the
+shipped file on the same marks as the sixth rule, (a) and (b), on the eighth draws.
 """
 from __future__ import annotations
 
@@ -202,7 +220,7 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--variants", default="before,default")
     parser.add_argument("--sets", default=",".join(FRESH))
     parser.add_argument("--draw", type=int, default=1,
-                        help="1: seeds 642000k (the first rule's); 2: 643000k; 3: 644000k; 4: 645000k; 6: 647000k; 7: 648000k")
+                        help="1: seeds 642000k (the first rule's); 2: 643000k; 3: 644000k; 4: 645000k; 6: 647000k; 7: 648000k; 8: 649000k")
     parser.add_argument("--candidate", help="weights for the variants with `candidate` in their name (the shipped file otherwise)")
     parser.add_argument("--backend", default="torch")
     parser.add_argument("--bench", type=int, default=0, metavar="ROUNDS",
