@@ -107,6 +107,13 @@ at KITTI's size and geometry (6500003), 18 of them noisy (6500004), 12 with the 
 and 24 dense-clutter pairs at 640x352 (6500006), written by ``synthetic_folder.py`` with the card's
 options for each family and labelled by the default pipeline; stored in fp16. It replaces the
 shipped file on the same marks as the sixth rule, (a) and (b), on the eighth draws.
+
+It passed, every set improving in both: the pipeline, shipped -> stage 48, default 22.224 -> 21.056,
+driving 5.265 -> 4.897, room 8.477 -> 8.042, room_vga 7.731 -> 7.240, driving_kitti 2.677 -> 2.382,
+clutter 27.579 -> 26.247, room_vga_n2 15.880 -> 14.157, driving_kitti_n2 6.283 -> 5.744, the mean
+12.015 -> 11.221; the network alone 35.283 -> 32.322, 6.902 -> 6.042, 20.188 -> 17.350, 14.815 ->
+14.244, 3.532 -> 2.945, 46.014 -> 41.174, 39.940 -> 37.029, 10.298 -> 7.846, the mean 22.122 ->
+19.869 (-2.25). Stage 48 is the shipped file.
 """
 from __future__ import annotations
 
