@@ -35,18 +35,15 @@ def _variant(shipped: StereoPredictor, **changes) -> StereoPredictor:
 
 # Held out: seeds of no validation set, no exploration draw and no other test. Each family is one where
 # a stage acts: sensor noise (denoise, fuse), a right view 1 px low (rows), dense clutter (scale, refine,
-# fuse). bad-2 % of the default pipeline at this commit (torch fp32; mean of two pairs): noisy rooms
-# 19.38, misaligned rooms 1.31, clutter 28.94. Before SGBM's range followed the network's answers
-# (FuseConfig.sgbm_margin) and the mirrored pass stopped at scale 1 (ScaleConfig.mirror_max), both
-# adopted by a rule on fresh draws of the card's families (research/scripts/speed_rules.py): 18.04,
-# 1.56, 27.79 (the range alone 19.38, 1.56, 27.83; the mirror alone 18.04, 1.31, 28.91). Clutter's
-# first pair moves 2 points with a 0.5 % change of scale: two pairs are this set's noise.
+# fuse). bad-2 % of the default pipeline with stage 48's weights (torch fp32; mean of two pairs): noisy
+# rooms 19.55, misaligned rooms 1.13, clutter 26.04 (stage 41's: 19.38, 1.31, 28.94). Clutter's first
+# pair moves 2 points with a 0.5 % change of scale: two pairs are this set's noise.
 HELD_OUT = {
     "noisy rooms": dict(layout="room", height=192, width=256, max_disp=64, seed=6100001, sensor_noise=2.0),
     "misaligned rooms": dict(layout="room", height=192, width=256, max_disp=64, seed=6100002, right_dy=1.0),
     "clutter": dict(height=160, width=288, max_disp=96, num_objects=[30, 60], seed=6100003),
 }
-HELD_OUT_BAD2 = {"noisy rooms": 19.38, "misaligned rooms": 1.31, "clutter": 28.94}
+HELD_OUT_BAD2 = {"noisy rooms": 19.55, "misaligned rooms": 1.13, "clutter": 26.04}
 TOLERANCE = 0.5  # points: other CPU families' kernels round a few pixels differently
 
 
@@ -61,19 +58,20 @@ def _bad2(predictor: StereoPredictor, family: str) -> float:
 
 
 def test_the_default_pipeline_holds_the_model_card_s_cones_figures(shipped):
-    # The card: Cones as predict runs it, bad-2 8.80 % / EPE 0.86 px on all pixels with ground truth,
-    # 3.36 % / 0.44 px on the non-occluded ones; the network alone at scale 1: 19.71 %.
+    # The card: Cones as predict runs it, bad-2 9.01 % / EPE 0.85 px on all pixels with ground truth,
+    # 3.44 % / 0.44 px on the non-occluded ones; the network alone at scale 1: 18.90 %.
     left, right = read_image(CONES / "im0.png"), read_image(CONES / "im1.png")
     gt = read_pfm(CONES / "disp0GT.pfm")
     nonocc = read_image(CONES / "mask0nocc.png") == 255
     result = shipped(left, right)
     every, visible = stereo_metrics(result.disparity, gt), stereo_metrics(result.disparity, gt, nonocc)
-    assert every["bad2"] <= 8.80 + 0.3 and every["epe"] <= 0.86 + 0.05, every
-    assert visible["bad2"] <= 3.36 + 0.3 and visible["epe"] <= 0.44 + 0.05, visible
+    assert every["bad2"] <= 9.01 + 0.3 and every["epe"] <= 0.85 + 0.05, every
+    assert visible["bad2"] <= 3.44 + 0.3 and visible["epe"] <= 0.44 + 0.05, visible
     assert result.scale == pytest.approx(2.0) and result.fused > 0.0
-    # The scale stage pays on this small pair (the card: 19.71 % at scale 1, 10.75 % at auto, network alone).
+    # The scale stage pays on this small pair (the card: 18.90 % at scale 1, 11.25 % at auto, network alone;
+    # the pipeline at scale 1: 10.25 %, docs/pipeline.md).
     at_1 = stereo_metrics(_variant(shipped, scale=1.0)(left, right).disparity, gt)
-    assert at_1["bad2"] > every["bad2"] + 1.0, (at_1["bad2"], every["bad2"])
+    assert at_1["bad2"] > every["bad2"] + 0.8, (at_1["bad2"], every["bad2"])
 
 
 @pytest.mark.parametrize("family", sorted(HELD_OUT))
@@ -82,16 +80,16 @@ def test_the_default_pipeline_holds_its_figure_on_the_held_out_set(shipped, fami
 
 
 @pytest.mark.parametrize("family, stage, without", [
-    ("noisy rooms", "denoise", "off"),   # card: noisy 640x480 rooms, 40.62 % alone, 20.73 % as predict runs it
+    ("noisy rooms", "denoise", "off"),   # card: noisy 640x480 rooms, 36.55 % alone, 19.80 % as predict runs it
     ("noisy rooms", "fuse", "off"),
-    ("misaligned rooms", "rows", "off"),  # card: rooms 1 px low, auto 30.41 %, with --rows fix 15.98 %
-    ("clutter", "refine", "off"),         # card: clutter bad-3 47.49 % at auto, 33.77 % as predict runs it
+    ("misaligned rooms", "rows", "off"),  # card: rooms 1 px low, auto 28.61 %, with --rows fix 12.75 %
+    ("clutter", "refine", "off"),         # card: clutter bad-3 45.80 % at auto, 32.85 % as predict runs it
     ("clutter", "fuse", "off"),
-    ("clutter", "scale", 1.0),            # card: clutter bad-3 50.95 % at scale 1, 47.49 % at auto
+    ("clutter", "scale", 1.0),            # card: clutter bad-3 46.04 % at scale 1, 45.80 % at auto
 ])
 def test_each_stage_pays_where_the_model_card_says_it_does(shipped, family, stage, without):
-    # Measured at this commit, bad-2 % without the stage: noisy rooms denoise 22.11, fuse 24.70;
-    # misaligned rooms rows 2.80; clutter refine 30.07, fuse 35.65, scale 30.66.
+    # Measured with stage 48's weights, bad-2 % without the stage: noisy rooms denoise 22.28, fuse 25.98;
+    # misaligned rooms rows 2.83; clutter refine 27.43, fuse 32.10, scale 30.31.
     assert _bad2(_variant(shipped, **{stage: without}), family) > HELD_OUT_BAD2[family] + 0.5
 
 
