@@ -113,7 +113,8 @@ driving 5.265 -> 4.897, room 8.477 -> 8.042, room_vga 7.731 -> 7.240, driving_ki
 clutter 27.579 -> 26.247, room_vga_n2 15.880 -> 14.157, driving_kitti_n2 6.283 -> 5.744, the mean
 12.015 -> 11.221; the network alone 35.283 -> 32.322, 6.902 -> 6.042, 20.188 -> 17.350, 14.815 ->
 14.244, 3.532 -> 2.945, 46.014 -> 41.174, 39.940 -> 37.029, 10.298 -> 7.846, the mean 22.122 ->
-19.869 (-2.25). Stage 48 is the shipped file.
+19.869 (-2.25). Stage 48 is the shipped file. (Draw 9's seeds, 6500001-6500008, hold stage 48's
+training frames: the next rule takes ``--draw 10``.)
 """
 from __future__ import annotations
 

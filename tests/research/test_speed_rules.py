@@ -23,6 +23,9 @@ def test_the_variants_are_the_settings_they_name():
     assert m.variant("before+mirror05").scaling.mirror_max == 0.5
     assert m.variant("half").refinement.shrink == 2 and m.variant("dt2").refinement.iterations == 2
     assert m.variant("half").replace(refinement=PipelineConfig().refinement) == PipelineConfig()
+    # The weights rules: `network` is the network alone, `candidate` changes the weights, not the pipeline.
+    assert m.variant("network") == PipelineConfig.preset("network") == m.variant("network+candidate")
+    assert m.variant("default+candidate") == PipelineConfig()
     with pytest.raises(SystemExit, match="unknown setting"):
         m.variant("before+faster")
 
