@@ -242,7 +242,7 @@ def main(argv: list[str] | None = None) -> int:
             Path(args.json).write_text(json.dumps(report, indent=1) + "\n")
         return 0
     weights = {v: args.candidate if "candidate" in v.split("+") else None for v in names}
-    if any(weights.values()) and not args.candidate:
+    if not args.candidate and any("candidate" in v.split("+") for v in names):
         raise SystemExit("a `candidate` variant needs --candidate WEIGHTS")
     predictors = {v: StereoPredictor(backend=args.backend, weights=weights[v], pipeline=variant(v)) for v in names}
     out: dict = {v: {"scores": {}, "ms": {}} for v in names}

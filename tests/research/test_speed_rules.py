@@ -26,6 +26,8 @@ def test_the_variants_are_the_settings_they_name():
     # The weights rules: `network` is the network alone, `candidate` changes the weights, not the pipeline.
     assert m.variant("network") == PipelineConfig.preset("network") == m.variant("network+candidate")
     assert m.variant("default+candidate") == PipelineConfig()
+    with pytest.raises(SystemExit, match="needs --candidate"):
+        m.main(["--variants", "default,default+candidate"])
     with pytest.raises(SystemExit, match="unknown setting"):
         m.variant("before+faster")
 
